@@ -1,0 +1,1 @@
+"""Reward-learning methods, one module each: airl, phirl (and the baselines as they land)."""

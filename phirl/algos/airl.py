@@ -1,0 +1,117 @@
+"""AIRL (Fu et al., 2018) with a state-only reward, alternating with PPO as imitation does.
+
+Discriminator: ``D(s, a, s') = exp(f) / (exp(f) + pi(a|s))``, so its logit is ``f - log pi(a|s)``
+with ``f = g(s) + gamma (1 - terminated) h(s') - h(s)``. Each round the loop collects a PPO rollout
+(rewarded by the current discriminator), takes PPO's update, then calls :meth:`AIRL.update`, which
+takes ``disc_updates_per_round`` steps of logistic regression on balanced expert / generator
+batches, evaluating ``log pi`` under the current policy for both.
+
+The generator's reward is ``log D - log(1 - D) = f - log pi(a|s)`` (``entropy_in_reward=True``,
+Fu et al.'s max-entropy form; leave PPO's ``ent_coef`` at 0 then) or ``f`` alone with PPO's own
+entropy bonus (imitation's choice). The reward to evaluate a policy with, and to reuse, is ``g``
+(state-only, shaping-free); ``f`` is what the discriminator learned and is saved with it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F  # noqa: N812
+
+from phirl.algos.base import LogPiFn
+from phirl.common.types import Transitions
+from phirl.rewards.net import RewardNet
+
+
+@dataclass
+class AIRLConfig:
+    """AIRL's hyperparameters (the discount is the loop's one ``gamma``)."""
+
+    #: Adam learning rate of the discriminator (the reward net's g and h).
+    disc_lr: float = 3e-4
+    #: Discriminator gradient steps after each PPO rollout.
+    disc_updates_per_round: int = 4
+    #: Transitions per discriminator step, half expert and half generator.
+    disc_batch_size: int = 512
+    #: Hidden layer widths of g and h.
+    hidden: tuple[int, ...] = (64, 64)
+    #: Train PPO on ``f - log pi`` (True) or on ``f`` with PPO's entropy bonus (False).
+    entropy_in_reward: bool = True
+    #: L2 penalty on the reward net's weights (Adam weight decay).
+    weight_decay: float = 0.0
+
+
+class AIRL:
+    """Adversarial IRL on a :class:`RewardNet`; see the module docstring for the exact losses."""
+
+    def __init__(self, reward_net: RewardNet, expert: Transitions, config: AIRLConfig, seed: int = 0) -> None:
+        if len(expert) == 0:
+            raise ValueError("AIRL needs at least one expert transition")
+        self.reward_net = reward_net
+        self.expert = expert
+        self.config = config
+        self.rng = np.random.default_rng(seed)
+        self.disc_opt = torch.optim.Adam(
+            reward_net.parameters(), lr=config.disc_lr, weight_decay=config.weight_decay
+        )
+
+    # -- discriminator --------------------------------------------------------------------------
+    def disc_logits(self, batch: Transitions, log_pi: torch.Tensor) -> torch.Tensor:
+        """``logit D = f(s, a, s') - log pi(a|s)`` (high for expert)."""
+        obs, _acts, next_obs, term = batch.tensors()
+        return self.reward_net.f(obs, next_obs, term) - log_pi
+
+    def policy_reward(self, batch: Transitions, log_pi: np.ndarray) -> np.ndarray:
+        """Reward for PPO: ``log D - log(1 - D)`` = ``f - log pi`` (or ``f``, see config)."""
+        with torch.no_grad():
+            obs, _acts, next_obs, term = batch.tensors()
+            f = self.reward_net.f(obs, next_obs, term).numpy().astype(np.float64)
+        return f - log_pi if self.config.entropy_in_reward else f
+
+    def _disc_step(self, generated: Transitions, log_pi_fn: LogPiFn) -> dict[str, float]:
+        half = max(1, self.config.disc_batch_size // 2)
+        exp = self.expert.take(self.rng.integers(0, len(self.expert), size=half))
+        gen = generated.take(self.rng.integers(0, len(generated), size=half))
+        with torch.no_grad():
+            lp_e = log_pi_fn(torch.as_tensor(exp.obs, dtype=torch.float32), torch.as_tensor(exp.acts))
+            lp_g = log_pi_fn(torch.as_tensor(gen.obs, dtype=torch.float32), torch.as_tensor(gen.acts))
+        logit_e = self.disc_logits(exp, lp_e)
+        logit_g = self.disc_logits(gen, lp_g)
+        logits = torch.cat([logit_e, logit_g])
+        labels = torch.cat([torch.ones_like(logit_e), torch.zeros_like(logit_g)])
+        loss = F.binary_cross_entropy_with_logits(logits, labels)
+        self.disc_opt.zero_grad()
+        loss.backward()
+        self.disc_opt.step()
+        with torch.no_grad():
+            acc_e = (logit_e > 0).float().mean().item()
+            acc_g = (logit_g < 0).float().mean().item()
+        return {
+            "disc_loss": loss.item(),
+            "disc_acc": 0.5 * (acc_e + acc_g),
+            "disc_acc_expert": acc_e,
+            "disc_acc_gen": acc_g,
+        }
+
+    def update(self, generated: Transitions, log_pi_fn: LogPiFn) -> dict[str, float]:
+        """``disc_updates_per_round`` discriminator steps; metrics are averaged over them."""
+        steps = [self._disc_step(generated, log_pi_fn) for _ in range(self.config.disc_updates_per_round)]
+        return {k: float(np.mean([s[k] for s in steps])) for k in steps[0]} if steps else {}
+
+    # -- persistence --------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Reward net, optimiser and sampling RNG."""
+        return {
+            "reward_net": self.reward_net.state_dict(),
+            "disc_opt": self.disc_opt.state_dict(),
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore from :meth:`state_dict`."""
+        self.reward_net.load_state_dict(state["reward_net"])
+        self.disc_opt.load_state_dict(state["disc_opt"])
+        self.rng.bit_generator.state = state["rng"]

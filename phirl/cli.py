@@ -1,0 +1,249 @@
+"""The ``phirl`` command line: train, evaluate, demos, labels, and the quick core demo."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+from tqdm import tqdm
+
+app = typer.Typer(
+    help="PHIRL: reward learning from demonstrations plus progress labels.", no_args_is_help=True
+)
+demos_app = typer.Typer(
+    help="Generate and inspect demonstration datasets (robomimic HDF5).", no_args_is_help=True
+)
+labels_app = typer.Typer(help="Progress labels in the reference JSON format.", no_args_is_help=True)
+app.add_typer(demos_app, name="demos")
+app.add_typer(labels_app, name="labels")
+console = Console()
+
+
+def _fail(message: str) -> typer.Exit:
+    console.print(f"[red]error:[/red] {message}")
+    return typer.Exit(code=2)
+
+
+@app.command()
+def train(
+    demos: Annotated[Path, typer.Option(help="Demonstrations (robomimic-layout HDF5).")],
+    out: Annotated[Path, typer.Option(help="Output folder.")],
+    algo: Annotated[str, typer.Option(help="airl or phirl.")] = "phirl",
+    task: Annotated[str, typer.Option(help="Task alias (fastlift) or gymnasium id.")] = "fastlift",
+    labels: Annotated[
+        Path | None, typer.Option(help="Progress labels: reference JSON file or folder.")
+    ] = None,
+    annotated_fraction: Annotated[float, typer.Option(help="Fraction of demos whose labels are used.")] = 0.2,
+    steps: Annotated[int, typer.Option(help="Env steps of training.")] = 200_000,
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+    n_envs: Annotated[int, typer.Option(help="Parallel envs.")] = 8,
+    eval_episodes: Annotated[int, typer.Option(help="Episodes of the final evaluation.")] = 100,
+    config: Annotated[
+        Path | None, typer.Option(help="JSON with any TrainConfig fields (overridden by flags).")
+    ] = None,
+    resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.")] = False,
+) -> None:
+    """Train a reward (AIRL or PHIRL) and a PPO policy on it; writes metrics, summary, nets."""
+    from phirl.demos.hdf5 import DatasetFormatError
+    from phirl.labels.reference_json import LabelFormatError
+    from phirl.train import TrainConfig, Trainer
+
+    base: dict[str, Any] = json.loads(config.read_text()) if config else {}
+    if resume and (out / "config.json").exists():
+        base = json.loads((out / "config.json").read_text())
+    base.update(
+        algo=algo,
+        task=task,
+        demos=str(demos),
+        labels=str(labels) if labels else None,
+        annotated_fraction=annotated_fraction,
+        total_steps=steps,
+        seed=seed,
+        n_envs=n_envs,
+        eval_episodes=eval_episodes,
+    )
+    try:
+        cfg = TrainConfig.from_dict(base)
+        trainer = Trainer(cfg, out)
+    except (ValueError, DatasetFormatError, LabelFormatError) as exc:
+        raise _fail(str(exc)) from exc
+    bar = tqdm(total=cfg.total_steps, unit="step", desc=f"{cfg.algo} {cfg.task}", dynamic_ncols=True)
+    if resume:
+        bar.update(min(cfg.total_steps, trainer.model.num_timesteps))
+
+    def on_round(line: dict[str, Any]) -> None:
+        bar.update(line["steps"] - bar.n)
+        post = {"disc_acc": f"{line.get('disc_acc', 0):.2f}"}
+        if line.get("eval_return") is not None:
+            post["eval"] = f"{line['eval_return']:.1f}"
+        bar.set_postfix(post)
+
+    summary = trainer.run(resume=resume, on_round=on_round)
+    bar.close()
+    _print_summary(summary, out)
+
+
+def _print_summary(summary: dict[str, Any], out: Path) -> None:
+    table = Table(title=f"{summary['algo']} on {summary['task']} (seed {summary['seed']})")
+    for col in ("steps", "eval return", "std", "success", "steps/s"):
+        table.add_column(col, justify="right")
+    table.add_row(
+        str(summary["steps"]),
+        f"{summary['eval_return']:.2f}",
+        f"{summary['eval_return_std']:.2f}",
+        f"{summary['eval_success']:.0%}",
+        str(summary.get("steps_per_s")),
+    )
+    console.print(table)
+    console.print(f"results in {out}")
+
+
+@app.command()
+def evaluate(
+    run_dir: Annotated[Path, typer.Argument(help="A folder written by `phirl train`.")],
+    episodes: Annotated[int, typer.Option(help="Episodes (env seeds 1..N).")] = 100,
+) -> None:
+    """Evaluate a trained policy: mean and std of env return, success rate; writes eval.json."""
+    from stable_baselines3 import PPO
+
+    from phirl.evaluate import evaluate as run_eval
+    from phirl.tasks import make_env
+    from phirl.train import TrainConfig
+
+    if not (run_dir / "policy.zip").exists() or not (run_dir / "config.json").exists():
+        raise _fail(f"{run_dir} has no policy.zip and config.json (not a finished `phirl train` folder)")
+    cfg = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+    from phirl.demos.hdf5 import read_dataset
+
+    env_kwargs = {**read_dataset(cfg.demos, load_obs=False).env_args.get("env_kwargs", {}), **cfg.env_kwargs}
+    model = PPO.load(run_dir / "policy.zip", device="cpu")
+    env = make_env(cfg.task, **env_kwargs)
+    result = run_eval(env, lambda o: model.predict(o, deterministic=True)[0], range(1, episodes + 1))
+    (run_dir / "eval.json").write_text(json.dumps(result.to_dict(), indent=2))
+    console.print(
+        f"return {result.mean_return:.2f} +- {result.std_return:.2f}, success {result.success_rate:.0%} "
+        f"over {episodes} episodes"
+    )
+
+
+@demos_app.command("generate")
+def demos_generate(
+    out: Annotated[Path, typer.Option(help="Output HDF5 file.")],
+    task: Annotated[str, typer.Option(help="Task (fastlift; lift and can with robosuite).")] = "fastlift",
+    profile: Annotated[str, typer.Option(help="ph, mh, better, okay or worse.")] = "ph",
+    num: Annotated[int, typer.Option(help="Number of demos.")] = 50,
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+) -> None:
+    """Generate demos with scripted operators of graded skill."""
+    from phirl.demos.generate import PROFILES, demo_succeeded, generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+
+    if task != "fastlift":
+        raise _fail(f"demo generation for {task!r} is not available yet (only fastlift)")
+    if profile not in PROFILES:
+        raise _fail(f"unknown profile {profile!r}: use one of {', '.join(PROFILES)}")
+    with tqdm(total=num, unit="demo", desc=f"{task} {profile}") as bar:
+        ds = generate_fastlift(profile, num, seed=seed, on_demo=lambda _i: bar.update(1))
+    write_dataset(out, ds)
+    lengths = np.array([len(d) for d in ds.demos])
+    success = np.mean([demo_succeeded(d) for d in ds.demos])
+    console.print(
+        f"wrote {num} demos to {out}: success {success:.0%}, length {lengths.mean():.1f} "
+        f"(min {lengths.min()}, max {lengths.max()})"
+    )
+
+
+@demos_app.command("info")
+def demos_info(path: Annotated[Path, typer.Argument(help="HDF5 file.")]) -> None:
+    """Check a dataset and print a summary: demos, lengths, env, masks."""
+    from phirl.demos.hdf5 import DatasetFormatError, read_dataset
+
+    try:
+        ds = read_dataset(path, load_obs=False)
+    except DatasetFormatError as exc:
+        raise _fail(str(exc)) from exc
+    lengths = np.array([len(d) for d in ds.demos])
+    console.print(
+        f"{path}: env {ds.env_name} (type {ds.env_args.get('type')}), {len(ds.demos)} demos, "
+        f"{lengths.sum()} steps, length {lengths.mean():.1f} (min {lengths.min()}, max {lengths.max()})"
+    )
+    for key, names in sorted(ds.masks.items()):
+        console.print(f"  mask {key}: {len(names)} demos")
+
+
+@labels_app.command("simulate")
+def labels_simulate(
+    demos: Annotated[Path, typer.Option(help="Demonstrations (HDF5).")],
+    out: Annotated[Path, typer.Option(help="Output folder for demo_N.json files.")],
+    task: Annotated[str, typer.Option(help="Task whose progress oracle to use.")] = "fastlift",
+    segments: Annotated[int, typer.Option(help="Equal segments per demo.")] = 10,
+    noise: Annotated[float, typer.Option(help="Gaussian noise (progress points).")] = 3.0,
+    scale: Annotated[float, typer.Option(help="Annotator scale.")] = 1.0,
+    offset: Annotated[float, typer.Option(help="Annotator offset.")] = 0.0,
+    rounding: Annotated[float, typer.Option(help="Round to multiples of this.")] = 5.0,
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+) -> None:
+    """Label every demo with a simulated annotator (privileged progress oracle)."""
+    from phirl.demos.hdf5 import read_dataset
+    from phirl.labels.reference_json import write_labels
+    from phirl.labels.simulated import SimulatedAnnotator
+    from phirl.tasks import resolve_task
+
+    oracle = resolve_task(task).progress_from_state
+    if oracle is None:
+        raise _fail(f"task {task!r} has no progress oracle")
+    ds = read_dataset(demos, load_obs=False)
+    ann = SimulatedAnnotator(scale=scale, offset=offset, noise=noise, rounding=rounding)
+    rng = np.random.default_rng(seed)
+    written = write_labels(out, (ann.annotate(d, oracle, rng, segments) for d in tqdm(ds.demos, unit="demo")))
+    console.print(f"wrote {len(written)} label files to {out}")
+
+
+@labels_app.command("check")
+def labels_check(path: Annotated[Path, typer.Argument(help="A label file or folder.")]) -> None:
+    """Validate label files and report their quirks."""
+    from phirl.labels.reference_json import LabelFormatError, read_labels
+
+    try:
+        _, report = read_labels(path)
+    except LabelFormatError as exc:
+        raise _fail(str(exc)) from exc
+    counts = ", ".join(f"{n} segments: {c}" for n, c in sorted(report.segment_counts.items()))
+    console.print(
+        f"{report.demos} demos, {report.segments} segments ({counts}); "
+        f"edited starts {report.edited_starts}, decreasing {report.decreasing}, gaps {report.gaps}"
+    )
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Folder for the demo's data and run.")] = Path("data/demo"),
+    steps: Annotated[int, typer.Option(help="Training steps.")] = 60_000,
+) -> None:
+    """The quick core demo: generate mixed-skill fastlift demos, simulate labels, train PHIRL, evaluate."""
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+    from phirl.labels.reference_json import write_labels
+    from phirl.labels.simulated import SimulatedAnnotator
+    from phirl.tasks.fastlift import progress_from_state
+
+    out.mkdir(parents=True, exist_ok=True)
+    demos_path, labels_dir = out / "fastlift_mh.hdf5", out / "labels"
+    console.print("[bold]1/3[/bold] generating 60 mixed-skill fastlift demos")
+    ds = generate_fastlift("mh", 60, seed=0)
+    write_dataset(demos_path, ds)
+    console.print("[bold]2/3[/bold] simulating progress labels (10 segments per demo)")
+    rng = np.random.default_rng(0)
+    ann = SimulatedAnnotator(noise=3.0, rounding=5.0)
+    write_labels(labels_dir, [ann.annotate(d, progress_from_state, rng) for d in ds.demos])
+    console.print(f"[bold]3/3[/bold] training PHIRL for {steps} steps")
+    train(demos=demos_path, out=out / "phirl", labels=labels_dir, steps=steps, eval_episodes=20)
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,47 @@
+"""Plain data types passed between the training loop and the algorithms."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Transitions:
+    """A batch of ``(s, a, s', terminated)`` transitions as numpy arrays with a common first axis."""
+
+    obs: np.ndarray
+    acts: np.ndarray
+    next_obs: np.ndarray
+    terminated: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.obs.shape[0])
+
+    def take(self, idx: np.ndarray) -> Transitions:
+        """The transitions at the given indices."""
+        return Transitions(self.obs[idx], self.acts[idx], self.next_obs[idx], self.terminated[idx])
+
+    def tensors(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(obs, acts, next_obs, terminated)`` as float32 tensors."""
+        return tuple(
+            torch.as_tensor(x, dtype=torch.float32)
+            for x in (  # type: ignore[return-value]
+                self.obs,
+                self.acts,
+                self.next_obs,
+                self.terminated,
+            )
+        )
+
+    @staticmethod
+    def concatenate(parts: list[Transitions]) -> Transitions:
+        """Join several batches."""
+        return Transitions(
+            np.concatenate([p.obs for p in parts]),
+            np.concatenate([p.acts for p in parts]),
+            np.concatenate([p.next_obs for p in parts]),
+            np.concatenate([p.terminated for p in parts]),
+        )

@@ -1,0 +1,1 @@
+"""Demonstrations: robomimic HDF5 io, scripted operators, generation."""

@@ -1,0 +1,192 @@
+"""Demonstrations in robomimic's HDF5 layout, for every task (robosuite or not).
+
+Layout (as robomimic writes it)::
+
+    data/                 attrs: total (int), env_args (JSON: env_name, type, env_kwargs)
+      demo_N/             attrs: num_samples, model_file (robosuite XML; "" for other tasks)
+        states            (N, S)   simulator state before each action
+        actions           (N, A)
+        rewards, dones    (N,)
+        obs/<key>         (N, k)
+        next_obs/<key>    (N, k)
+    mask/<name>           array of demo names (bytes): train, valid, better, okay, worse, ...
+
+``env_args["type"]`` is robomimic's env type: 1 robosuite, 2 gymnasium. We add one optional demo
+attr, ``operator`` (who recorded it); robomimic readers ignore unknown attrs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+ENV_TYPE_ROBOSUITE = 1
+ENV_TYPE_GYM = 2
+
+
+class DatasetFormatError(ValueError):
+    """A file is not a readable robomimic-layout dataset; the message names what is wrong."""
+
+
+@dataclass
+class Demo:
+    """One demonstration: ``N`` transitions."""
+
+    name: str
+    states: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    dones: np.ndarray
+    obs: dict[str, np.ndarray] = field(default_factory=dict)
+    next_obs: dict[str, np.ndarray] = field(default_factory=dict)
+    model_file: str = ""
+    operator: str | None = None
+
+    def __len__(self) -> int:
+        return int(self.actions.shape[0])
+
+    def flat_obs(self, keys: Sequence[str]) -> np.ndarray:
+        """Observations at frames ``0..N`` (``obs`` then the last ``next_obs``), keys concatenated.
+
+        Frame ``t < N`` is the observation before action ``t``; frame ``N`` is the one after the
+        last action. Shape ``(N + 1, sum of key dims)``, float32.
+        """
+        missing = [k for k in keys if k not in self.obs or k not in self.next_obs]
+        if missing:
+            raise DatasetFormatError(f"{self.name}: observation keys {missing} are not stored")
+        obs = np.concatenate([self.obs[k].reshape(len(self), -1) for k in keys], axis=1)
+        last = np.concatenate([self.next_obs[k][-1:].reshape(1, -1) for k in keys], axis=1)
+        return np.concatenate([obs, last], axis=0).astype(np.float32)
+
+
+@dataclass
+class DemoDataset:
+    """A set of demos with the env they were recorded in and robomimic's filter masks."""
+
+    env_args: dict[str, Any]
+    demos: list[Demo]
+    masks: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def env_name(self) -> str:
+        """The env's name (a gymnasium id for type-2 datasets)."""
+        return str(self.env_args.get("env_name", ""))
+
+    def by_name(self) -> dict[str, Demo]:
+        """Demos keyed by name."""
+        return {d.name: d for d in self.demos}
+
+
+def demo_sort_key(name: str) -> tuple[int, str]:
+    """Sort ``demo_2`` before ``demo_10`` (robomimic names demos ``demo_<int>``)."""
+    prefix, _, num = name.rpartition("_")
+    return (int(num), prefix) if num.isdigit() else (1 << 62, name)
+
+
+def write_dataset(path: str | os.PathLike[str], dataset: DemoDataset) -> None:
+    """Write a dataset atomically: a temporary file in the same folder, renamed when complete."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            data = f.create_group("data")
+            data.attrs["total"] = int(sum(len(d) for d in dataset.demos))
+            data.attrs["env_args"] = json.dumps(dataset.env_args)
+            for demo in dataset.demos:
+                g = data.create_group(demo.name)
+                g.attrs["num_samples"] = len(demo)
+                g.attrs["model_file"] = demo.model_file
+                if demo.operator is not None:
+                    g.attrs["operator"] = demo.operator
+                g.create_dataset("states", data=demo.states)
+                g.create_dataset("actions", data=demo.actions)
+                g.create_dataset("rewards", data=demo.rewards)
+                g.create_dataset("dones", data=demo.dones)
+                for group, arrays in (("obs", demo.obs), ("next_obs", demo.next_obs)):
+                    og = g.create_group(group)
+                    for key, arr in arrays.items():
+                        og.create_dataset(key, data=arr)
+            if dataset.masks:
+                mask = f.create_group("mask")
+                for key, names in dataset.masks.items():
+                    mask.create_dataset(key, data=np.array([n.encode() for n in names], dtype="S"))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _require(group: h5py.Group, key: str, where: str) -> Any:
+    if key not in group:
+        raise DatasetFormatError(f"{where}: missing '{key}'")
+    return group[key]
+
+
+def read_dataset(path: str | os.PathLike[str], *, load_obs: bool = True) -> DemoDataset:
+    """Read a robomimic-layout HDF5 file; raise :class:`DatasetFormatError` naming what is missing."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetFormatError(f"{path}: no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise DatasetFormatError(f"{path}: not an HDF5 file ({exc})") from exc
+    with f:
+        data = _require(f, "data", str(path))
+        if "env_args" not in data.attrs:
+            raise DatasetFormatError(f"{path}: 'data' has no 'env_args' attribute (not a robomimic file)")
+        try:
+            env_args = json.loads(data.attrs["env_args"])
+        except (TypeError, json.JSONDecodeError) as exc:
+            raise DatasetFormatError(f"{path}: 'data.attrs[env_args]' is not JSON ({exc})") from exc
+        names = sorted((k for k in data if isinstance(data[k], h5py.Group)), key=demo_sort_key)
+        if not names:
+            raise DatasetFormatError(f"{path}: 'data' holds no demos")
+        demos = []
+        for name in names:
+            g = data[name]
+            where = f"{path}: data/{name}"
+            actions = np.asarray(_require(g, "actions", where))
+            states = np.asarray(_require(g, "states", where))
+            n = actions.shape[0]
+            rewards = np.asarray(g["rewards"]) if "rewards" in g else np.zeros(n)
+            dones = np.asarray(g["dones"]) if "dones" in g else np.zeros(n, dtype=np.int64)
+            if states.shape[0] != n:
+                raise DatasetFormatError(f"{where}: {states.shape[0]} states but {n} actions")
+            obs: dict[str, np.ndarray] = {}
+            next_obs: dict[str, np.ndarray] = {}
+            if load_obs:
+                for group, out in (("obs", obs), ("next_obs", next_obs)):
+                    if group in g:
+                        for key in g[group]:
+                            out[key] = np.asarray(g[group][key])
+            model_file = g.attrs.get("model_file", "")
+            operator = g.attrs.get("operator")
+            demos.append(
+                Demo(
+                    name=name,
+                    states=states,
+                    actions=actions,
+                    rewards=rewards,
+                    dones=dones,
+                    obs=obs,
+                    next_obs=next_obs,
+                    model_file=model_file.decode() if isinstance(model_file, bytes) else str(model_file),
+                    operator=None if operator is None else str(operator),
+                )
+            )
+        masks: dict[str, list[str]] = {}
+        if "mask" in f:
+            for key in f["mask"]:
+                masks[key] = [n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][key][()]]
+    return DemoDataset(env_args=env_args, demos=demos, masks=masks)

@@ -1,0 +1,1 @@
+"""Scripted operators of graded skill, one module per task."""

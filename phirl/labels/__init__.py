@@ -1,0 +1,1 @@
+"""Progress and preference labels: types, reference-JSON io, simulated annotators."""

@@ -1,0 +1,1 @@
+"""Reward networks (g, h) shared by every method."""

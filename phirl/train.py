@@ -1,0 +1,498 @@
+"""The training loop that drives any reward learner: rounds, evaluation, checkpoints, metrics.
+
+One round = one PPO rollout of ``n_envs * ppo_n_steps`` env steps rewarded by the learner's
+current reward, PPO's update, then the learner's own update (AIRL: discriminator steps; PHIRL:
+those plus alignment steps). Output folder::
+
+    config.json      the exact configuration
+    metrics.jsonl    one line per round (steps, discriminator, alignment terms, eval when run)
+    summary.json     final evaluation, timings, the label set trained on, code version
+    reward_net.pt    g and h (evaluate with g; f = g + gamma h' - h is the discriminator's)
+    policy.zip       the PPO policy (stable-baselines3 format)
+    checkpoint/      the latest checkpoint, for --resume
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import random
+import shutil
+import subprocess
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+import phirl
+from phirl.algos.airl import AIRL, AIRLConfig
+from phirl.algos.base import RewardLearner
+from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlignment
+from phirl.common.recorder import TransitionRecorder
+from phirl.common.types import Transitions
+from phirl.demos.hdf5 import DemoDataset, read_dataset
+from phirl.evaluate import EvalResult, evaluate
+from phirl.labels.progress import DemoProgress
+from phirl.labels.reference_json import read_labels, to_payload
+from phirl.rewards.net import RewardNet
+from phirl.tasks import make_env
+
+ALGOS = ("airl", "phirl")
+
+
+@dataclass
+class PPOConfig:
+    """The generator's PPO settings (stable-baselines3 names)."""
+
+    #: Steps per env per rollout (one round collects ``n_envs * n_steps``).
+    n_steps: int = 256
+    #: Minibatch size of PPO's update.
+    batch_size: int = 256
+    #: PPO epochs over each rollout.
+    n_epochs: int = 10
+    #: Adam learning rate of policy and value function.
+    learning_rate: float = 3e-4
+    #: GAE lambda.
+    gae_lambda: float = 0.95
+    #: PPO clip range.
+    clip_range: float = 0.2
+    #: Entropy bonus; keep 0 when the AIRL reward already contains -log pi.
+    ent_coef: float = 0.0
+    #: Hidden widths of the policy and value MLPs.
+    net_arch: tuple[int, ...] = (64, 64)
+    #: Generalised state-dependent exploration (rl-zoo uses it for Pendulum).
+    use_sde: bool = False
+    #: Resample the gSDE noise every n steps (-1: once per rollout).
+    sde_sample_freq: int = -1
+    #: Initial log std of the Gaussian policy.
+    log_std_init: float = -0.5
+
+
+@dataclass
+class TrainConfig:
+    """Everything one training run depends on; saved as ``config.json``."""
+
+    #: Reward learner: "airl" or "phirl".
+    algo: str = "phirl"
+    #: Task alias (``fastlift``) or gymnasium env id.
+    task: str = "fastlift"
+    #: Demonstrations, robomimic-layout HDF5.
+    demos: str = ""
+    #: Progress labels (reference JSON file or folder); required for phirl.
+    labels: str | None = None
+    #: Fraction of the dataset's demos whose labels are used (seeded random choice).
+    annotated_fraction: float = 0.2
+    #: Env steps of training.
+    total_steps: int = 200_000
+    #: Seed of PPO, the envs, the learner and the annotated subset.
+    seed: int = 0
+    #: Parallel training envs.
+    n_envs: int = 8
+    #: "dummy" (one process, best for fast envs) or "subproc" (one process per env).
+    vec_env: str = "dummy"
+    #: The one discount, for PPO and for AIRL's shaping term.
+    gamma: float = 0.99
+    #: Env constructor overrides on top of the dataset's ``env_args["env_kwargs"]``.
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    #: Treat each demo's last transition as a termination (False: demo ends are not MDP ends).
+    expert_terminal_at_end: bool = False
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    airl: AIRLConfig = field(default_factory=AIRLConfig)
+    align: AlignmentConfig = field(default_factory=AlignmentConfig)
+    #: Evaluate every n rounds during training (0: only at the end).
+    eval_every: int = 10
+    #: Episodes per evaluation during training (seeds 1..n).
+    eval_episodes_during: int = 20
+    #: Episodes of the final evaluation (seeds 1..n; the paper uses 100).
+    eval_episodes: int = 100
+    #: Checkpoint every n rounds (0: never).
+    checkpoint_every: int = 10
+    #: Torch intra-op threads (small MLPs run fastest on one).
+    torch_threads: int = 1
+    #: Divide the learned reward by its running std before PPO sees it (no shift, so the optimal
+    #: policy is unchanged); keeps PPO's value targets on one scale while the discriminator drifts.
+    normalize_learned_reward: bool = True
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
+        """Rebuild from :meth:`to_dict`; unknown keys raise ``ValueError`` naming them."""
+        data = dict(data)
+        nested = {"ppo": PPOConfig, "airl": AIRLConfig, "align": AlignmentConfig}
+        for key, typ in nested.items():
+            if key in data and isinstance(data[key], Mapping):
+                data[key] = _build(typ, data[key], key)
+        return _build(cls, data, "config")
+
+
+def _build(cls: Any, data: Mapping[str, Any], where: str) -> Any:
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ValueError(f"{where}: unknown fields {unknown}")
+    kwargs = {}
+    for k, v in data.items():
+        kwargs[k] = tuple(v) if isinstance(v, list) and names[k].type.startswith("tuple") else v
+    return cls(**kwargs)
+
+
+# ------------------------------------------------------------------------------------------------
+# Data
+# ------------------------------------------------------------------------------------------------
+
+
+def obs_keys_for(env: Any, dataset: DemoDataset) -> tuple[str, ...]:
+    """The observation keys whose concatenation is the env's flat observation."""
+    keys = getattr(env.unwrapped, "obs_keys", None)
+    if keys:
+        return tuple(keys)
+    stored = sorted(dataset.demos[0].obs)
+    if stored == ["obs"]:
+        return ("obs",)
+    raise ValueError(f"env {dataset.env_name!r} does not name its observation keys; stored keys: {stored}")
+
+
+def demo_frames(dataset: DemoDataset, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Per demo, observations at frames ``0..N``."""
+    return {d.name: d.flat_obs(keys) for d in dataset.demos}
+
+
+def expert_transitions(
+    dataset: DemoDataset, frames: Mapping[str, np.ndarray], terminal_at_end: bool
+) -> Transitions:
+    """All demos' transitions; ``terminated`` only at demo ends and only if asked."""
+    parts = []
+    for d in dataset.demos:
+        f = frames[d.name]
+        term = np.zeros(len(d), dtype=np.float32)
+        if terminal_at_end:
+            term[-1] = 1.0
+        parts.append(Transitions(f[:-1], d.actions.astype(np.float32), f[1:], term))
+    return Transitions.concatenate(parts)
+
+
+def choose_annotated(
+    dataset: DemoDataset, labels: Mapping[str, DemoProgress], fraction: float, seed: int
+) -> dict[str, DemoProgress]:
+    """A seeded random ``fraction`` of the dataset's demos, among those that have labels."""
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"annotated_fraction must be in (0, 1], got {fraction}")
+    candidates = [d.name for d in dataset.demos if d.name in labels]
+    if not candidates:
+        raise ValueError("none of the dataset's demos has a progress label")
+    k = max(1, round(fraction * len(dataset.demos)))
+    if k > len(candidates):
+        raise ValueError(
+            f"annotated_fraction {fraction} asks for {k} demos but only {len(candidates)} have labels"
+        )
+    rng = np.random.default_rng(seed)
+    chosen = sorted(rng.choice(len(candidates), size=k, replace=False))
+    return {candidates[i]: labels[candidates[i]] for i in chosen}
+
+
+def label_set_hash(labels: Mapping[str, DemoProgress]) -> str:
+    """SHA-256 of the labels trained on (demo names and segment values), order-independent."""
+    blob = json.dumps({k: to_payload(labels[k]) for k in sorted(labels)}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def code_version() -> str:
+    """The package version plus the git commit when run from a checkout."""
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        sha = ""
+    return f"{phirl.__version__}+{sha}" if sha else phirl.__version__
+
+
+# ------------------------------------------------------------------------------------------------
+# The run
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class RunningStd:
+    """Running variance of a stream of values (Chan et al.'s parallel update)."""
+
+    count: float = 0.0
+    mean: float = 0.0
+    m2: float = 0.0
+
+    def update(self, x: np.ndarray) -> None:
+        """Fold a batch in."""
+        n = float(x.size)
+        if n == 0:
+            return
+        bm, bv = float(x.mean()), float(x.var())
+        delta = bm - self.mean
+        total = self.count + n
+        self.mean += delta * n / total
+        self.m2 += bv * n + delta**2 * self.count * n / total
+        self.count = total
+
+    @property
+    def std(self) -> float:
+        """Standard deviation so far (1 before any data; never below 1e-8)."""
+        return max(float(np.sqrt(self.m2 / self.count)), 1e-8) if self.count else 1.0
+
+
+class Trainer:
+    """Builds everything for a :class:`TrainConfig` and runs rounds until the step budget is spent."""
+
+    def __init__(self, config: TrainConfig, out: str | Path) -> None:
+        if config.algo not in ALGOS:
+            raise ValueError(f"unknown algo {config.algo!r}: use one of {ALGOS}")
+        if not config.demos:
+            raise ValueError("a demos file is required")
+        self.config = config
+        self.out = Path(out)
+        torch.set_num_threads(max(1, config.torch_threads))
+        self.dataset = read_dataset(config.demos)
+        self.env_kwargs = {**self.dataset.env_args.get("env_kwargs", {}), **config.env_kwargs}
+        probe = make_env(config.task, **self.env_kwargs)
+        self.obs_keys = obs_keys_for(probe, self.dataset)
+        probe.close()
+        frames = demo_frames(self.dataset, self.obs_keys)
+        expert = expert_transitions(self.dataset, frames, config.expert_terminal_at_end)
+
+        self.venv = TransitionRecorder(self._make_venv())
+        obs_dim = int(np.prod(self.venv.observation_space.shape))
+        if expert.obs.shape[1] != obs_dim:
+            raise ValueError(f"demos have {expert.obs.shape[1]}-d observations, the env {obs_dim}-d")
+        self.reward_net = RewardNet(obs_dim, gamma=config.gamma, hidden=config.airl.hidden)
+        self.reward_net.fit_normalizer(expert.obs)
+
+        self.labels: dict[str, DemoProgress] = {}
+        self.learner: RewardLearner
+        if config.algo == "phirl":
+            if not config.labels:
+                raise ValueError("phirl needs progress labels (--labels)")
+            all_labels, _report = read_labels(config.labels)
+            self.labels = choose_annotated(self.dataset, all_labels, config.annotated_fraction, config.seed)
+            data = AlignmentSet.build(
+                frames, self.labels, config.align.granularity, config.align.fail_threshold
+            )
+            alignment = ProgressAlignment(data, config.align, num_dataset_demos=len(self.dataset.demos))
+            self.learner = PHIRL(self.reward_net, expert, config.airl, alignment, seed=config.seed)
+        else:
+            self.learner = AIRL(self.reward_net, expert, config.airl, seed=config.seed)
+
+        p = config.ppo
+        self.model = PPO(
+            "MlpPolicy",
+            self.venv,
+            n_steps=p.n_steps,
+            batch_size=p.batch_size,
+            n_epochs=p.n_epochs,
+            learning_rate=p.learning_rate,
+            gamma=config.gamma,
+            gae_lambda=p.gae_lambda,
+            clip_range=p.clip_range,
+            ent_coef=p.ent_coef,
+            use_sde=p.use_sde,
+            sde_sample_freq=p.sde_sample_freq,
+            policy_kwargs={"net_arch": list(p.net_arch), "log_std_init": p.log_std_init},
+            seed=config.seed,
+            device="cpu",
+            verbose=0,
+        )
+        self.round = 0
+        self.elapsed = 0.0
+        self.reward_stats = RunningStd()
+
+    def _make_venv(self) -> Any:
+        cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}.get(self.config.vec_env)
+        if cls is None:
+            raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {self.config.vec_env!r}")
+        task, kwargs = self.config.task, self.env_kwargs
+        return make_vec_env(
+            lambda: make_env(task, **kwargs),
+            n_envs=self.config.n_envs,
+            seed=self.config.seed,
+            vec_env_cls=cls,
+        )
+
+    # -- pieces of a round ------------------------------------------------------------------------
+    def log_pi(self, obs: torch.Tensor, acts: torch.Tensor) -> torch.Tensor:
+        """Log pi(a|s) under the current policy."""
+        _, log_prob, _ = self.model.policy.evaluate_actions(obs, acts)
+        return log_prob
+
+    def _relabel(self, generated: Transitions, env_rewards: np.ndarray) -> float:
+        """Replace the rollout's env rewards by the learned reward; keep SB3's time-limit bootstrap."""
+        buf = self.model.rollout_buffer
+        bootstrap = buf.rewards - env_rewards
+        learned = self.learner.policy_reward(generated, buf.log_probs.reshape(-1)).reshape(buf.rewards.shape)
+        raw_mean = float(learned.mean())
+        if self.config.normalize_learned_reward:
+            self.reward_stats.update(learned.reshape(-1))
+            learned = learned / self.reward_stats.std
+        buf.rewards[:] = learned + bootstrap
+        with torch.no_grad():
+            last_values = self.model.policy.predict_values(obs_as_tensor(self.model._last_obs, "cpu"))
+        buf.compute_returns_and_advantage(last_values=last_values, dones=self.model._last_episode_starts)
+        return raw_mean
+
+    def policy_fn(self) -> Callable[[np.ndarray], np.ndarray]:
+        """The deterministic policy, for evaluation."""
+        return lambda obs: self.model.predict(obs, deterministic=True)[0]
+
+    def evaluate(self, episodes: int) -> EvalResult:
+        """Evaluate the current policy on a fresh env, seeds 1..episodes."""
+        env = make_env(self.config.task, **self.env_kwargs)
+        try:
+            return evaluate(env, self.policy_fn(), range(1, episodes + 1))
+        finally:
+            env.close()
+
+    # -- checkpoints ----------------------------------------------------------------------------
+    def save_checkpoint(self) -> None:
+        """Write the checkpoint atomically (a temp folder renamed over the old one)."""
+        tmp = self.out / "checkpoint.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        self.model.save(tmp / "policy.zip")
+        torch.save(
+            {
+                "learner": self.learner.state_dict(),
+                "round": self.round,
+                "num_timesteps": self.model.num_timesteps,
+                "reward_stats": dataclasses.asdict(self.reward_stats),
+                "elapsed": self.elapsed,
+                "rng": {
+                    "python": random.getstate(),
+                    "numpy": np.random.get_state(),
+                    "torch": torch.get_rng_state(),
+                },
+            },
+            tmp / "learner.pt",
+        )
+        final = self.out / "checkpoint"
+        old = self.out / "checkpoint.old"
+        if final.exists():
+            final.rename(old)
+        tmp.rename(final)
+        shutil.rmtree(old, ignore_errors=True)
+
+    def load_checkpoint(self) -> None:
+        """Restore policy, learner, RNG and counters from ``out/checkpoint``; trim metrics to match."""
+        ckpt = self.out / "checkpoint"
+        self.model = PPO.load(ckpt / "policy.zip", env=self.venv, device="cpu")
+        self.model._last_obs = None  # force a fresh reset through the recorder
+        state = torch.load(ckpt / "learner.pt", map_location="cpu", weights_only=False)
+        self.learner.load_state_dict(state["learner"])
+        self.round = int(state["round"])
+        self.reward_stats = RunningStd(**state["reward_stats"])
+        self.model.num_timesteps = int(state["num_timesteps"])
+        self.elapsed = float(state["elapsed"])
+        random.setstate(state["rng"]["python"])
+        np.random.set_state(state["rng"]["numpy"])
+        torch.set_rng_state(state["rng"]["torch"])
+        metrics = self.out / "metrics.jsonl"
+        if metrics.exists():
+            lines = metrics.read_text().splitlines()
+            kept = [ln for ln in lines if ln.strip() and json.loads(ln)["round"] <= self.round]
+            metrics.write_text("".join(ln + "\n" for ln in kept))
+
+    # -- main loop ------------------------------------------------------------------------------
+    def run(
+        self, resume: bool = False, on_round: Callable[[dict[str, Any]], None] | None = None
+    ) -> dict[str, Any]:
+        """Train to ``total_steps``; returns the summary (also written to ``summary.json``)."""
+        cfg = self.config
+        self.out.mkdir(parents=True, exist_ok=True)
+        if resume and (self.out / "checkpoint").exists():
+            self.load_checkpoint()
+        else:
+            (self.out / "metrics.jsonl").write_text("")
+        (self.out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+        model = self.model
+        _, callback = model._setup_learn(cfg.total_steps, reset_num_timesteps=not resume)
+        callback.on_training_start(locals(), globals())
+        rollout = cfg.n_envs * cfg.ppo.n_steps
+        with (self.out / "metrics.jsonl").open("a") as metrics_file:
+            while model.num_timesteps < cfg.total_steps:
+                t0 = time.perf_counter()
+                model.collect_rollouts(
+                    model.env, callback, model.rollout_buffer, n_rollout_steps=cfg.ppo.n_steps
+                )
+                generated, env_rewards = self.venv.pop()
+                learned_mean = self._relabel(generated, env_rewards)
+                model._update_current_progress_remaining(model.num_timesteps, cfg.total_steps)
+                model.train()
+                learner_metrics = self.learner.update(generated, self.log_pi)
+                self.round += 1
+                returns, successes = self.venv.pop_episodes()
+                line: dict[str, Any] = {
+                    "round": self.round,
+                    "steps": int(model.num_timesteps),
+                    "learned_reward": learned_mean,
+                    "train_env_return": float(np.mean(returns)) if returns else None,
+                    "train_success": float(np.mean(successes)) if successes else None,
+                    **learner_metrics,
+                }
+                if cfg.eval_every and self.round % cfg.eval_every == 0:
+                    line.update(self.evaluate(cfg.eval_episodes_during).summary())
+                self.elapsed += time.perf_counter() - t0
+                line["time_s"] = round(self.elapsed, 3)
+                line["fps"] = round(rollout / (time.perf_counter() - t0), 1)
+                metrics_file.write(json.dumps(line) + "\n")
+                metrics_file.flush()
+                if cfg.checkpoint_every and self.round % cfg.checkpoint_every == 0:
+                    self.save_checkpoint()
+                if on_round is not None:
+                    on_round(line)
+        return self.finish()
+
+    def finish(self) -> dict[str, Any]:
+        """Final evaluation and artefacts."""
+        cfg = self.config
+        train_time = self.elapsed
+        result = self.evaluate(cfg.eval_episodes)
+        self.reward_net.save(str(self.out / "reward_net.pt"))
+        self.model.save(self.out / "policy.zip")
+        summary = {
+            "algo": cfg.algo,
+            "task": cfg.task,
+            "seed": cfg.seed,
+            "steps": int(self.model.num_timesteps),
+            "rounds": self.round,
+            "train_time_s": round(train_time, 3),
+            "steps_per_s": round(self.model.num_timesteps / train_time, 1) if train_time > 0 else None,
+            **result.summary(),
+            "eval_returns": result.returns,
+            "num_demos": len(self.dataset.demos),
+            "annotated_demos": sorted(self.labels),
+            "label_hash": label_set_hash(self.labels) if self.labels else None,
+            "code_version": code_version(),
+        }
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=2))
+        return summary
+
+
+def train(
+    config: TrainConfig,
+    out: str | Path,
+    resume: bool = False,
+    on_round: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Build a :class:`Trainer` and run it; see the module docstring for what lands in ``out``."""
+    return Trainer(config, out).run(resume=resume, on_round=on_round)
