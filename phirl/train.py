@@ -118,9 +118,6 @@ class TrainConfig:
     checkpoint_every: int = 10
     #: Torch intra-op threads (small MLPs run fastest on one).
     torch_threads: int = 1
-    #: Divide the learned reward by its running std before PPO sees it (no shift, so the optimal
-    #: policy is unchanged); keeps PPO's value targets on one scale while the discriminator drifts.
-    normalize_learned_reward: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
@@ -228,32 +225,6 @@ def code_version() -> str:
 # ------------------------------------------------------------------------------------------------
 
 
-@dataclass
-class RunningStd:
-    """Running variance of a stream of values (Chan et al.'s parallel update)."""
-
-    count: float = 0.0
-    mean: float = 0.0
-    m2: float = 0.0
-
-    def update(self, x: np.ndarray) -> None:
-        """Fold a batch in."""
-        n = float(x.size)
-        if n == 0:
-            return
-        bm, bv = float(x.mean()), float(x.var())
-        delta = bm - self.mean
-        total = self.count + n
-        self.mean += delta * n / total
-        self.m2 += bv * n + delta**2 * self.count * n / total
-        self.count = total
-
-    @property
-    def std(self) -> float:
-        """Standard deviation so far (1 before any data; never below 1e-8)."""
-        return max(float(np.sqrt(self.m2 / self.count)), 1e-8) if self.count else 1.0
-
-
 class Trainer:
     """Builds everything for a :class:`TrainConfig` and runs rounds until the step budget is spent."""
 
@@ -316,7 +287,6 @@ class Trainer:
         )
         self.round = 0
         self.elapsed = 0.0
-        self.reward_stats = RunningStd()
 
     def _make_venv(self) -> Any:
         cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}.get(self.config.vec_env)
@@ -341,15 +311,11 @@ class Trainer:
         buf = self.model.rollout_buffer
         bootstrap = buf.rewards - env_rewards
         learned = self.learner.policy_reward(generated, buf.log_probs.reshape(-1)).reshape(buf.rewards.shape)
-        raw_mean = float(learned.mean())
-        if self.config.normalize_learned_reward:
-            self.reward_stats.update(learned.reshape(-1))
-            learned = learned / self.reward_stats.std
         buf.rewards[:] = learned + bootstrap
         with torch.no_grad():
             last_values = self.model.policy.predict_values(obs_as_tensor(self.model._last_obs, "cpu"))
         buf.compute_returns_and_advantage(last_values=last_values, dones=self.model._last_episode_starts)
-        return raw_mean
+        return float(learned.mean())
 
     def policy_fn(self) -> Callable[[np.ndarray], np.ndarray]:
         """The deterministic policy, for evaluation."""
@@ -375,7 +341,6 @@ class Trainer:
                 "learner": self.learner.state_dict(),
                 "round": self.round,
                 "num_timesteps": self.model.num_timesteps,
-                "reward_stats": dataclasses.asdict(self.reward_stats),
                 "elapsed": self.elapsed,
                 "rng": {
                     "python": random.getstate(),
@@ -400,7 +365,6 @@ class Trainer:
         state = torch.load(ckpt / "learner.pt", map_location="cpu", weights_only=False)
         self.learner.load_state_dict(state["learner"])
         self.round = int(state["round"])
-        self.reward_stats = RunningStd(**state["reward_stats"])
         self.model.num_timesteps = int(state["num_timesteps"])
         self.elapsed = float(state["elapsed"])
         random.setstate(state["rng"]["python"])

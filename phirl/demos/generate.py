@@ -31,16 +31,27 @@ def operators_for_profile(profile: str) -> list[tuple[str, str]]:
 
 
 def record_fastlift_demo(
-    env: FastLiftEnv, operator: FastLiftOperator, seed: int, name: str, operator_id: str
+    env: FastLiftEnv,
+    operator: FastLiftOperator,
+    seed: int,
+    name: str,
+    operator_id: str,
+    full_horizon: bool = False,
 ) -> Demo:
-    """Roll one operator episode out from ``reset(seed=seed)`` and record it."""
+    """Roll one operator episode out from ``reset(seed=seed)`` and record it.
+
+    By default the demo stops once the operator is done (as robomimic's demos end shortly after
+    success) or at its skill's ``max_steps``; with ``full_horizon`` it runs exactly the env's
+    horizon, the operator holding the cube up once lifted (fixed-horizon demos, as imitation's
+    AIRL requires).
+    """
     env.reset(seed=seed)
     operator.reset()
     states, actions, rewards = [], [], []
-    for _ in range(operator.skill.max_steps):
+    for _ in range(env.horizon if full_horizon else operator.skill.max_steps):
         state = env.get_state()
         action = operator.act(state)
-        if operator.done:
+        if operator.done and not full_horizon:
             break
         _, reward, _, _, _ = env.step(action)
         states.append(state)
@@ -70,8 +81,12 @@ def generate_fastlift(
     seed: int = 0,
     horizon: int = 100,
     on_demo: Callable[[int], None] | None = None,
+    full_horizon: bool = False,
 ) -> DemoDataset:
     """Generate ``num`` FastLift demos with the operators of ``profile``.
+
+    ``full_horizon`` makes every demo exactly ``horizon`` steps long (see
+    :func:`record_fastlift_demo`).
 
     Demo ``i`` starts from ``reset(seed=seed + i)``; operator randomness is seeded from ``seed`` too,
     so the same arguments give the same file. ``on_demo`` is called after each demo (progress bars).
@@ -86,7 +101,9 @@ def generate_fastlift(
     masks: dict[str, list[str]] = {}
     for i in range(num):
         oid, skill = ops[i * len(ops) // num]
-        demo = record_fastlift_demo(env, operators[oid], seed=seed + i, name=f"demo_{i}", operator_id=oid)
+        demo = record_fastlift_demo(
+            env, operators[oid], seed=seed + i, name=f"demo_{i}", operator_id=oid, full_horizon=full_horizon
+        )
         demos.append(demo)
         masks.setdefault(skill, []).append(demo.name)
         if len(ops) > 1:

@@ -30,12 +30,15 @@ from gymnasium import spaces
 DT = 0.05
 #: Largest end-effector displacement per step for an action component of 1 (metres).
 MAX_STEP = 0.02
-#: Aperture change per step when opening or closing (a full close takes 4 steps).
-APERTURE_RATE = 0.25
+#: Aperture change per step when closing (2 steps from open to closed) and when opening (4 steps).
+CLOSE_RATE = 0.5
+OPEN_RATE = 0.25
 #: Cube half size (metres); the cube's centre rests at this height on the table.
 CUBE_HALF = 0.02
 #: Aperture at which the fingers touch a 4 cm cube (open fingers span 8 cm).
 CUBE_APERTURE = 0.5
+#: A held cube slips out once the fingers open past this (friction holds it until then).
+RELEASE_APERTURE = 0.75
 #: Horizontal and vertical tolerance between the finger centre and the cube centre for a grasp.
 GRASP_TOL_XY = 0.02
 GRASP_TOL_Z = 0.02
@@ -178,7 +181,7 @@ class FastLiftEnv(gym.Env):
         ez = _clip(ez + MAX_STEP * _clip(a2, -1.0, 1.0), lo[2], hi[2])
 
         if a3 > 0.0:  # close
-            new_ap = max(0.0, ap - APERTURE_RATE)
+            new_ap = max(0.0, ap - CLOSE_RATE)
             if (
                 grasped < 0.5
                 and ap > CUBE_APERTURE
@@ -190,11 +193,11 @@ class FastLiftEnv(gym.Env):
                 grasped = 1.0
                 ox, oy, oz = cx - ex, cy - ey, cz - ez
             if grasped > 0.5:
-                new_ap = CUBE_APERTURE
+                new_ap = max(new_ap, CUBE_APERTURE)
             ap = new_ap
         else:  # open
-            ap = min(1.0, ap + APERTURE_RATE)
-            if grasped > 0.5 and ap > CUBE_APERTURE:
+            ap = min(1.0, ap + OPEN_RATE)
+            if grasped > 0.5 and ap >= RELEASE_APERTURE:
                 grasped = 0.0
                 vz = 0.0
 

@@ -1,0 +1,129 @@
+"""The training loop's contract: outputs, metrics, relabelled rewards, checkpoints and resume."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from phirl.algos.airl import AIRLConfig
+from phirl.train import PPOConfig, TrainConfig, Trainer, choose_annotated, label_set_hash
+
+TINY = dict(
+    n_envs=2,
+    total_steps=2048,
+    eval_every=2,
+    eval_episodes=3,
+    eval_episodes_during=2,
+    checkpoint_every=2,
+    ppo=PPOConfig(n_steps=256, batch_size=128, n_epochs=2),
+    airl=AIRLConfig(disc_batch_size=128),
+)
+
+
+def config(files, algo: str = "phirl", **kw) -> TrainConfig:
+    demos, labels = files
+    return TrainConfig(**{"algo": algo, "demos": str(demos), "labels": str(labels), **TINY, **kw})
+
+
+def test_phirl_run_writes_every_artefact(tmp_path: Path, mh_files) -> None:
+    summary = Trainer(config(mh_files), tmp_path).run()
+    for name in ("config.json", "metrics.jsonl", "summary.json", "reward_net.pt", "policy.zip"):
+        assert (tmp_path / name).exists(), name
+    lines = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [ln["round"] for ln in lines] == [1, 2, 3, 4]
+    assert [ln["steps"] for ln in lines] == [512, 1024, 1536, 2048]
+    for key in (
+        "disc_loss",
+        "disc_acc",
+        "align_delta",
+        "align_magnitude",
+        "align_potential",
+        "align_completion",
+    ):
+        assert all(np.isfinite(ln[key]) for ln in lines), key
+    assert "eval_return" in lines[1] and "eval_return" not in lines[0]
+    assert summary["eval_episodes"] == 3 and len(summary["eval_returns"]) == 3
+    assert 0.0 <= summary["eval_success"] <= 1.0
+    # 20% of 36 demos, all labelled -> 7 annotated demos, traced by name and hash
+    assert len(summary["annotated_demos"]) == 7
+    assert len(summary["label_hash"]) == 64
+
+
+def test_airl_needs_no_labels(tmp_path: Path, mh_files) -> None:
+    summary = Trainer(config(mh_files, algo="airl", labels=None), tmp_path).run()
+    assert summary["label_hash"] is None
+    line = json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[0])
+    assert "align_delta" not in line
+
+
+def test_ppo_trains_on_the_learned_reward(tmp_path: Path, mh_files) -> None:
+    trainer = Trainer(
+        config(mh_files, algo="airl", total_steps=512, eval_every=0, checkpoint_every=0), tmp_path
+    )
+    seen = {}
+    original = trainer._relabel
+
+    def spy(generated, env_rewards):
+        out = original(generated, env_rewards)
+        seen["buffer"] = trainer.model.rollout_buffer.rewards.copy()
+        seen["expected"] = trainer.learner.policy_reward(
+            generated, trainer.model.rollout_buffer.log_probs.reshape(-1)
+        ).reshape(env_rewards.shape)
+        seen["env"] = env_rewards
+        return out
+
+    trainer._relabel = spy
+    trainer.run()
+    # the buffer holds the learned reward, plus gamma * V(s_T) at each time-limit truncation
+    diff = seen["buffer"] - seen["expected"]
+    assert not np.allclose(seen["buffer"], seen["env"])
+    ends = np.abs(diff) > 1e-5
+    assert ends.sum() == 2 * (256 // 100)  # exactly the truncated steps carry the bootstrap
+
+
+def test_resume_continues_from_the_checkpoint(tmp_path: Path, mh_files) -> None:
+    first = Trainer(config(mh_files, total_steps=1024), tmp_path)
+    first.run()
+    assert (tmp_path / "checkpoint" / "policy.zip").exists()
+    saved = {k: v.clone() for k, v in first.reward_net.state_dict().items()}
+
+    again = Trainer(config(mh_files, total_steps=2048), tmp_path)
+    again.load_checkpoint()
+    assert again.round == 2 and again.model.num_timesteps == 1024
+    for k, v in again.reward_net.state_dict().items():
+        assert torch.equal(v, saved[k]), k
+    summary = again.run(resume=True)
+    assert summary["steps"] == 2048
+    rounds = [json.loads(x)["round"] for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert rounds == [1, 2, 3, 4]
+
+
+def test_annotated_fraction_is_seeded_and_bounded(mh_files, mh_dataset) -> None:
+    from phirl.labels.reference_json import read_labels
+
+    labels, _ = read_labels(mh_files[1])
+    a = choose_annotated(mh_dataset, labels, 0.5, seed=3)
+    assert len(a) == 18
+    assert a.keys() == choose_annotated(mh_dataset, labels, 0.5, seed=3).keys()
+    assert a.keys() != choose_annotated(mh_dataset, labels, 0.5, seed=4).keys()
+    assert label_set_hash(a) == label_set_hash(dict(reversed(list(a.items()))))
+    few = dict(list(labels.items())[:3])
+    with pytest.raises(ValueError, match="only 3 have labels"):
+        choose_annotated(mh_dataset, few, 0.5, seed=0)
+
+
+def test_bad_configs_are_rejected(mh_files) -> None:
+    with pytest.raises(ValueError, match="unknown algo"):
+        Trainer(config(mh_files, algo="nope"), "unused")
+    with pytest.raises(ValueError, match="needs progress labels"):
+        Trainer(config(mh_files, labels=None), "unused")
+    with pytest.raises(ValueError, match=r"unknown fields \['bogus'\]"):
+        TrainConfig.from_dict({"bogus": 1})
+
+
+def test_config_round_trips_through_json() -> None:
+    cfg = TrainConfig(demos="x.hdf5", ppo=PPOConfig(net_arch=(32, 32)))
+    back = TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert back == cfg
