@@ -74,8 +74,15 @@ SKILLS: dict[str, SkillProfile] = {
 class FastLiftOperator:
     """A scripted operator for ``FastLiftEnv``; call :meth:`act` with the env's state each step."""
 
-    def __init__(self, skill: SkillProfile, rng: np.random.Generator, hold_steps: int = 5) -> None:
+    def __init__(
+        self,
+        skill: SkillProfile,
+        rng: np.random.Generator,
+        hold_steps: int = 5,
+        pregrasp_height: float = 0.06,
+    ) -> None:
         self.skill = skill
+        self.pregrasp_height = pregrasp_height
         self.rng = rng
         self.hold_steps = hold_steps
         self.reset()
@@ -116,7 +123,7 @@ class FastLiftOperator:
         target_aim = cube + self._aim
         grip = -1.0
         if self.phase == "approach":
-            target = target_aim + np.array([0.0, 0.0, 0.06])
+            target = target_aim + np.array([0.0, 0.0, self.pregrasp_height])
             if np.linalg.norm(target - eef) < 0.015:
                 self.phase = "descend"
         if self.phase == "descend":

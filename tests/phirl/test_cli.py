@@ -1,0 +1,66 @@
+"""The `phirl` command line end to end, at toy size."""
+
+import json
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from phirl.cli import app
+
+runner = CliRunner()
+
+
+def invoke(*args: str):
+    result = runner.invoke(app, list(args))
+    assert result.exit_code == 0, result.output
+    return result
+
+
+def test_generate_simulate_train_evaluate(tmp_path: Path) -> None:
+    demos, labels, run = tmp_path / "mh.hdf5", tmp_path / "labels", tmp_path / "run"
+    out = invoke("demos", "generate", "--profile", "mh", "--num", "12", "--out", str(demos)).output
+    assert "wrote 12 demos" in out
+    assert "12 demos" in invoke("demos", "info", str(demos)).output
+    invoke("labels", "simulate", "--demos", str(demos), "--out", str(labels))
+    assert len(list(labels.glob("demo_*.json"))) == 12
+    assert "12 demos, 120 segments" in invoke("labels", "check", str(labels)).output
+    config = tmp_path / "tiny.json"
+    config.write_text(json.dumps({"ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1}, "eval_every": 0}))
+    invoke(
+        "train",
+        "--algo",
+        "phirl",
+        "--demos",
+        str(demos),
+        "--labels",
+        str(labels),
+        "--out",
+        str(run),
+        "--steps",
+        "512",
+        "--n-envs",
+        "2",
+        "--eval-episodes",
+        "2",
+        "--config",
+        str(config),
+    )
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["steps"] == 512 and summary["algo"] == "phirl"
+    assert "return" in invoke("evaluate", str(run), "--episodes", "2").output
+    assert json.loads((run / "eval.json").read_text())["eval_episodes"] == 2
+
+
+def test_errors_are_messages_not_tracebacks(tmp_path: Path) -> None:
+    bad = tmp_path / "not.hdf5"
+    bad.write_text("nope")
+    result = runner.invoke(app, ["demos", "info", str(bad)])
+    assert result.exit_code == 2 and "not an HDF5 file" in result.output
+    result = runner.invoke(app, ["train", "--demos", str(bad), "--out", str(tmp_path / "r")])
+    assert result.exit_code == 2 and "not an HDF5 file" in result.output
+    (tmp_path / "labels").mkdir()
+    (tmp_path / "labels" / "demo_0.json").write_text("[]")
+    result = runner.invoke(app, ["labels", "check", str(tmp_path / "labels")])
+    assert result.exit_code == 2 and "non-empty JSON list" in result.output
+    result = runner.invoke(app, ["evaluate", str(tmp_path)])
+    assert result.exit_code == 2 and "not a finished" in result.output
