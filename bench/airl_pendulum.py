@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from pendulum_common import PPO_KWARGS, train_expert, write_demos  # noqa: E402
+from pendulum_common import PPO_KWARGS, train_expert, write_demos
 
 OUT = Path(__file__).resolve().parent / "out"
 
@@ -118,7 +118,8 @@ def main() -> None:
     print(f"{'impl':10s} {'seed':>4s} {'return':>9s} {'std':>7s} {'steps/s':>8s}")
     for r in results:
         print(
-            f"{r['impl']:10s} {r['seed']:4d} {r['eval_return']:9.1f} {r['eval_return_std']:7.1f} {r['steps_per_s']:8.0f}"
+            f"{r['impl']:10s} {r['seed']:4d} {r['eval_return']:9.1f} {r['eval_return_std']:7.1f} "
+            f"{r['steps_per_s']:8.0f}"
         )
     (OUT / "airl_pendulum.json").write_text(
         json.dumps({"expert_return": expert_return, "runs": results}, indent=2)

@@ -94,7 +94,8 @@ def main() -> None:
     for algo, row in table.items():
         print(
             f"{algo:6s} return {row['return_mean']:7.2f} +- {row['return_std']:6.2f}   "
-            f"success {row['success_mean']:.2f} +- {row['success_std']:.2f}   train {row['train_time_mean']:.1f}s"
+            f"success {row['success_mean']:.2f} +- {row['success_std']:.2f}   "
+            f"train {row['train_time_mean']:.1f}s"
         )
     print(f"Welch t = {t:.3f}, p = {p:.3g}; wall-time ratio PHIRL/AIRL = {ratio:.3f}")
     (OUT / "airl_vs_phirl.json").write_text(
