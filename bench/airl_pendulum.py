@@ -27,7 +27,9 @@ from pendulum_common import PPO_KWARGS, train_expert, write_demos
 OUT = Path(__file__).resolve().parent / "out"
 
 
-def run_phirl(demos: str, seed: int, steps: int, hidden: tuple[int, ...], disc_batch: int) -> dict:
+def run_phirl(
+    demos: str, seed: int, steps: int, hidden: tuple[int, ...], disc_batch: int, entropy: bool
+) -> dict:
     import torch
 
     from phirl.algos.airl import AIRLConfig
@@ -46,7 +48,13 @@ def run_phirl(demos: str, seed: int, steps: int, hidden: tuple[int, ...], disc_b
         n_envs=4,
         gamma=PPO_KWARGS["gamma"],
         ppo=PPOConfig(batch_size=64, log_std_init=0.0, **ppo),
-        airl=AIRLConfig(disc_lr=1e-3, disc_updates_per_round=4, disc_batch_size=disc_batch, hidden=hidden),
+        airl=AIRLConfig(
+            disc_lr=1e-3,
+            disc_updates_per_round=4,
+            disc_batch_size=disc_batch,
+            hidden=hidden,
+            entropy_in_reward=entropy,
+        ),
         eval_every=0,
         eval_episodes=1,
         checkpoint_every=0,
@@ -93,6 +101,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="phirl's g and h widths")
     ap.add_argument("--disc-batch", type=int, default=2048, help="phirl's discriminator batch (both halves)")
+    ap.add_argument("--entropy-in-reward", action="store_true", help="train PPO on f - log pi instead of f")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
     expert = train_expert(OUT)

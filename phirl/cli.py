@@ -77,7 +77,7 @@ def train(
         bar.update(min(cfg.total_steps, trainer.model.num_timesteps))
 
     def on_round(line: dict[str, Any]) -> None:
-        bar.update(line["steps"] - bar.n)
+        bar.update(min(line["steps"], cfg.total_steps) - bar.n)
         post = {"disc_acc": f"{line.get('disc_acc', 0):.2f}"}
         if line.get("eval_return") is not None:
             post["eval"] = f"{line['eval_return']:.1f}"

@@ -42,6 +42,9 @@ class AIRLConfig:
     entropy_in_reward: bool = True
     #: L2 penalty on the reward net's weights (Adam weight decay).
     weight_decay: float = 0.0
+    #: Weight of a gradient penalty on expert transitions: ``E ||d f / d(s, s')||^2`` with respect
+    #: to the normalised inputs (R1, as AMP uses); 0 disables it.
+    grad_penalty: float = 0.0
 
 
 class AIRL:
@@ -83,6 +86,10 @@ class AIRL:
         logits = torch.cat([logit_e, logit_g])
         labels = torch.cat([torch.ones_like(logit_e), torch.zeros_like(logit_g)])
         loss = F.binary_cross_entropy_with_logits(logits, labels)
+        penalty = torch.zeros(())
+        if self.config.grad_penalty > 0:
+            penalty = self._grad_penalty(exp)
+            loss = loss + self.config.grad_penalty * penalty
         self.disc_opt.zero_grad()
         loss.backward()
         self.disc_opt.step()
@@ -94,7 +101,18 @@ class AIRL:
             "disc_acc": 0.5 * (acc_e + acc_g),
             "disc_acc_expert": acc_e,
             "disc_acc_gen": acc_g,
+            "disc_grad_penalty": penalty.item(),
         }
+
+    def _grad_penalty(self, batch: Transitions) -> torch.Tensor:
+        """``E ||d f / d(s, s')||^2`` over a batch, with respect to the normalised inputs."""
+        obs, _acts, next_obs, term = batch.tensors()
+        obs.requires_grad_(True)
+        next_obs.requires_grad_(True)
+        f = self.reward_net.f(obs, next_obs, term)
+        g_obs, g_next = torch.autograd.grad(f.sum(), (obs, next_obs), create_graph=True)
+        std = self.reward_net.obs_std  # chain rule: d/d(normalised x) = std * d/dx
+        return (((g_obs * std) ** 2).sum(-1) + ((g_next * std) ** 2).sum(-1)).mean()
 
     def update(self, generated: Transitions, log_pi_fn: LogPiFn) -> dict[str, float]:
         """``disc_updates_per_round`` discriminator steps; metrics are averaged over them."""
