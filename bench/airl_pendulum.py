@@ -118,7 +118,15 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=2) as pool:
         for seed in range(args.seeds):
             jobs.append(
-                pool.submit(run_phirl, str(demos), seed, args.steps, tuple(args.hidden), args.disc_batch)
+                pool.submit(
+                    run_phirl,
+                    str(demos),
+                    seed,
+                    args.steps,
+                    tuple(args.hidden),
+                    args.disc_batch,
+                    args.entropy_in_reward,
+                )
             )
             if args.imitation_python:
                 jobs.append(pool.submit(run_imitation, args.imitation_python, str(npz), seed, args.steps))

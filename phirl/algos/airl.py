@@ -6,10 +6,13 @@ with ``f = g(s) + gamma (1 - terminated) h(s') - h(s)``. Each round the loop col
 takes ``disc_updates_per_round`` steps of logistic regression on balanced expert / generator
 batches, evaluating ``log pi`` under the current policy for both.
 
-The generator's reward is ``log D - log(1 - D) = f - log pi(a|s)`` (``entropy_in_reward=True``,
-Fu et al.'s max-entropy form; leave PPO's ``ent_coef`` at 0 then) or ``f`` alone with PPO's own
-entropy bonus (imitation's choice). The reward to evaluate a policy with, and to reuse, is ``g``
-(state-only, shaping-free); ``f`` is what the discriminator learned and is saved with it.
+The generator's reward is ``f`` with PPO's own entropy bonus (``entropy_in_reward=False``, the
+default, imitation's choice) or ``log D - log(1 - D) = f - log pi(a|s)`` (``True``, Fu et al.'s
+max-entropy form; leave PPO's ``ent_coef`` at 0 then). On Pendulum-v1 with ``-log pi`` in the
+reward none of six seeded runs learned (about -1200; with ``f``: -187, -554, -831, see
+docs/BENCHMARKS.md), so the default is ``f``. The reward to evaluate a policy with, and to
+reuse, is ``g`` (state-only, shaping-free); ``f`` is what the discriminator learned and is saved
+with it.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ class AIRLConfig:
     #: Hidden layer widths of g and h.
     hidden: tuple[int, ...] = (64, 64)
     #: Train PPO on ``f - log pi`` (True) or on ``f`` with PPO's entropy bonus (False).
-    entropy_in_reward: bool = True
+    entropy_in_reward: bool = False
     #: L2 penalty on the reward net's weights (Adam weight decay).
     weight_decay: float = 0.0
     #: Weight of a gradient penalty on expert transitions: ``E ||d f / d(s, s')||^2`` with respect
