@@ -29,7 +29,7 @@ class EvalResult:
 
     @property
     def success_rate(self) -> float:
-        """Fraction of episodes whose final state satisfied the env's success check."""
+        """Fraction of episodes in which the env's success check held at some step."""
         return float(np.mean(self.successes))
 
     def summary(self) -> dict[str, float | int]:
@@ -52,20 +52,21 @@ Policy = Callable[[np.ndarray], np.ndarray]
 def evaluate(env: gym.Env, policy: Policy, seeds: Sequence[int]) -> EvalResult:
     """Run one episode per seed (``reset(seed=s)``) and record return and success.
 
-    Success is ``info["is_success"]`` at the episode's last step (true if it was ever true, for
-    envs that only report it while it holds, would be a different metric; we use the final state
-    as robosuite's evaluation does).
+    An episode succeeds if ``info["is_success"]`` was true at any step, robomimic's rollout
+    convention (it stops a rollout at the first success); the return still runs to the horizon, as
+    the paper reports it.
     """
     returns, successes = [], []
     for seed in seeds:
         obs, _ = env.reset(seed=int(seed))
-        total, done, info = 0.0, False, {}
+        total, done, ever = 0.0, False, False
         while not done:
             obs, reward, terminated, truncated, info = env.step(policy(obs))
             total += float(reward)
+            ever = ever or bool(info.get("is_success", False))
             done = terminated or truncated
         returns.append(total)
-        successes.append(bool(info.get("is_success", False)))
+        successes.append(ever)
     return EvalResult(returns, successes)
 
 
