@@ -134,53 +134,138 @@ def evaluate(
 @demos_app.command("generate")
 def demos_generate(
     out: Annotated[Path, typer.Option(help="Output HDF5 file.")],
-    task: Annotated[str, typer.Option(help="Task (fastlift; lift and can with robosuite).")] = "fastlift",
+    task: Annotated[str, typer.Option(help="fastlift, or lift / can (robosuite).")] = "fastlift",
     profile: Annotated[str, typer.Option(help="ph, mh, better, okay or worse.")] = "ph",
     num: Annotated[int, typer.Option(help="Number of demos.")] = 50,
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+    horizon: Annotated[
+        int | None, typer.Option(help="Env horizon (default 100 fastlift, 256 robosuite).")
+    ] = None,
 ) -> None:
     """Generate demos with scripted operators of graded skill."""
-    from phirl.demos.generate import PROFILES, demo_succeeded, generate_fastlift
+    from phirl.demos.generate import GENERATOR_TASKS, PROFILES, generate
     from phirl.demos.hdf5 import write_dataset
+    from phirl.demos.summary import summarize
 
-    if task != "fastlift":
-        raise _fail(f"demo generation for {task!r} is not available yet (only fastlift)")
+    if task not in GENERATOR_TASKS:
+        raise _fail(f"no scripted operators for task {task!r}: use one of {', '.join(GENERATOR_TASKS)}")
     if profile not in PROFILES:
         raise _fail(f"unknown profile {profile!r}: use one of {', '.join(PROFILES)}")
+    if num < 1:
+        raise _fail("--num must be at least 1")
     with tqdm(total=num, unit="demo", desc=f"{task} {profile}") as bar:
-        ds = generate_fastlift(profile, num, seed=seed, on_demo=lambda _i: bar.update(1))
+        ds = generate(task, profile, num, seed=seed, horizon=horizon, on_demo=lambda _i: bar.update(1))
     write_dataset(out, ds)
-    lengths = np.array([len(d) for d in ds.demos])
-    success = np.mean([demo_succeeded(d) for d in ds.demos])
+    _print_dataset(summarize(ds, with_success=True), title=f"wrote {num} demos to {out}")
+
+
+def _print_dataset(summary: dict[str, Any], title: str) -> None:
     console.print(
-        f"wrote {num} demos to {out}: success {success:.0%}, length {lengths.mean():.1f} "
-        f"(min {lengths.min()}, max {lengths.max()})"
+        f"{title}: env {summary['env_name']} (type {summary['env_type']}), {summary['demos']} demos, "
+        f"{summary['steps']} steps, length {summary['length_mean']:.1f} "
+        f"(min {summary['length_min']}, max {summary['length_max']})"
     )
+    table = Table("group", "demos", "success", "length mean", "min", "max")
+    masks = ", ".join(f"{k} {v}" for k, v in summary["masks"].items())
+    if masks:
+        console.print(f"masks: {masks}")
+    for name, g in summary["groups"].items():
+        succ = "" if g.get("success") is None else f"{g['success']:.0%}"
+        table.add_row(
+            name, str(g["demos"]), succ, f"{g['length_mean']:.1f}", str(g["length_min"]), str(g["length_max"])
+        )
+    console.print(table)
 
 
 @demos_app.command("info")
 def demos_info(path: Annotated[Path, typer.Argument(help="HDF5 file.")]) -> None:
     """Check a dataset and print a summary: demos, lengths, env, masks."""
     from phirl.demos.hdf5 import DatasetFormatError, read_dataset
+    from phirl.demos.summary import summarize
 
     try:
         ds = read_dataset(path, load_obs=False)
     except DatasetFormatError as exc:
         raise _fail(str(exc)) from exc
-    lengths = np.array([len(d) for d in ds.demos])
+    _print_dataset(summarize(ds), title=str(path))
+
+
+@demos_app.command("import")
+def demos_import(
+    path: Annotated[Path, typer.Argument(help="A robomimic-layout HDF5 file.")],
+    name: Annotated[str | None, typer.Option(help="Dataset name (default: the file's stem).")] = None,
+    data_dir: Annotated[Path, typer.Option(envvar="PHIRL_DATA_DIR", help="Data folder.")] = Path("data"),
+    check: Annotated[int, typer.Option(help="Demos whose states are replayed to check obs.")] = 5,
+    force: Annotated[bool, typer.Option(help="Replace a dataset of the same name.")] = False,
+) -> None:
+    """Check a dataset, replay its states, and register it under DATA_DIR/datasets/NAME.hdf5."""
+    from phirl.demos.hdf5 import DatasetFormatError
+    from phirl.demos.importer import import_dataset
+
+    try:
+        result = import_dataset(path, data_dir, name=name, check_demos=check, force=force)
+    except (DatasetFormatError, FileExistsError) as exc:
+        raise _fail(str(exc)) from exc
+    _print_dataset(result.summary, title=f"imported {path} as {result.name!r}")
+    if result.replay is not None:
+        console.print(
+            f"replayed {result.replay.demos} demos: largest obs difference {result.replay.worst:.2e}"
+            + (
+                f" (not produced by the env: {result.replay.unmatched_keys})"
+                if result.replay.unmatched_keys
+                else ""
+            )
+        )
+    if result.filled_obs:
+        console.print("the file had no observations: recomputed them by replaying states")
+    console.print(f"registered at {result.path}")
+
+
+@demos_app.command("render")
+def demos_render(
+    path: Annotated[Path, typer.Argument(help="A robosuite dataset (HDF5).")],
+    out: Annotated[Path, typer.Option(help="Output folder for clips, posters and manifest.json.")],
+    camera: Annotated[str, typer.Option(help="robosuite camera name.")] = "agentview",
+    size: Annotated[int, typer.Option(help="Frame width and height in pixels (even).")] = 256,
+    segments: Annotated[int, typer.Option(help="Equal segments per demo.")] = 10,
+    workers: Annotated[int, typer.Option(help="Rendering processes.")] = 2,
+) -> None:
+    """Render each demo to an MP4, per-segment MP4s and posters; skips demos already rendered."""
+    import os
+
+    from phirl.demos.hdf5 import DatasetFormatError, read_dataset
+    from phirl.render.clips import RenderSpec, render_dataset
+
+    if size < 16 or size % 2:
+        raise _fail("--size must be an even number of pixels, at least 16")
+    if segments < 1:
+        raise _fail("--segments must be at least 1")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        total = len(read_dataset(path, load_obs=False).demos)
+        with tqdm(total=total, unit="demo", desc="rendering") as bar:
+            manifest = render_dataset(
+                path,
+                out,
+                RenderSpec(camera, size, segments),
+                workers=workers,
+                on_demo=lambda _n: bar.update(1),
+            )
+    except DatasetFormatError as exc:
+        raise _fail(str(exc)) from exc
+    frames = sum(d["frames"] for d in manifest["demos"].values())
     console.print(
-        f"{path}: env {ds.env_name} (type {ds.env_args.get('type')}), {len(ds.demos)} demos, "
-        f"{lengths.sum()} steps, length {lengths.mean():.1f} (min {lengths.min()}, max {lengths.max()})"
+        f"rendered {len(manifest['demos'])} demos ({frames} frames) to {out}; manifest.json written"
     )
-    for key, names in sorted(ds.masks.items()):
-        console.print(f"  mask {key}: {len(names)} demos")
 
 
 @labels_app.command("simulate")
 def labels_simulate(
     demos: Annotated[Path, typer.Option(help="Demonstrations (HDF5).")],
     out: Annotated[Path, typer.Option(help="Output folder for demo_N.json files.")],
-    task: Annotated[str, typer.Option(help="Task whose progress oracle to use.")] = "fastlift",
+    task: Annotated[
+        str, typer.Option(help="Task whose progress oracle to use (robosuite files: taken from the file).")
+    ] = "fastlift",
     segments: Annotated[int, typer.Option(help="Equal segments per demo.")] = 10,
     noise: Annotated[float, typer.Option(help="Gaussian noise (progress points).")] = 3.0,
     scale: Annotated[float, typer.Option(help="Annotator scale.")] = 1.0,
@@ -189,18 +274,30 @@ def labels_simulate(
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
 ) -> None:
     """Label every demo with a simulated annotator (privileged progress oracle)."""
-    from phirl.demos.hdf5 import read_dataset
+    from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, read_dataset
     from phirl.labels.reference_json import write_labels
     from phirl.labels.simulated import SimulatedAnnotator
     from phirl.tasks import resolve_task
 
-    oracle = resolve_task(task).progress_from_state
-    if oracle is None:
-        raise _fail(f"task {task!r} has no progress oracle")
     ds = read_dataset(demos, load_obs=False)
     ann = SimulatedAnnotator(scale=scale, offset=offset, noise=noise, rounding=rounding)
     rng = np.random.default_rng(seed)
-    written = write_labels(out, (ann.annotate(d, oracle, rng, segments) for d in tqdm(ds.demos, unit="demo")))
+    if ds.env_args.get("type") == ENV_TYPE_ROBOSUITE:
+        from phirl.demos.replay import env_for_dataset, progress_oracle
+
+        env = env_for_dataset(ds)
+        try:
+            labels = [
+                ann.annotate(d, progress_oracle(env, d), rng, segments) for d in tqdm(ds.demos, unit="demo")
+            ]
+        finally:
+            env.close()
+    else:
+        oracle = resolve_task(task).progress_from_state
+        if oracle is None:
+            raise _fail(f"task {task!r} has no progress oracle")
+        labels = [ann.annotate(d, oracle, rng, segments) for d in tqdm(ds.demos, unit="demo")]
+    written = write_labels(out, labels)
     console.print(f"wrote {len(written)} label files to {out}")
 
 

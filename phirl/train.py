@@ -44,7 +44,7 @@ from phirl.evaluate import EvalResult, evaluate
 from phirl.labels.progress import DemoProgress
 from phirl.labels.reference_json import read_labels, to_payload
 from phirl.rewards.net import RewardNet
-from phirl.tasks import make_env
+from phirl.tasks import make_env, resolve_task
 
 ALGOS = ("airl", "phirl")
 
@@ -97,8 +97,9 @@ class TrainConfig:
     seed: int = 0
     #: Parallel training envs.
     n_envs: int = 8
-    #: "dummy" (one process, best for fast envs) or "subproc" (one process per env).
-    vec_env: str = "dummy"
+    #: "dummy" (one process, best for fast envs), "subproc" (one process per env) or "auto" (the
+    #: task's choice: subproc for robosuite tasks, so training uses every core).
+    vec_env: str = "auto"
     #: The one discount, for PPO and for AIRL's shaping term.
     gamma: float = 0.99
     #: Env constructor overrides on top of the dataset's ``env_args["env_kwargs"]``.
@@ -289,9 +290,12 @@ class Trainer:
         self.elapsed = 0.0
 
     def _make_venv(self) -> Any:
-        cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}.get(self.config.vec_env)
+        kind = self.config.vec_env
+        if kind == "auto":
+            kind = resolve_task(self.config.task).vec_env
+        cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}.get(kind)
         if cls is None:
-            raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {self.config.vec_env!r}")
+            raise ValueError(f"vec_env must be 'auto', 'dummy' or 'subproc', got {self.config.vec_env!r}")
         task, kwargs = self.config.task, self.env_kwargs
         return make_vec_env(
             lambda: make_env(task, **kwargs),

@@ -2,12 +2,14 @@
 
 Profiles follow robomimic: ``ph`` is one proficient operator ("better"); ``mh`` is six operators,
 two each "better", "okay" and "worse", with an equal share of the demos; ``better``, ``okay`` and
-``worse`` are one operator of that skill.
+``worse`` are one operator of that skill. Tasks: ``fastlift`` (numpy), ``lift`` and ``can``
+(robosuite; needs the ``sim`` extra).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -17,6 +19,8 @@ from phirl.tasks import FASTLIFT_ID
 from phirl.tasks.fastlift import FastLiftEnv, obs_from_state, split_obs
 
 PROFILES = ("ph", "mh", "better", "okay", "worse")
+#: Tasks the generator has operators for.
+GENERATOR_TASKS = ("fastlift", "lift", "can")
 
 
 def operators_for_profile(profile: str) -> list[tuple[str, str]]:
@@ -98,28 +102,130 @@ def generate_fastlift(
     rng = np.random.default_rng(seed)
     operators = {oid: FastLiftOperator(SKILLS[skill], rng) for oid, skill in ops}
     demos: list[Demo] = []
-    masks: dict[str, list[str]] = {}
     for i in range(num):
-        oid, skill = ops[i * len(ops) // num]
+        oid, _skill = ops[i * len(ops) // num]
         demo = record_fastlift_demo(
             env, operators[oid], seed=seed + i, name=f"demo_{i}", operator_id=oid, full_horizon=full_horizon
         )
         demos.append(demo)
-        masks.setdefault(skill, []).append(demo.name)
-        if len(ops) > 1:
-            masks.setdefault(oid, []).append(demo.name)
         if on_demo is not None:
             on_demo(i)
-    order = np.random.default_rng(seed + 1).permutation(num)
-    n_valid = max(1, num // 10) if num >= 2 else 0
-    masks["valid"] = [demos[j].name for j in sorted(order[:n_valid])]
-    masks["train"] = [demos[j].name for j in sorted(order[n_valid:])]
     env_args = {
         "env_name": FASTLIFT_ID,
         "type": ENV_TYPE_GYM,
         "env_kwargs": {"horizon": horizon, "cube_range": env.cube_range},
     }
-    return DemoDataset(env_args=env_args, demos=demos, masks=masks)
+    return DemoDataset(env_args=env_args, demos=demos, masks=build_masks(demos, ops, seed))
+
+
+def build_masks(demos: list[Demo], ops: list[tuple[str, str]], seed: int) -> dict[str, list[str]]:
+    """Robomimic's filter masks: one per skill, one per operator (MH), and a seeded train/valid split."""
+    skill_of = dict(ops)
+    masks: dict[str, list[str]] = {}
+    for demo in demos:
+        oid = demo.operator or ""
+        masks.setdefault(skill_of.get(oid, "unknown"), []).append(demo.name)
+        if len(ops) > 1:
+            masks.setdefault(oid, []).append(demo.name)
+    num = len(demos)
+    order = np.random.default_rng(seed + 1).permutation(num)
+    n_valid = max(1, num // 10) if num >= 2 else 0
+    masks["valid"] = [demos[j].name for j in sorted(order[:n_valid])]
+    masks["train"] = [demos[j].name for j in sorted(order[n_valid:])]
+    return masks
+
+
+def record_robosuite_demo(env: Any, operator: Any, seed: int, name: str, operator_id: str) -> Demo:
+    """Roll one robosuite operator episode out from ``reset(seed=seed)`` and record it.
+
+    Observations are the env's :meth:`obs_dict` (every key robomimic stores), read from the
+    simulator state before each action (``obs``) and after it (``next_obs``); ``states`` are
+    MuJoCo's flattened states, so replaying them reproduces ``obs`` exactly.
+    """
+    env.reset(seed=seed)
+    operator.reset()
+    model_file = env.model_xml()
+    states, actions, rewards, obs = [], [], [], []
+    for _ in range(operator.max_steps(env)):
+        state, ob = env.get_state(), env.obs_dict()
+        action = operator.act(env)
+        if operator.done:
+            break
+        _, reward, _, _, _ = env.step(action)
+        states.append(state)
+        obs.append(ob)
+        actions.append(action)
+        rewards.append(reward)
+    obs.append(env.obs_dict())
+    keys = sorted(obs[0])
+    dones = np.zeros(len(actions), dtype=np.int64)
+    dones[-1] = 1
+    return Demo(
+        name=name,
+        states=np.asarray(states, dtype=np.float64),
+        actions=np.asarray(actions, dtype=np.float64),
+        rewards=np.asarray(rewards, dtype=np.float64),
+        dones=dones,
+        obs={k: np.stack([o[k] for o in obs[:-1]]) for k in keys},
+        next_obs={k: np.stack([o[k] for o in obs[1:]]) for k in keys},
+        model_file=model_file,
+        operator=operator_id,
+    )
+
+
+def generate_robosuite(
+    task: str,
+    profile: str,
+    num: int,
+    seed: int = 0,
+    horizon: int = 256,
+    on_demo: Callable[[int], None] | None = None,
+) -> DemoDataset:
+    """Generate ``num`` demos of robosuite ``lift`` or ``can`` with the operators of ``profile``.
+
+    Demo ``i`` starts from ``reset(seed=seed + i)``; the same arguments give the same file.
+    ``horizon`` is the env's (stored in ``env_args``); a demo's length is its operator's budget.
+    """
+    from phirl.demos.operators.robosuite_ops import ARM_SKILLS, PickOperator
+    from phirl.tasks.robosuite_tasks import LiftEnv, PickPlaceCanEnv
+
+    if num < 1:
+        raise ValueError("num must be >= 1")
+    if task not in ("lift", "can"):
+        raise ValueError(f"no robosuite operators for task {task!r}: use lift or can")
+    ops = operators_for_profile(profile)
+    env = (LiftEnv if task == "lift" else PickPlaceCanEnv)(horizon=horizon)
+    try:
+        rng = np.random.default_rng(seed)
+        operators = {oid: PickOperator(ARM_SKILLS[skill], rng) for oid, skill in ops}
+        demos = []
+        for i in range(num):
+            oid, _skill = ops[i * len(ops) // num]
+            demos.append(
+                record_robosuite_demo(env, operators[oid], seed=seed + i, name=f"demo_{i}", operator_id=oid)
+            )
+            if on_demo is not None:
+                on_demo(i)
+        env_args = env.env_args()
+    finally:
+        env.close()
+    return DemoDataset(env_args=env_args, demos=demos, masks=build_masks(demos, ops, seed))
+
+
+def generate(
+    task: str,
+    profile: str,
+    num: int,
+    seed: int = 0,
+    horizon: int | None = None,
+    on_demo: Callable[[int], None] | None = None,
+) -> DemoDataset:
+    """Generate a dataset for any task in :data:`GENERATOR_TASKS` (default horizons 100 / 256)."""
+    if task == "fastlift":
+        return generate_fastlift(profile, num, seed=seed, horizon=horizon or 100, on_demo=on_demo)
+    if task in ("lift", "can"):
+        return generate_robosuite(task, profile, num, seed=seed, horizon=horizon or 256, on_demo=on_demo)
+    raise ValueError(f"no scripted operators for task {task!r}: use one of {GENERATOR_TASKS}")
 
 
 def demo_succeeded(demo: Demo) -> bool:
@@ -127,3 +233,13 @@ def demo_succeeded(demo: Demo) -> bool:
     from phirl.tasks.fastlift import SUCCESS_HEIGHT
 
     return bool(np.any(demo.states[:, 6] > SUCCESS_HEIGHT))
+
+
+def robosuite_demo_succeeded(env: Any, demo: Demo) -> bool:
+    """Whether a robosuite demo's replayed states ever pass the env's success check."""
+    env.reset_to(demo.states[0], demo.model_file or None)
+    for state in demo.states:
+        env.set_state(state)
+        if env.is_success():
+            return True
+    return False

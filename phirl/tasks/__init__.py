@@ -1,7 +1,7 @@
-"""Gymnasium tasks: the fast lift-like task now; robosuite Lift and PickPlaceCan plug in here too.
+"""Gymnasium tasks: the fast lift-like task, robosuite Lift and PickPlaceCan.
 
-Every task is a gymnasium env id. Short aliases (``fastlift``) map to registered ids; any other
-registered id works wherever a task is asked for.
+Every task is a gymnasium env id. Short aliases (``fastlift``, ``lift``, ``can``) map to registered
+ids; any other registered id works wherever a task is asked for.
 """
 
 from __future__ import annotations
@@ -14,9 +14,17 @@ import gymnasium as gym
 import numpy as np
 
 FASTLIFT_ID = "phirl/FastLift-v0"
+LIFT_ID = "phirl/Lift-v0"
+CAN_ID = "phirl/PickPlaceCan-v0"
 
-if FASTLIFT_ID not in gym.registry:
-    gym.register(id=FASTLIFT_ID, entry_point="phirl.tasks.fastlift:FastLiftEnv", disable_env_checker=True)
+_ENTRY_POINTS = {
+    FASTLIFT_ID: "phirl.tasks.fastlift:FastLiftEnv",
+    LIFT_ID: "phirl.tasks.robosuite_tasks:LiftEnv",
+    CAN_ID: "phirl.tasks.robosuite_tasks:PickPlaceCanEnv",
+}
+for _id, _entry in _ENTRY_POINTS.items():
+    if _id not in gym.registry:
+        gym.register(id=_id, entry_point=_entry, disable_env_checker=True)
 
 
 @dataclass(frozen=True)
@@ -26,6 +34,11 @@ class TaskInfo:
     env_id: str
     #: Privileged progress oracle (state vector -> 0..100), for simulated annotators.
     progress_from_state: Callable[[np.ndarray], float] | None = None
+    #: robosuite env name for robosuite tasks (their oracle needs the simulator, see
+    #: ``phirl.tasks.robosuite_tasks``); None for pure-python tasks.
+    robosuite_name: str | None = None
+    #: The vec env that trains fastest: "dummy" for cheap envs, "subproc" (all cores) for physics.
+    vec_env: str = "dummy"
 
 
 def _fastlift_progress(state: np.ndarray) -> float:
@@ -36,6 +49,8 @@ def _fastlift_progress(state: np.ndarray) -> float:
 
 TASKS: dict[str, TaskInfo] = {
     "fastlift": TaskInfo(FASTLIFT_ID, _fastlift_progress),
+    "lift": TaskInfo(LIFT_ID, robosuite_name="Lift", vec_env="subproc"),
+    "can": TaskInfo(CAN_ID, robosuite_name="PickPlaceCan", vec_env="subproc"),
 }
 
 

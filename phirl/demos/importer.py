@@ -1,0 +1,107 @@
+"""Import a robomimic-layout file: check it, replay its states, register it under the data dir.
+
+Registered datasets live in ``DATA_DIR/datasets/NAME.hdf5`` with ``NAME.json`` beside it (the
+summary, the replay check and where it came from). Nothing is written unless every check passes:
+a file that is not a robomimic dataset, or lacks ``states``, raises
+:class:`~phirl.demos.hdf5.DatasetFormatError` naming what is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, DatasetFormatError, read_dataset, write_dataset
+from phirl.demos.replay import ReplayReport, check_replay, env_for_dataset, replay_observations
+from phirl.demos.summary import summarize
+
+#: Largest stored-vs-replayed observation difference accepted without a warning in the record.
+REPLAY_TOLERANCE = 1e-6
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
+
+
+@dataclass
+class ImportResult:
+    """What :func:`import_dataset` registered."""
+
+    name: str
+    path: Path
+    summary: dict[str, Any]
+    replay: ReplayReport | None
+    filled_obs: bool
+
+
+def datasets_dir(data_dir: str | os.PathLike[str]) -> Path:
+    """Where registered datasets live."""
+    return Path(data_dir) / "datasets"
+
+
+def import_dataset(
+    source: str | os.PathLike[str],
+    data_dir: str | os.PathLike[str],
+    name: str | None = None,
+    check_demos: int = 5,
+    force: bool = False,
+) -> ImportResult:
+    """Validate ``source``, replay states of up to ``check_demos`` demos, copy it into the registry.
+
+    Files stored without observations (robomimic's raw ``demo.hdf5``) get them recomputed by
+    replaying states. Raises ``FileExistsError`` if the name is taken and ``force`` is off.
+    """
+    source = Path(source)
+    name = name or source.stem
+    if not _NAME.match(name):
+        raise DatasetFormatError(f"dataset name {name!r}: use letters, digits, '_', '-' or '.'")
+    dest = datasets_dir(data_dir) / f"{name}.hdf5"
+    if dest.exists() and not force:
+        raise FileExistsError(f"a dataset named {name!r} is already registered at {dest} (use --force)")
+    dataset = read_dataset(source)
+    replay: ReplayReport | None = None
+    filled = False
+    if dataset.env_args.get("type") == ENV_TYPE_ROBOSUITE:
+        env = env_for_dataset(dataset)
+        try:
+            with_obs = [d for d in dataset.demos if d.obs]
+            if with_obs:
+                replay = check_replay(env, with_obs[: max(0, check_demos)])
+            missing = [d for d in dataset.demos if not d.obs]
+            for demo in missing:
+                demo.obs, demo.next_obs = replay_observations(env, demo)
+            filled = bool(missing)
+        finally:
+            env.close()
+    summary = summarize(dataset)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    if filled:
+        write_dataset(dest, dataset)
+    else:
+        fd, tmp = tempfile.mkstemp(prefix=dest.name + ".", suffix=".tmp", dir=dest.parent)
+        os.close(fd)
+        try:
+            shutil.copyfile(source, tmp)
+            os.replace(tmp, dest)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    record = {
+        "name": name,
+        "source": str(source.resolve()),
+        "summary": summary,
+        "filled_obs": filled,
+        "replay": None
+        if replay is None
+        else {
+            "demos": replay.demos,
+            "max_abs_diff": replay.max_abs_diff,
+            "unmatched_keys": replay.unmatched_keys,
+            "within_tolerance": replay.worst <= REPLAY_TOLERANCE,
+        },
+    }
+    dest.with_suffix(".json").write_text(json.dumps(record, indent=2))
+    return ImportResult(name, dest, summary, replay, filled)

@@ -1,0 +1,1 @@
+"""Rendering demos to clips and posters for the annotation app."""

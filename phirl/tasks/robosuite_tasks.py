@@ -1,0 +1,392 @@
+"""Gymnasium envs for robosuite Lift and PickPlaceCan, set up as robomimic's datasets are.
+
+Panda arm, ``OSC_POSE`` delta control (7-d action: 3 position, 3 rotation, 1 gripper; -1 opens),
+20 Hz, dense shaped reward (``reward_shaping=True``: what evaluation reports), horizon 256 by
+default (the paper's). An episode never terminates; it is *truncated* at the horizon (robosuite's
+``GymWrapper`` reports that as ``terminated``, which would cut AIRL's shaping term wrongly).
+
+Flat observation (the low-dim keys robomimic's policies use, concatenated in this order)::
+
+    robot0_eef_pos (3), robot0_eef_quat (4), robot0_gripper_qpos (2), object (Lift 10, Can 14)
+
+``object`` is robosuite's ``object-state``: Lift ``cube_pos, cube_quat, gripper_to_cube_pos``;
+Can ``Can_pos, Can_quat, Can_to_robot0_eef_pos, Can_to_robot0_eef_quat``. :meth:`obs_dict` gives
+every key robomimic stores (all ``robot0_*`` observables but ``proprio-state``, plus ``object``).
+
+The simulator state (``states`` in robomimic files) is MuJoCo's flattened ``[time, qpos, qvel]``;
+:meth:`reset_to` rebuilds the scene from a demo's ``model_file`` and replays such states.
+robosuite is imported lazily: the rest of the library works without the ``sim`` extra.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+#: robosuite env names of the tasks, by our alias.
+ROBOSUITE_ENVS = {"lift": "Lift", "can": "PickPlaceCan"}
+#: The keys of the flat observation, in order.
+POLICY_OBS_KEYS: tuple[str, ...] = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object")
+#: robosuite observables that depend on the last applied control (not on the simulator state), so
+#: replaying states cannot reproduce them; they are not stored.
+CONTROL_DEPENDENT_OBS = ("robot0_joint_acc",)
+
+#: What robomimic's datasets pass to ``robosuite.make`` besides the controller (v1.4/v1.5 files).
+DEFAULT_ENV_KWARGS: dict[str, Any] = {
+    "robots": ["Panda"],
+    "has_renderer": False,
+    "has_offscreen_renderer": False,
+    "ignore_done": True,
+    "use_object_obs": True,
+    "use_camera_obs": False,
+    "control_freq": 20,
+    "reward_shaping": True,
+    "hard_reset": False,
+}
+
+
+def default_controller_config() -> dict[str, Any]:
+    """Robomimic's arm controller: ``OSC_POSE``, delta input, 5 cm / 0.5 rad per unit action."""
+    from robosuite.controllers import load_composite_controller_config
+
+    return load_composite_controller_config(controller="BASIC", robot="Panda")
+
+
+def normalise_controller_config(config: dict[str, Any] | None, robots: Any) -> dict[str, Any]:
+    """A robosuite 1.5 composite controller config from either layout.
+
+    robomimic files written with robosuite <= 1.4 store a part config (``{"type": "OSC_POSE", ...}``);
+    robosuite 1.5 wants a composite config with ``body_parts``. Both are accepted.
+    """
+    if config is None:
+        return default_controller_config()
+    from robosuite.controllers.composite.composite_controller_factory import (
+        refactor_composite_controller_config,
+    )
+
+    robot = robots[0] if isinstance(robots, list | tuple) else robots
+    return refactor_composite_controller_config(copy.deepcopy(config), robot, ["right"])
+
+
+def _reseed(rng: np.random.Generator, seed: int) -> None:
+    # robosuite hands the same Generator object to its placement samplers and robots, so reseed it
+    # in place instead of replacing it.
+    rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+
+
+class RobosuiteTaskEnv(gym.Env):
+    """A robosuite manipulation task as a gymnasium env (see the module docstring).
+
+    ``env_kwargs`` go to ``robosuite.make`` on top of :data:`DEFAULT_ENV_KWARGS`; a robomimic
+    file's ``env_args["env_kwargs"]`` can be passed as they are. ``render_camera`` /
+    ``render_size`` enable ``render()`` (offscreen, ``MUJOCO_GL=egl`` when headless).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    obs_keys = POLICY_OBS_KEYS
+
+    def __init__(
+        self,
+        env_name: str = "Lift",
+        horizon: int = 256,
+        render_camera: str | None = None,
+        render_size: int = 256,
+        **env_kwargs: Any,
+    ) -> None:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        import robosuite
+
+        if env_name not in ROBOSUITE_ENVS.values():
+            raise ValueError(
+                f"unsupported robosuite env {env_name!r}: use one of {sorted(ROBOSUITE_ENVS.values())}"
+            )
+        self.env_name = env_name
+        self.horizon = int(horizon)
+        self.render_camera = render_camera
+        self.render_size = int(render_size)
+        kwargs = {**DEFAULT_ENV_KWARGS, **env_kwargs}
+        for key in ("env_name", "env_version", "type"):
+            kwargs.pop(key, None)
+        kwargs["controller_configs"] = normalise_controller_config(
+            kwargs.get("controller_configs"), kwargs["robots"]
+        )
+        # Flags this wrapper owns: episodes end only at our horizon; rendering is asked for here.
+        kwargs.update(ignore_done=True, has_renderer=False, use_camera_obs=False, horizon=self.horizon)
+        kwargs["has_offscreen_renderer"] = render_camera is not None
+        # robosuite draws the scene (Lift's cube size, for one) from its own RNG when it builds the
+        # model; a fixed seed makes every instance build the same scene, so demos and evaluation
+        # episodes depend on reset seeds only.
+        kwargs.setdefault("seed", 0)
+        self.env_kwargs = kwargs
+        self.render_mode = "rgb_array" if render_camera is not None else None
+        self._env = robosuite.make(env_name, **kwargs)
+        # robomimic activates these observables when it records datasets; we store them too.
+        for name in self._env.observation_names:
+            if "joint_pos" in name or "eef_vel" in name:
+                self._env.modify_observable(observable_name=name, attribute="active", modifier=True)
+        self._t = 0
+        obs = self._flat(self._env.reset())
+        low, high = self._env.action_spec
+        self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=obs.shape, dtype=np.float32)
+
+    # -- robomimic-facing helpers -----------------------------------------------------------------
+    @property
+    def sim(self) -> Any:
+        """The MuJoCo simulation (robosuite's ``MjSim``)."""
+        return self._env.sim
+
+    @property
+    def robosuite_env(self) -> Any:
+        """The wrapped robosuite env (for privileged checks: grasp, success, target bins)."""
+        return self._env
+
+    def env_args(self) -> dict[str, Any]:
+        """Robomimic's ``env_args``: env name, version, type 1 and the kwargs to rebuild this env."""
+        import robosuite
+
+        return {
+            "env_name": self.env_name,
+            "env_version": robosuite.__version__,
+            "type": 1,
+            "env_kwargs": copy.deepcopy(self.env_kwargs),
+        }
+
+    def get_state(self) -> np.ndarray:
+        """MuJoCo's flattened state ``[time, qpos, qvel]`` (robomimic's ``states`` row)."""
+        return np.array(self._env.sim.get_state().flatten())
+
+    def model_xml(self) -> str:
+        """The current scene's MJCF (robomimic's ``model_file`` demo attr)."""
+        return str(self._env.sim.model.get_xml())
+
+    def set_state(self, state: np.ndarray) -> np.ndarray:
+        """Set the simulator state, recompute kinematics; returns the flat observation."""
+        self._env.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
+        self._env.sim.forward()
+        return self._flat(self._env._get_observations(force_update=True))
+
+    def reset_to(self, state: np.ndarray, model_xml: str | None = None) -> np.ndarray:
+        """Rebuild the scene from ``model_xml`` (if given) and set ``state``, as robomimic replays."""
+        if model_xml:
+            self._env.reset_from_xml_string(self._env.edit_model_xml(model_xml))
+            self._env.sim.reset()
+        self._t = 0
+        return self.set_state(state)
+
+    def obs_dict(self) -> dict[str, np.ndarray]:
+        """Every observation robomimic stores, for the current simulator state."""
+        raw = self._env._get_observations(force_update=True)
+        out = {"object": np.array(raw["object-state"], dtype=np.float64)}
+        for key, value in raw.items():
+            if (
+                key.startswith("robot0_")
+                and not key.endswith("proprio-state")
+                and key not in CONTROL_DEPENDENT_OBS
+            ):
+                out[key] = np.array(value, dtype=np.float64)
+        return out
+
+    def is_success(self) -> bool:
+        """The task's own success check."""
+        return bool(self._env._check_success())
+
+    # -- privileged task state (operators and the progress oracle) ---------------------------------
+    def eef_pos(self) -> np.ndarray:
+        """Position of the gripper's grip site (between the fingertips)."""
+        robot = self._env.robots[0]
+        return np.array(self.sim.data.site_xpos[robot.eef_site_id["right"]])
+
+    def aperture(self) -> float:
+        """Finger opening, 1 fully open (8 cm) to 0 closed."""
+        q = self.sim.data.qpos[self._env.robots[0]._ref_gripper_joint_pos_indexes["right"]]
+        return float(np.clip((q[0] - q[1]) / 0.08, 0.0, 1.0))
+
+    def object_pos(self) -> np.ndarray:
+        """Centre of the object to be manipulated."""
+        raise NotImplementedError
+
+    def is_grasping(self) -> bool:
+        """Whether both fingers hold the object (robosuite's own grasp check)."""
+        raise NotImplementedError
+
+    def progress(self) -> float:
+        """Privileged task progress 0-100 of the current simulator state, by stages."""
+        raise NotImplementedError
+
+    def progress_of_state(self, state: np.ndarray) -> float:
+        """Progress of a given simulator state (sets it; for annotating replayed demos)."""
+        self.set_state(state)
+        return self.progress()
+
+    def _flat(self, raw: dict[str, Any]) -> np.ndarray:
+        parts = [raw["object-state"] if k == "object" else raw[k] for k in self.obs_keys]
+        return np.concatenate([np.ravel(p) for p in parts]).astype(np.float32)
+
+    # -- gymnasium API ----------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset; with ``seed`` the object placement and robot start are reproducible."""
+        super().reset(seed=seed)
+        if seed is not None:
+            _reseed(self._env.rng, seed)
+        self._t = 0
+        obs = self._flat(self._env.reset())
+        return obs, {"is_success": self.is_success()}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One 20 Hz control step; ``truncated`` at the horizon, never ``terminated``."""
+        action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        _raw, reward, _done, info = self._env.step(action)
+        # robosuite reads observations right after the last physics substep, when MuJoCo's derived
+        # quantities (site positions) still lag qpos by one substep. One forward pass makes the
+        # observation a function of the state, so replaying ``states`` reproduces it exactly.
+        self._env.sim.forward()
+        raw = self._env._get_observations(force_update=True)
+        self._t += 1
+        info = dict(info)
+        info["is_success"] = self.is_success()
+        return self._flat(raw), float(reward), False, self._t >= self.horizon, info
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """An RGB frame from ``render_camera`` (``render_size`` square), upright."""
+        if self.render_camera is None:
+            return None
+        return self.render_frame(self.render_camera, self.render_size)
+
+    def render_frame(self, camera: str, size: int) -> np.ndarray:
+        """An upright ``size x size`` RGB frame from a named camera (needs ``render_camera`` set)."""
+        frame = self._env.sim.render(camera_name=camera, width=size, height=size)
+        return np.ascontiguousarray(frame[::-1])
+
+    def close(self) -> None:
+        """Free the simulation and any renderer."""
+        self._env.close()
+
+
+def _reach_fraction(d: float) -> float:
+    return 1.0 - min(d, REACH_RANGE) / REACH_RANGE
+
+
+#: Distance (metres) from which reaching progress starts to count.
+REACH_RANGE = 0.3
+
+
+class LiftEnv(RobosuiteTaskEnv):
+    """robosuite Lift (Panda, OSC_POSE, 20 Hz, shaped reward, horizon 256).
+
+    Progress stages: reach 0-40 (gripper-to-cube distance from 30 cm to 0), grasp 60, lift 60-100
+    (held cube raised to the success height, 4 cm above the table); 100 whenever the cube is above
+    that height.
+    """
+
+    #: Lift's success height above the table top (robosuite's check).
+    LIFT_HEIGHT = 0.04
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.pop("env_name", None)
+        super().__init__(env_name="Lift", **kwargs)
+
+    def table_height(self) -> float:
+        """Height of the table top."""
+        return float(self._env.model.mujoco_arena.table_offset[2])
+
+    def object_pos(self) -> np.ndarray:
+        """Cube centre."""
+        return np.array(self.sim.data.body_xpos[self._env.cube_body_id])
+
+    def is_grasping(self) -> bool:
+        """Whether the gripper holds the cube."""
+        return bool(self._env._check_grasp(gripper=self._env.robots[0].gripper, object_geoms=self._env.cube))
+
+    def progress(self) -> float:
+        """Reach 0-40, grasp 60, lift to 100 (see the class docstring)."""
+        cube = self.object_pos()
+        rest = self.table_height() + self._env.cube.top_offset[2]
+        if cube[2] > self.table_height() + self.LIFT_HEIGHT:
+            return 100.0
+        if self.is_grasping():
+            frac = np.clip((cube[2] - rest) / (self.table_height() + self.LIFT_HEIGHT - rest), 0.0, 1.0)
+            return float(60.0 + 40.0 * frac)
+        return float(40.0 * _reach_fraction(float(np.linalg.norm(cube - self.eef_pos()))))
+
+
+class PickPlaceCanEnv(RobosuiteTaskEnv):
+    """robosuite PickPlaceCan (Panda, OSC_POSE, 20 Hz, shaped reward, horizon 256).
+
+    Progress stages: reach 0-20, grasp 30, lift 30-50 (held can raised to the carry height, 25 cm
+    above the target bin, robosuite's lift target), hover 50-80 (carried over its target spot),
+    place 80-100 (lowered into the target bin; 100 once robosuite's success check holds).
+    """
+
+    #: Carry height above the target bin (robosuite's staged reward lifts to bin2 + 0.25).
+    CARRY_HEIGHT = 0.25
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.pop("env_name", None)
+        super().__init__(env_name="PickPlaceCan", **kwargs)
+        self._rest_z = float(self.object_pos()[2])
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset and remember where the can rests."""
+        out = super().reset(seed=seed, options=options)
+        self._rest_z = float(self.object_pos()[2])
+        return out
+
+    def _obj(self) -> Any:
+        return self._env.objects[self._env.object_id]
+
+    def object_pos(self) -> np.ndarray:
+        """Can centre."""
+        return np.array(self.sim.data.body_xpos[self._env.obj_body_id[self._obj().name]])
+
+    def target_pos(self) -> np.ndarray:
+        """Where the can belongs: its spot in the target bin (x, y, bin floor z)."""
+        return np.array(self._env.target_bin_placements[self._env.object_id])
+
+    def bin_floor(self) -> float:
+        """Height of the target bin's floor."""
+        return float(self._env.bin2_pos[2])
+
+    def is_grasping(self) -> bool:
+        """Whether the gripper holds the can."""
+        return bool(
+            self._env._check_grasp(
+                gripper=self._env.robots[0].gripper, object_geoms=self._obj().contact_geoms
+            )
+        )
+
+    def in_target_bin(self) -> bool:
+        """Whether the can's centre is inside its target bin section."""
+        return not bool(self._env.not_in_bin(self.object_pos(), self._env.object_id))
+
+    def progress(self) -> float:
+        """Reach, grasp, lift, hover, place (see the class docstring)."""
+        if self.is_success():
+            return 100.0
+        can, target = self.object_pos(), self.target_pos()
+        carry_z = self.bin_floor() + self.CARRY_HEIGHT
+        dxy = float(np.linalg.norm(can[:2] - target[:2]))
+        if self.in_target_bin():
+            # In the bin but not yet released (or the gripper is still too close).
+            return 90.0
+        if not self.is_grasping():
+            return float(20.0 * _reach_fraction(float(np.linalg.norm(can - self.eef_pos()))))
+        lift = float(np.clip((can[2] - self._rest_z) / max(carry_z - self._rest_z, 1e-6), 0.0, 1.0))
+        hover = 1.0 - min(dxy, HOVER_RANGE) / HOVER_RANGE
+        if hover > 0.8 and lift > 0.5:
+            low = float(np.clip((carry_z - can[2]) / (carry_z - self.bin_floor() - 0.05), 0.0, 1.0))
+            return float(80.0 + 10.0 * low)
+        return float(30.0 + 20.0 * lift + 30.0 * hover * lift)
+
+
+#: Horizontal distance over which hover progress counts (bin 1 to the target spot is ~40 cm).
+HOVER_RANGE = 0.4
