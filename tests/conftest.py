@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,9 @@ from phirl.demos.hdf5 import DemoDataset, write_dataset
 from phirl.labels.reference_json import write_labels
 from phirl.labels.simulated import SimulatedAnnotator
 from phirl.tasks.fastlift import progress_from_state
+
+# Before anything imports MuJoCo: headless rendering through EGL.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_REFERENCE = REPO.parent / "shared" / "reference-annotations"

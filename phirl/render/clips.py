@@ -18,6 +18,7 @@ Layout::
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import shutil
 from collections.abc import Callable, Sequence
@@ -27,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, DatasetFormatError, Demo, read_dataset
 from phirl.labels.progress import equal_segments
@@ -77,7 +80,7 @@ def render_demo(env: Any, demo: Demo, out: Path, spec: RenderSpec) -> dict[str, 
     env.reset_to(demo.states[0], demo.model_file or None)
     frames = []
     for state in demo.states:
-        env.set_state(state)
+        env.set_sim_state(state)
         frames.append(env.render_frame(spec.camera, spec.size))
     bounds = equal_segments(len(frames), spec.segments)
     _write_mp4(tmp / "full.mp4", frames, spec.fps)
@@ -181,7 +184,9 @@ def render_dataset(
         if workers == 1:
             _render_serial(str(path), todo, out, spec, entries, on_demo)
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            # spawn, not fork: a forked child would inherit the parent's GL state.
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
                 # Small chunks: each costs one env construction, and finishes a progress-bar tick.
                 size = max(1, min(4, len(todo) // workers))
                 chunks = [todo[i : i + size] for i in range(0, len(todo), size)]

@@ -28,6 +28,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+# MuJoCo picks its GL backend when it is first imported; headless machines need EGL.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 #: robosuite env names of the tasks, by our alias.
 ROBOSUITE_ENVS = {"lift": "Lift", "can": "PickPlaceCan"}
 #: The keys of the flat observation, in order.
@@ -98,7 +101,6 @@ class RobosuiteTaskEnv(gym.Env):
         render_size: int = 256,
         **env_kwargs: Any,
     ) -> None:
-        os.environ.setdefault("MUJOCO_GL", "egl")
         import robosuite
 
         if env_name not in ROBOSUITE_ENVS.values():
@@ -117,7 +119,12 @@ class RobosuiteTaskEnv(gym.Env):
         )
         # Flags this wrapper owns: episodes end only at our horizon; rendering is asked for here.
         kwargs.update(ignore_done=True, has_renderer=False, use_camera_obs=False, horizon=self.horizon)
-        kwargs["has_offscreen_renderer"] = render_camera is not None
+        # Frames come from a mujoco.Renderer of our own (render_frame); robosuite's offscreen
+        # context is not needed.
+        kwargs["has_offscreen_renderer"] = False
+        self._renderer: Any = None
+        self._renderer_key: tuple[int, int] | None = None
+        self._scene_option: Any = None
         # robosuite draws the scene (Lift's cube size, for one) from its own RNG when it builds the
         # model; a fixed seed makes every instance build the same scene, so demos and evaluation
         # episodes depend on reset seeds only.
@@ -131,6 +138,7 @@ class RobosuiteTaskEnv(gym.Env):
                 self._env.modify_observable(observable_name=name, attribute="active", modifier=True)
         self._t = 0
         obs = self._flat(self._env.reset())
+        self._current_xml = self.model_xml()
         low, high = self._env.action_spec
         self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=obs.shape, dtype=np.float32)
@@ -173,9 +181,11 @@ class RobosuiteTaskEnv(gym.Env):
 
     def reset_to(self, state: np.ndarray, model_xml: str | None = None) -> np.ndarray:
         """Rebuild the scene from ``model_xml`` (if given) and set ``state``, as robomimic replays."""
-        if model_xml:
+        # Rebuilding the sim costs ~0.5 s; demos recorded in this very scene skip it.
+        if model_xml and model_xml != self._current_xml:
             self._env.reset_from_xml_string(self._env.edit_model_xml(model_xml))
             self._env.sim.reset()
+            self._current_xml = model_xml
         self._t = 0
         return self.set_state(state)
 
@@ -261,12 +271,32 @@ class RobosuiteTaskEnv(gym.Env):
         return self.render_frame(self.render_camera, self.render_size)
 
     def render_frame(self, camera: str, size: int) -> np.ndarray:
-        """An upright ``size x size`` RGB frame from a named camera (needs ``render_camera`` set)."""
-        frame = self._env.sim.render(camera_name=camera, width=size, height=size)
-        return np.ascontiguousarray(frame[::-1])
+        """An upright ``size x size`` RGB frame of the current state from a named camera."""
+        import mujoco
+
+        model = self._env.sim.model._model
+        key = (id(model), size)
+        if self._renderer is None or self._renderer_key != key:
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = mujoco.Renderer(model, height=size, width=size)
+            self._renderer_key = key
+            # As robosuite renders: visual meshes (group 1) only, collision geoms (group 0) hidden.
+            self._scene_option = mujoco.MjvOption()
+            self._scene_option.geomgroup[0] = 0
+        self._renderer.update_scene(self._env.sim.data._data, camera=camera, scene_option=self._scene_option)
+        return self._renderer.render()
+
+    def set_sim_state(self, state: np.ndarray) -> None:
+        """Set the simulator state and recompute kinematics only (no observations; for rendering)."""
+        self._env.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
+        self._env.sim.forward()
 
     def close(self) -> None:
         """Free the simulation and any renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
         self._env.close()
 
 
