@@ -221,6 +221,27 @@ def demos_import(
     console.print(f"registered at {result.path}")
 
 
+@demos_app.command("hacking")
+def demos_hacking(
+    kind: Annotated[str, typer.Option(help="lift-drop-loop (Lift) or touch-and-stay (PickPlaceCan).")],
+    out: Annotated[Path, typer.Option(help="Output HDF5 file.")],
+    num: Annotated[int, typer.Option(help="Number of trajectories.")] = 5,
+    horizon: Annotated[int, typer.Option(help="Steps per trajectory.")] = 256,
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+) -> None:
+    """Record scripted reward-hacking trajectories, for analysing what a learned reward pays for."""
+    from phirl.demos.generate import HACKING, generate_hacking
+    from phirl.demos.hdf5 import write_dataset
+
+    if kind not in HACKING:
+        raise _fail(f"unknown behaviour {kind!r}: use one of {', '.join(sorted(HACKING))}")
+    if num < 1:
+        raise _fail("--num must be at least 1")
+    ds = generate_hacking(kind, num, seed=seed, horizon=horizon)
+    write_dataset(out, ds)
+    console.print(f"wrote {num} {kind} trajectories ({HACKING[kind]}, {horizon} steps each) to {out}")
+
+
 @demos_app.command("render")
 def demos_render(
     path: Annotated[Path, typer.Argument(help="A robosuite dataset (HDF5).")],
@@ -274,31 +295,69 @@ def labels_simulate(
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
 ) -> None:
     """Label every demo with a simulated annotator (privileged progress oracle)."""
-    from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, read_dataset
+    from phirl.demos.hdf5 import read_dataset
+    from phirl.labels.oracle import dataset_oracle
     from phirl.labels.reference_json import write_labels
     from phirl.labels.simulated import SimulatedAnnotator
-    from phirl.tasks import resolve_task
 
     ds = read_dataset(demos, load_obs=False)
     ann = SimulatedAnnotator(scale=scale, offset=offset, noise=noise, rounding=rounding)
     rng = np.random.default_rng(seed)
-    if ds.env_args.get("type") == ENV_TYPE_ROBOSUITE:
-        from phirl.demos.replay import env_for_dataset, progress_oracle
-
-        env = env_for_dataset(ds)
-        try:
-            labels = [
-                ann.annotate(d, progress_oracle(env, d), rng, segments) for d in tqdm(ds.demos, unit="demo")
-            ]
-        finally:
-            env.close()
-    else:
-        oracle = resolve_task(task).progress_from_state
-        if oracle is None:
-            raise _fail(f"task {task!r} has no progress oracle")
-        labels = [ann.annotate(d, oracle, rng, segments) for d in tqdm(ds.demos, unit="demo")]
+    try:
+        with dataset_oracle(ds, task) as oracle:
+            labels = [ann.annotate(d, oracle(d), rng, segments) for d in tqdm(ds.demos, unit="demo")]
+    except ValueError as exc:
+        raise _fail(str(exc)) from exc
     written = write_labels(out, labels)
     console.print(f"wrote {len(written)} label files to {out}")
+
+
+@labels_app.command("simulate-preferences")
+def labels_simulate_preferences(
+    demos: Annotated[Path, typer.Option(help="Demonstrations (HDF5).")],
+    out: Annotated[Path, typer.Option(help="Output JSON file of judged pairs.")],
+    pairs: Annotated[int, typer.Option(help="Number of segment pairs.")] = 500,
+    task: Annotated[
+        str, typer.Option(help="Task whose oracle to use (robosuite: from the file).")
+    ] = "fastlift",
+    segments: Annotated[int, typer.Option(help="Equal segments per demo.")] = 10,
+    error_rate: Annotated[float, typer.Option(help="Probability of flipping a non-tied answer.")] = 0.0,
+    tie_margin: Annotated[float, typer.Option(help="Progress points within which a pair is 'equal'.")] = 1.0,
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+) -> None:
+    """Judge random segment pairs with a simulated annotator (more progress is preferred)."""
+    from phirl.demos.hdf5 import read_dataset
+    from phirl.labels.oracle import dataset_oracle
+    from phirl.labels.preferences import SimulatedPreferenceAnnotator, sample_pairs, write_preferences
+
+    if not 0.0 <= error_rate <= 0.5:
+        raise _fail("--error-rate must be between 0 and 0.5")
+    if pairs < 1:
+        raise _fail("--pairs must be at least 1")
+    ds = read_dataset(demos, load_obs=False)
+    by_name = ds.by_name()
+    rng = np.random.default_rng(seed)
+    judge = SimulatedPreferenceAnnotator(error_rate=error_rate, tie_margin=tie_margin)
+    cache: dict[tuple[str, int], float] = {}
+    try:
+        with dataset_oracle(ds, task) as oracle:
+            fns: dict[str, Any] = {}
+
+            def progress(seg: Any, frame: int) -> float:
+                key = (seg.demo, frame)
+                if key not in cache:
+                    if seg.demo not in fns:
+                        fns[seg.demo] = oracle(by_name[seg.demo])
+                    cache[key] = float(fns[seg.demo](by_name[seg.demo].states[frame]))
+                return cache[key]
+
+            chosen = sample_pairs(ds.demos, pairs, rng, segments)
+            labels = [judge.judge(p, progress, rng) for p in tqdm(chosen, unit="pair")]
+    except ValueError as exc:
+        raise _fail(str(exc)) from exc
+    n = write_preferences(out, labels)
+    counts = {k: sum(lab.label == k for lab in labels) for k in ("left", "right", "equal")}
+    console.print(f"wrote {n} judged pairs to {out}: {counts}")
 
 
 @labels_app.command("check")

@@ -212,6 +212,41 @@ def generate_robosuite(
     return DemoDataset(env_args=env_args, demos=demos, masks=build_masks(demos, ops, seed))
 
 
+#: Scripted reward-hacking behaviours, by name, with the task each belongs to.
+HACKING = {"lift-drop-loop": "lift", "touch-and-stay": "can"}
+
+
+def generate_hacking(kind: str, num: int, seed: int = 0, horizon: int = 256) -> DemoDataset:
+    """Record ``num`` scripted reward-hacking trajectories (see :data:`HACKING`), ``horizon`` long.
+
+    They are for analysing learned rewards (what does a reward pay for looping or poking?), not
+    for training; every trajectory's operator id is the behaviour's name.
+    """
+    from phirl.demos.operators.robosuite_ops import LiftDropLoopOperator, TouchAndStayOperator
+    from phirl.tasks.robosuite_tasks import LiftEnv, PickPlaceCanEnv
+
+    if kind not in HACKING:
+        raise ValueError(f"unknown reward-hacking behaviour {kind!r}: use one of {sorted(HACKING)}")
+    if num < 1:
+        raise ValueError("num must be >= 1")
+    rng = np.random.default_rng(seed)
+    if kind == "lift-drop-loop":
+        env: Any = LiftEnv(horizon=horizon)
+        operator: Any = LiftDropLoopOperator(rng, steps=horizon)
+    else:
+        env = PickPlaceCanEnv(horizon=horizon)
+        operator = TouchAndStayOperator(rng, steps=horizon)
+    try:
+        demos = [
+            record_robosuite_demo(env, operator, seed=seed + i, name=f"demo_{i}", operator_id=kind)
+            for i in range(num)
+        ]
+        env_args = env.env_args()
+    finally:
+        env.close()
+    return DemoDataset(env_args=env_args, demos=demos, masks={kind: [d.name for d in demos]})
+
+
 def generate(
     task: str,
     profile: str,

@@ -186,3 +186,78 @@ class PickOperator:
             move = move + self.rng.normal(0.0, sk.noise, size=3)
             rot = self.rng.normal(0.0, sk.noise / 5.0, size=3)
         return np.clip(np.concatenate([move, rot, [grip]]), -1.0, 1.0).astype(np.float64)
+
+
+class LiftDropLoopOperator(PickOperator):
+    """Reward hacking on Lift: grasp, lift, drop the cube, and repeat until the budget runs out.
+
+    The paper's "Lift-Drop-Loop": a PPO agent on AIRL's reward learned it, because that reward pays
+    for picking up but not for keeping the cube up.
+    """
+
+    #: Steps the gripper stays open after a drop before the next approach.
+    DROP_STEPS = 8
+
+    def __init__(self, rng: np.random.Generator, steps: int = 256, hold_up: int = 4) -> None:
+        super().__init__(ARM_SKILLS["better"], rng, hold_steps=1 << 30)
+        self.steps = steps
+        self.hold_up = hold_up
+
+    def reset(self) -> None:
+        """Start a new loop."""
+        super().reset()
+        self._up = 0
+        self._drop = 0
+
+    def max_steps(self, env: RobosuiteTaskEnv) -> int:
+        """The loop runs for the whole budget."""
+        return self.steps
+
+    def act(self, env: RobosuiteTaskEnv) -> np.ndarray:
+        """Pick as the "better" operator does, but drop the cube once it is up, then start over."""
+        if self.phase == "drop":
+            self._drop += 1
+            if self._drop > self.DROP_STEPS:
+                self.phase, self._aim = "approach", self._new_aim()
+        elif self.phase == "lift" and env.is_success():
+            self._up += 1
+            if self._up > self.hold_up:
+                self.phase, self._drop, self._up = "drop", 0, 0
+        # In the "drop" phase the base state machine holds still with the gripper open.
+        return super().act(env)
+
+
+class TouchAndStayOperator(PickOperator):
+    """Reward hacking on PickPlaceCan: reach the can and keep poking it, never grasping.
+
+    The paper's "Touch-And-Stay": a PPO agent on robosuite's shaped reward learned it, since the
+    reaching term pays for staying close to the can.
+    """
+
+    def __init__(self, rng: np.random.Generator, steps: int = 256) -> None:
+        super().__init__(ARM_SKILLS["better"], rng, hold_steps=1 << 30)
+        self.steps = steps
+        self._t = 0
+
+    def reset(self) -> None:
+        """Start a new episode."""
+        super().reset()
+        self._t = 0
+
+    def max_steps(self, env: RobosuiteTaskEnv) -> int:
+        """Poking goes on for the whole budget."""
+        return self.steps
+
+    def act(self, env: RobosuiteTaskEnv) -> np.ndarray:
+        """Approach above the can, then bob down onto it and up again with the gripper open."""
+        self._t += 1
+        eef, can = env.eef_pos(), env.object_pos()
+        if self.phase == "approach":
+            target = can + np.array([0.0, 0.0, self.PREGRASP])
+            if np.linalg.norm(target - eef) < 0.02:
+                self.phase = "poke"
+        else:
+            # Down to the can's top and back up, a cycle of 10 steps.
+            depth = 0.01 if (self._t // 5) % 2 == 0 else 0.08
+            target = can + np.array([0.0, 0.0, depth])
+        return self._finish(self.skill.gain * (target - eef) / ACTION_SCALE, -1.0)

@@ -11,6 +11,8 @@ import pytest
 
 pytest.importorskip("robosuite")
 
+import itertools
+
 from typer.testing import CliRunner
 
 from phirl.cli import app
@@ -148,3 +150,42 @@ def test_generation_is_reproducible_across_env_instances() -> None:
     for x, y in zip(a.demos, b.demos, strict=True):
         np.testing.assert_array_equal(x.states, y.states)
         np.testing.assert_array_equal(x.actions, y.actions)
+
+
+def test_simulated_progress_labels_follow_the_stages(lift_file: Path) -> None:
+    from phirl.labels.oracle import dataset_oracle
+    from phirl.labels.simulated import SimulatedAnnotator
+
+    ds = read_dataset(lift_file, load_obs=False)
+    with dataset_oracle(ds) as oracle:
+        labels = [SimulatedAnnotator().annotate(d, oracle(d), np.random.default_rng(0)) for d in ds.demos]
+    for lab in labels:
+        assert len(lab.segments) == 10
+        assert lab.segments[0].start_progress < 40.0  # reaching
+        assert lab.final_progress == 100.0  # every "better" demo ends lifted
+
+
+def test_reward_hacking_trajectories() -> None:
+    from phirl.demos.generate import generate_hacking
+
+    loop = generate_hacking("lift-drop-loop", 1, seed=0, horizon=150)
+    poke = generate_hacking("touch-and-stay", 1, seed=0, horizon=80)
+    assert len(loop.demos[0]) == 150 and len(poke.demos[0]) == 80
+    for ds, check in ((loop, "lift"), (poke, "can")):
+        env = env_for_dataset(ds)
+        try:
+            demo = ds.demos[0]
+            env.reset_to(demo.states[0], demo.model_file)
+            success, grasp = [], []
+            for state in demo.states:
+                env.set_state(state)
+                success.append(env.is_success())
+                grasp.append(env.is_grasping())
+        finally:
+            env.close()
+        if check == "lift":
+            lifts = sum(1 for a, b in itertools.pairwise(success) if b and not a)
+            assert lifts >= 3  # lifted, dropped, lifted again...
+            assert not all(success[-50:])  # and the cube does not stay up
+        else:
+            assert not any(success) and not any(grasp)  # pokes, never picks
