@@ -17,11 +17,12 @@ Layout::
 
 from __future__ import annotations
 
+import itertools
 import json
 import multiprocessing
 import os
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,21 +49,40 @@ class RenderSpec:
     fps: int = FPS
 
 
-def _write_mp4(path: Path, frames: Sequence[np.ndarray], fps: int) -> None:
-    import imageio.v2 as imageio
+class _Mp4Writer:
+    """H.264 / yuv420p encoding in-process (PyAV, libx264 on one thread).
 
-    # macro_block_size=1 keeps odd sizes exact; libx264 needs even sizes, which 16-multiples are.
-    with imageio.get_writer(
-        path,
-        fps=fps,
-        codec="libx264",
-        pixelformat="yuv420p",
-        macro_block_size=1,
-        quality=7,
-        ffmpeg_log_level="error",
-    ) as writer:
-        for frame in frames:
-            writer.append_data(frame)
+    In-process, because a demo is 11 clips and an ffmpeg subprocess per clip cost more than the
+    encoding itself (about 25 ms each to start, plus the pipe).
+    """
+
+    def __init__(self, path: Path, fps: int, size: int) -> None:
+        import av
+
+        self._container = av.open(str(path), mode="w", options={"movflags": "faststart"})
+        self._stream = self._container.add_stream("libx264", rate=fps)
+        self._stream.width = size
+        self._stream.height = size
+        self._stream.pix_fmt = "yuv420p"
+        self._stream.thread_count = 1
+        self._stream.options = {"preset": "veryfast", "crf": "23"}
+        self._frame_type = av.VideoFrame
+
+    def append_data(self, frame: np.ndarray) -> None:
+        """Encode one RGB frame."""
+        video_frame = self._frame_type.from_ndarray(frame, format="rgb24")
+        for packet in self._stream.encode(video_frame):
+            self._container.mux(packet)
+
+    def close(self) -> None:
+        """Flush the encoder and finish the file."""
+        for packet in self._stream.encode():
+            self._container.mux(packet)
+        self._container.close()
+
+
+def _mp4_writer(path: Path, fps: int, size: int) -> _Mp4Writer:
+    return _Mp4Writer(path, fps, size)
 
 
 def _write_jpeg(path: Path, frame: np.ndarray) -> None:
@@ -78,29 +98,43 @@ def render_demo(env: Any, demo: Demo, out: Path, spec: RenderSpec) -> dict[str, 
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     env.reset_to(demo.states[0], demo.model_file or None)
-    frames = []
-    for state in demo.states:
-        env.set_sim_state(state)
-        frames.append(env.render_frame(spec.camera, spec.size))
-    bounds = equal_segments(len(frames), spec.segments)
-    _write_mp4(tmp / "full.mp4", frames, spec.fps)
+    n = len(demo.states)
+    bounds = [int(b) for b in equal_segments(n, spec.segments)]
+    spans = list(itertools.pairwise(bounds))
+    # Frames stream into the encoders as they are rendered (nothing is held in memory); a
+    # boundary frame ends one segment and starts the next.
+    full = _mp4_writer(tmp / "full.mp4", spec.fps, spec.size)
+    open_segments: dict[int, Any] = {}
     segments = []
-    for i in range(len(bounds) - 1):
-        start, end = int(bounds[i]), int(bounds[i + 1])
-        clip, poster = f"seg_{i:02d}.mp4", f"seg_{i:02d}.jpg"
-        _write_mp4(tmp / clip, frames[start : end + 1], spec.fps)
-        _write_jpeg(tmp / poster, frames[end])
+    try:
+        for t, state in enumerate(demo.states):
+            env.set_sim_state(state)
+            frame = env.render_frame(spec.camera, spec.size)
+            full.append_data(frame)
+            for i, (start, end) in enumerate(spans):
+                if t == start:
+                    open_segments[i] = _mp4_writer(tmp / f"seg_{i:02d}.mp4", spec.fps, spec.size)
+                if start <= t <= end:
+                    open_segments[i].append_data(frame)
+                if t == end:
+                    open_segments.pop(i).close()
+                    _write_jpeg(tmp / f"seg_{i:02d}.jpg", frame)
+    finally:
+        full.close()
+        for writer in open_segments.values():
+            writer.close()
+    for i, (start, end) in enumerate(spans):
         segments.append(
             {
                 "index": i,
                 "start_frame": start,
                 "end_frame": end,
                 "num_frames": end - start + 1,
-                "clip": f"{demo.name}/{clip}",
-                "poster": f"{demo.name}/{poster}",
+                "clip": f"{demo.name}/seg_{i:02d}.mp4",
+                "poster": f"{demo.name}/seg_{i:02d}.jpg",
             }
         )
-    entry = {"frames": len(frames), "full": f"{demo.name}/full.mp4", "segments": segments}
+    entry = {"frames": n, "full": f"{demo.name}/full.mp4", "segments": segments}
     (tmp / "demo.json").write_text(json.dumps(entry, indent=2))
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)

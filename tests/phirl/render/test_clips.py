@@ -12,6 +12,7 @@ import pytest
 pytest.importorskip("robosuite")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import av
 import imageio.v2 as imageio
 
 from phirl.demos.generate import generate
@@ -20,14 +21,13 @@ from phirl.render.clips import RenderSpec, render_dataset
 
 
 def _decode(path: Path) -> tuple[int, tuple[int, int], str]:
-    reader = imageio.get_reader(path)
-    try:
-        meta = reader.get_meta_data()
-        frames = [f for f in reader]
+    """Decode every frame (as Chromium would have to): count, size, codec."""
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        assert stream.codec_context.pix_fmt == "yuv420p"
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(stream)]
         assert all(f.shape == (64, 64, 3) for f in frames)
-        return len(frames), meta["size"], meta["codec"]
-    finally:
-        reader.close()
+        return len(frames), (stream.width, stream.height), stream.codec_context.name
 
 
 def test_two_demo_file_renders_playable_clips(tmp_path: Path) -> None:
