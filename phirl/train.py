@@ -37,6 +37,7 @@ import phirl
 from phirl.algos.airl import AIRL, AIRLConfig
 from phirl.algos.base import RewardLearner
 from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlignment
+from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
 from phirl.demos.hdf5 import DemoDataset, read_dataset
@@ -106,6 +107,10 @@ class TrainConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     #: Treat each demo's last transition as a termination (False: demo ends are not MDP ends).
     expert_terminal_at_end: bool = False
+    #: Probability that a training episode starts from a random demo state instead of the env's
+    #: own reset (reference-state initialisation, see ``phirl.common.demo_reset``); 0 disables.
+    #: robosuite demos must come from the env's own scene (generated files) for this.
+    demo_reset_prob: float = 0.0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     airl: AIRLConfig = field(default_factory=AIRLConfig)
     align: AlignmentConfig = field(default_factory=AlignmentConfig)
@@ -297,12 +302,14 @@ class Trainer:
         if cls is None:
             raise ValueError(f"vec_env must be 'auto', 'dummy' or 'subproc', got {self.config.vec_env!r}")
         task, kwargs = self.config.task, self.env_kwargs
-        return make_vec_env(
-            lambda: make_env(task, **kwargs),
-            n_envs=self.config.n_envs,
-            seed=self.config.seed,
-            vec_env_cls=cls,
-        )
+        prob = self.config.demo_reset_prob
+        states = np.concatenate([d.states for d in self.dataset.demos]) if prob > 0 else None
+
+        def make() -> Any:
+            env = make_env(task, **kwargs)
+            return DemoStateReset(env, states, prob) if states is not None else env
+
+        return make_vec_env(make, n_envs=self.config.n_envs, seed=self.config.seed, vec_env_cls=cls)
 
     # -- pieces of a round ------------------------------------------------------------------------
     def log_pi(self, obs: torch.Tensor, acts: torch.Tensor) -> torch.Tensor:

@@ -57,7 +57,15 @@ ARM_SKILLS: dict[str, ArmSkill] = {
         max_steps_can=320,
     ),
     "worse": ArmSkill(
-        "worse", gain=2.2, noise=0.4, hesitate_prob=0.06, aim_error=0.018, drop_prob=0.02, speed=0.8
+        "worse",
+        gain=2.2,
+        noise=0.4,
+        hesitate_prob=0.06,
+        aim_error=0.018,
+        drop_prob=0.02,
+        speed=0.8,
+        max_steps_lift=200,
+        max_steps_can=330,
     ),
 }
 
