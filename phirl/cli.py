@@ -216,6 +216,12 @@ def demos_import(
                 else ""
             )
         )
+        own = result.replay.scenes.get("own", 0)
+        if own:
+            console.print(
+                f"[yellow]{own} demos replayed in this env's own scene:[/yellow] robosuite "
+                "could not load their model_file (recorded with another robosuite version?)"
+            )
     if result.filled_obs:
         console.print("the file had no observations: recomputed them by replaying states")
     console.print(f"registered at {result.path}")

@@ -272,7 +272,9 @@ def demo_succeeded(demo: Demo) -> bool:
 
 def robosuite_demo_succeeded(env: Any, demo: Demo) -> bool:
     """Whether a robosuite demo's replayed states ever pass the env's success check."""
-    env.reset_to(demo.states[0], demo.model_file or None)
+    from phirl.demos.replay import restore_scene
+
+    restore_scene(env, demo)
     for state in demo.states:
         env.set_state(state)
         if env.is_success():

@@ -100,6 +100,7 @@ def import_dataset(
             "demos": replay.demos,
             "max_abs_diff": replay.max_abs_diff,
             "unmatched_keys": replay.unmatched_keys,
+            "scenes": replay.scenes,
             "within_tolerance": replay.worst <= REPLAY_TOLERANCE,
         },
     }

@@ -10,7 +10,7 @@ privileged progress oracle label a demo.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -48,6 +48,30 @@ def env_for_dataset(dataset: DemoDataset, **overrides: Any) -> Any:
     raise DatasetFormatError(f"env_args type {env_type!r} is not supported (1 robosuite, 2 gymnasium)")
 
 
+def restore_scene(env: Any, demo: Demo) -> str:
+    """Put ``env`` into the scene of ``demo`` at its first state; returns which scene was used.
+
+    ``"model_file"``: the demo's own MJCF. ``"own"``: robosuite could not load that MJCF (files
+    recorded with another robosuite version name bodies and sites differently), so the states are
+    replayed in the scene this env builds itself, which works when both scenes have the same
+    joints (same state size). Otherwise :class:`DatasetFormatError` explains.
+    """
+    from phirl.tasks.robosuite_tasks import SceneLoadError
+
+    try:
+        env.reset_to(demo.states[0], demo.model_file or None)
+        return "model_file" if demo.model_file else "own"
+    except SceneLoadError as exc:
+        own = env.get_state().shape[0]
+        if demo.states.shape[1] != own:
+            raise DatasetFormatError(
+                f"{demo.name}: robosuite cannot load its model_file ({exc}) and its states have "
+                f"{demo.states.shape[1]} values where this env's scene has {own}"
+            ) from exc
+        env.restore_own_scene(demo.states[0])
+        return "own"
+
+
 def replay_observations(env: Any, demo: Demo) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """``(obs, next_obs)`` recomputed from a demo's states (robosuite envs).
 
@@ -55,7 +79,7 @@ def replay_observations(env: Any, demo: Demo) -> tuple[dict[str, np.ndarray], di
     which robomimic does not store, so it is re-simulated by taking the last action from the last
     state (as robomimic's own ``dataset_states_to_obs`` does).
     """
-    env.reset_to(demo.states[0], demo.model_file or None)
+    restore_scene(env, demo)
     frames = []
     for state in demo.states:
         env.set_state(state)
@@ -78,6 +102,8 @@ class ReplayReport:
     max_abs_diff: dict[str, float]
     #: Keys stored in the file that the env does not produce (not compared).
     unmatched_keys: list[str]
+    #: How many demos were replayed in their own ``model_file`` scene and how many in the env's.
+    scenes: dict[str, int] = field(default_factory=dict)
 
     @property
     def worst(self) -> float:
@@ -93,11 +119,12 @@ def check_replay(env: Any, demos: Iterable[Demo]) -> ReplayReport:
     """
     diffs: dict[str, float] = {}
     unmatched: set[str] = set()
+    scenes = {"model_file": 0, "own": 0}
     count = 0
     for demo in demos:
         if not demo.obs:
             continue
-        env.reset_to(demo.states[0], demo.model_file or None)
+        scenes[restore_scene(env, demo)] += 1
         for t, state in enumerate(demo.states):
             env.set_state(state)
             frame = env.obs_dict()
@@ -108,10 +135,10 @@ def check_replay(env: Any, demos: Iterable[Demo]) -> ReplayReport:
                 d = float(np.max(np.abs(np.ravel(stored[t]) - np.ravel(frame[key]))))
                 diffs[key] = max(diffs.get(key, 0.0), d)
         count += 1
-    return ReplayReport(count, diffs, sorted(unmatched))
+    return ReplayReport(count, diffs, sorted(unmatched), scenes)
 
 
 def progress_oracle(env: Any, demo: Demo) -> Callable[[np.ndarray], float]:
     """A ``state -> progress`` function for one robosuite demo (restores its scene first)."""
-    env.reset_to(demo.states[0], demo.model_file or None)
+    restore_scene(env, demo)
     return env.progress_of_state

@@ -97,7 +97,9 @@ def render_demo(env: Any, demo: Demo, out: Path, spec: RenderSpec) -> dict[str, 
     tmp = out / f".{demo.name}.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    env.reset_to(demo.states[0], demo.model_file or None)
+    from phirl.demos.replay import restore_scene
+
+    restore_scene(env, demo)
     n = len(demo.states)
     bounds = [int(b) for b in equal_segments(n, spec.segments)]
     spans = list(itertools.pairwise(bounds))

@@ -76,6 +76,10 @@ def normalise_controller_config(config: dict[str, Any] | None, robots: Any) -> d
     return refactor_composite_controller_config(copy.deepcopy(config), robot, ["right"])
 
 
+class SceneLoadError(RuntimeError):
+    """robosuite could not build a scene from a demo's ``model_file``."""
+
+
 def _reseed(rng: np.random.Generator, seed: int) -> None:
     # robosuite hands the same Generator object to its placement samplers and robots, so reseed it
     # in place instead of replacing it.
@@ -138,7 +142,7 @@ class RobosuiteTaskEnv(gym.Env):
                 self._env.modify_observable(observable_name=name, attribute="active", modifier=True)
         self._t = 0
         obs = self._flat(self._env.reset())
-        self._current_xml = self.model_xml()
+        self._current_xml = self._own_xml = self.model_xml()
         low, high = self._env.action_spec
         self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=obs.shape, dtype=np.float32)
@@ -183,11 +187,29 @@ class RobosuiteTaskEnv(gym.Env):
         """Rebuild the scene from ``model_xml`` (if given) and set ``state``, as robomimic replays."""
         # Rebuilding the sim costs ~0.5 s; demos recorded in this very scene skip it.
         if model_xml and model_xml != self._current_xml:
-            self._env.reset_from_xml_string(self._env.edit_model_xml(model_xml))
+            try:
+                self._env.reset_from_xml_string(self._env.edit_model_xml(model_xml))
+            except Exception as exc:
+                # robosuite fails in assorted ways (missing names, bad assets) on a scene another
+                # version wrote; leave the env usable in its own scene and say so.
+                self._load_xml(self._own_xml)
+                raise SceneLoadError(str(exc) or type(exc).__name__) from exc
             self._env.sim.reset()
             self._current_xml = model_xml
         self._t = 0
         return self.set_state(state)
+
+    def restore_own_scene(self, state: np.ndarray) -> np.ndarray:
+        """Go back to the scene this env built itself and set ``state`` in it."""
+        if self._current_xml != self._own_xml:
+            self._load_xml(self._own_xml)
+        self._t = 0
+        return self.set_state(state)
+
+    def _load_xml(self, xml: str) -> None:
+        self._env.reset_from_xml_string(self._env.edit_model_xml(xml))
+        self._env.sim.reset()
+        self._current_xml = xml
 
     def obs_dict(self) -> dict[str, np.ndarray]:
         """Every observation robomimic stores, for the current simulator state."""

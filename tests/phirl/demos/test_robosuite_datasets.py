@@ -189,3 +189,35 @@ def test_reward_hacking_trajectories() -> None:
             assert not all(success[-50:])  # and the cube does not stay up
         else:
             assert not any(success) and not any(grasp)  # pokes, never picks
+
+
+def test_scene_from_another_robosuite_version_falls_back_to_own_scene(
+    lift_file: Path, tmp_path: Path
+) -> None:
+    # A scene whose names robosuite 1.5 does not know (as 1.4's files name the grip site).
+    original = read_dataset(lift_file)
+    for demo in original.demos:
+        demo.model_file = demo.model_file.replace("gripper0_right_grip_site", "gripper0_grip_site")
+    foreign = tmp_path / "foreign_scene.hdf5"
+    write_dataset(foreign, original)
+    result = import_dataset(foreign, tmp_path / "data")
+    assert result.replay is not None and result.replay.scenes == {"model_file": 0, "own": 2}
+    assert result.replay.worst < 1e-6
+    # States that do not fit the env's scene are refused with the reason.
+    for demo in original.demos:
+        demo.states = demo.states[:, :-1]
+    bad = tmp_path / "bad_scene.hdf5"
+    write_dataset(bad, original)
+    with pytest.raises(DatasetFormatError, match="cannot load its model_file"):
+        import_dataset(bad, tmp_path / "data2")
+    assert not (tmp_path / "data2").exists()
+
+
+def test_cli_trains_on_lift(lift_file: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ["train", "--algo", "airl", "--task", "lift", "--demos", str(lift_file), "--steps", "512"]
+    result = CliRunner().invoke(app, [*args, "--n-envs", "2", "--eval-episodes", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["task"] == "lift" and summary["steps"] >= 512 and summary["eval_episodes"] == 1
+    assert (out / "policy.zip").is_file() and (out / "reward_net.pt").is_file()
