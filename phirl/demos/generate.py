@@ -86,8 +86,11 @@ def generate_fastlift(
     horizon: int = 100,
     on_demo: Callable[[int], None] | None = None,
     full_horizon: bool = False,
+    cube_range: float = 0.03,
 ) -> DemoDataset:
     """Generate ``num`` FastLift demos with the operators of ``profile``.
+
+    ``cube_range`` is the env's half-width of the cube's random start position (0: fixed).
 
     ``full_horizon`` makes every demo exactly ``horizon`` steps long (see
     :func:`record_fastlift_demo`).
@@ -98,7 +101,7 @@ def generate_fastlift(
     if num < 1:
         raise ValueError("num must be >= 1")
     ops = operators_for_profile(profile)
-    env = FastLiftEnv(horizon=horizon)
+    env = FastLiftEnv(horizon=horizon, cube_range=cube_range)
     rng = np.random.default_rng(seed)
     operators = {oid: FastLiftOperator(SKILLS[skill], rng) for oid, skill in ops}
     demos: list[Demo] = []
