@@ -13,28 +13,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from phirl.demos.operators.base import ScriptedOperator, Skill
 from phirl.tasks import fastlift as fl
 
 
 @dataclass(frozen=True)
-class SkillProfile:
-    """How one operator behaves; every probability is per step."""
+class SkillProfile(Skill):
+    """A FastLift operator's skill (see :class:`Skill`) and its demo budget."""
 
-    name: str
-    #: Proportional gain from position error (in units of one full step) to action.
-    gain: float
-    #: Std of Gaussian noise added to the displacement command.
-    noise: float
-    #: Probability of starting a hesitation (pause or wander) of 3-12 steps.
-    hesitate_prob: float
-    #: Std (metres) of the operator's error in judging where the cube's centre is, per attempt.
-    aim_error: float
-    #: Probability of opening the gripper while lifting (a drop).
-    drop_prob: float
     #: Demo length budget in steps; reaching it without success is a failed demo.
-    max_steps: int
-    #: Largest displacement command the operator gives (a careful operator moves slowly).
-    speed: float = 1.0
+    max_steps: int = 100
 
 
 SKILLS: dict[str, SkillProfile] = {
@@ -71,7 +59,7 @@ SKILLS: dict[str, SkillProfile] = {
 }
 
 
-class FastLiftOperator:
+class FastLiftOperator(ScriptedOperator):
     """A scripted operator for ``FastLiftEnv``; call :meth:`act` with the env's state each step."""
 
     def __init__(
@@ -81,28 +69,8 @@ class FastLiftOperator:
         hold_steps: int = 5,
         pregrasp_height: float = 0.06,
     ) -> None:
-        self.skill = skill
         self.pregrasp_height = pregrasp_height
-        self.rng = rng
-        self.hold_steps = hold_steps
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the current attempt (call at the start of each demo)."""
-        self.phase = "approach"
-        self._aim = self._new_aim()
-        self._hesitate = 0
-        self._wander = np.zeros(3)
-        self._close_steps = 0
-        self._held = 0
-
-    def _new_aim(self) -> np.ndarray:
-        return self.rng.normal(0.0, self.skill.aim_error, size=3) * np.array([1.0, 1.0, 0.5])
-
-    @property
-    def done(self) -> bool:
-        """True once the cube has been held above the success height long enough."""
-        return self._held >= self.hold_steps
+        super().__init__(skill, rng, hold_steps)
 
     def act(self, state: np.ndarray) -> np.ndarray:
         """The action (4-d, in [-1, 1]) for the given FastLift state."""
@@ -111,14 +79,9 @@ class FastLiftOperator:
         if cube[2] > fl.SUCCESS_HEIGHT and grasped:
             self._held += 1
 
-        if self._hesitate > 0:
-            self._hesitate -= 1
-            move = self._wander
-            grip = 1.0 if grasped else -1.0
-            return self._finish(move, grip, noise=sk.noise)
-        if sk.hesitate_prob > 0 and rng.random() < sk.hesitate_prob:
-            self._hesitate = int(rng.integers(3, 13))
-            self._wander = rng.normal(0.0, 0.4, size=3) * (rng.random() < 0.5)
+        wander = self._hesitation()
+        if wander is not None:
+            return self._finish(wander, 1.0 if grasped else -1.0, noise=sk.noise)
 
         target_aim = cube + self._aim
         grip = -1.0

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from phirl.demos.operators.base import ScriptedOperator, Skill
 from phirl.tasks.robosuite_tasks import LiftEnv, PickPlaceCanEnv, RobosuiteTaskEnv
 
 #: Metres of commanded end-effector displacement per unit position action (OSC_POSE output_max).
@@ -20,23 +21,10 @@ ACTION_SCALE = 0.05
 
 
 @dataclass(frozen=True)
-class ArmSkill:
-    """How one robosuite operator behaves; probabilities are per step."""
+class ArmSkill(Skill):
+    """A robosuite operator's skill (see :class:`Skill`) and its demo budgets per task."""
 
-    name: str
-    #: Proportional gain from position error (in units of one full action) to action.
-    gain: float
-    #: Std of Gaussian noise on the position command (and a fifth of it on rotation).
-    noise: float
-    #: Probability of starting a hesitation (pause or wander) of 3-15 steps.
-    hesitate_prob: float
-    #: Std (metres) of the operator's error in judging the object's centre, per attempt.
-    aim_error: float
-    #: Probability of opening the gripper while carrying (a drop).
-    drop_prob: float
-    #: Largest position action the operator gives.
-    speed: float
-    #: Demo length budget per task in steps; reaching it without success is a failed demo.
+    #: Demo length budgets in steps; reaching one without success is a failed demo.
     max_steps_lift: int = 200
     max_steps_can: int = 400
 
@@ -70,7 +58,7 @@ ARM_SKILLS: dict[str, ArmSkill] = {
 }
 
 
-class PickOperator:
+class PickOperator(ScriptedOperator):
     """A scripted operator for :class:`LiftEnv` or :class:`PickPlaceCanEnv`.
 
     Call :meth:`act` with the env each step; :attr:`done` turns true once the task has held for
@@ -81,30 +69,14 @@ class PickOperator:
     PREGRASP = 0.08
     LIFT = 0.12
 
-    def __init__(self, skill: ArmSkill, rng: np.random.Generator, hold_steps: int = 5) -> None:
-        self.skill = skill
-        self.rng = rng
-        self.hold_steps = hold_steps
-        self.reset()
+    HESITATE_MAX = 16
+    WANDER_STD = 0.3
 
     def reset(self) -> None:
         """Forget the current attempt (call at the start of each demo)."""
-        self.phase = "approach"
-        self._aim = self._new_aim()
-        self._hesitate = 0
-        self._wander = np.zeros(3)
-        self._close_steps = 0
+        super().reset()
         self._descend_steps = 0
         self._release_steps = 0
-        self._held = 0
-
-    def _new_aim(self) -> np.ndarray:
-        return self.rng.normal(0.0, self.skill.aim_error, size=3) * np.array([1.0, 1.0, 0.5])
-
-    @property
-    def done(self) -> bool:
-        """True once the task's success has held long enough."""
-        return self._held >= self.hold_steps
 
     def max_steps(self, env: RobosuiteTaskEnv) -> int:
         """Step budget of this operator on ``env``'s task."""
@@ -117,12 +89,9 @@ class PickOperator:
             self._held += 1
         eef, obj, grasped = env.eef_pos(), env.object_pos(), env.is_grasping()
 
-        if self._hesitate > 0:
-            self._hesitate -= 1
-            return self._finish(self._wander, 1.0 if grasped else -1.0)
-        if sk.hesitate_prob > 0 and rng.random() < sk.hesitate_prob:
-            self._hesitate = int(rng.integers(3, 16))
-            self._wander = rng.normal(0.0, 0.3, size=3) * (rng.random() < 0.5)
+        wander = self._hesitation()
+        if wander is not None:
+            return self._finish(wander, 1.0 if grasped else -1.0)
 
         aim = obj + self._aim
         grip = -1.0
