@@ -14,7 +14,7 @@ $(BIN)/python:
 # Reinstall only when the project's requirements change.
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet "torch==2.13.0"
-	$(BIN)/pip install --quiet -e ".[sim,dev]"
+	$(BIN)/pip install --quiet -e ".[sim,service,dev]"
 	touch $(STAMP)
 
 install: $(STAMP)

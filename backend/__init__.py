@@ -1,0 +1,1 @@
+"""The phirl annotation and training service: FastAPI over SQLAlchemy (see backend/README.md)."""

@@ -1,0 +1,1 @@
+"""HTTP layer: dependencies, schemas and routes under ``/api``."""

@@ -1,0 +1,73 @@
+"""Request dependencies: a DB session per request, the calling annotator, role checks."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from backend.core.config import Settings
+from backend.db.models import Annotator, Role
+from backend.services.accounts import annotator_for_token
+
+_bearer = HTTPBearer(auto_error=False)
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    """A session whose transaction commits when the route returns and rolls back on errors."""
+    session = request.app.state.session_factory()
+    try:
+        yield session
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    finally:
+        session.close()
+
+
+def get_app_settings(request: Request) -> Settings:
+    """The settings the app was built with."""
+    return request.app.state.settings
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]
+
+
+def current_annotator(
+    session: SessionDep, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+) -> Annotator:
+    """The account behind the bearer token; 401 without a valid one."""
+    if creds is None:
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED, "missing bearer token", headers={"WWW-Authenticate": "Bearer"}
+        )
+    annotator = annotator_for_token(session, creds.credentials)
+    if annotator is None:
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED, "invalid or revoked token", headers={"WWW-Authenticate": "Bearer"}
+        )
+    return annotator
+
+
+CurrentAnnotator = Annotated[Annotator, Depends(current_annotator)]
+
+
+def require(*roles: Role) -> Callable[[Annotator], Annotator]:
+    """A dependency that lets only ``roles`` through (403 otherwise)."""
+
+    def check(annotator: CurrentAnnotator) -> Annotator:
+        if annotator.role not in roles:
+            allowed = " or ".join(r.value for r in roles)
+            raise HTTPException(status.HTTP_403_FORBIDDEN, f"this needs the {allowed} role")
+        return annotator
+
+    return check
+
+
+Admin = Annotated[Annotator, Depends(require(Role.admin))]
+Researcher = Annotated[Annotator, Depends(require(Role.admin, Role.researcher))]

@@ -1,0 +1,56 @@
+"""Accounts and tokens (admin), and the caller's own account."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, status
+from sqlalchemy import select
+
+from backend.api.deps import Admin, CurrentAnnotator, SessionDep
+from backend.api.schemas import AnnotatorCreate, AnnotatorOut, AnnotatorWithToken, TokenOut
+from backend.db.models import Annotator
+from backend.services.accounts import create_annotator, issue_token, revoke_tokens
+
+router = APIRouter(tags=["annotators"])
+
+
+@router.get("/me", response_model=AnnotatorOut)
+def me(who: CurrentAnnotator) -> Annotator:
+    """The calling account."""
+    return who
+
+
+@router.post("/annotators", response_model=AnnotatorWithToken, status_code=status.HTTP_201_CREATED)
+def add_annotator(body: AnnotatorCreate, session: SessionDep, _admin: Admin) -> AnnotatorWithToken:
+    """Create an account; its token is in this response only."""
+    if session.scalar(select(Annotator).where(Annotator.name == body.name)) is not None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"an annotator named {body.name!r} exists")
+    annotator, token = create_annotator(session, body.name, body.role)
+    return AnnotatorWithToken(
+        id=annotator.id, name=annotator.name, role=annotator.role, active=annotator.active, token=token
+    )
+
+
+@router.get("/annotators", response_model=list[AnnotatorOut])
+def list_annotators(session: SessionDep, _admin: Admin) -> list[Annotator]:
+    """Every account."""
+    return list(session.scalars(select(Annotator).order_by(Annotator.id)))
+
+
+@router.post(
+    "/annotators/{annotator_id}/tokens", response_model=TokenOut, status_code=status.HTTP_201_CREATED
+)
+def new_token(annotator_id: int, session: SessionDep, _admin: Admin) -> TokenOut:
+    """Issue another token for an account (shown once)."""
+    annotator = session.get(Annotator, annotator_id)
+    if annotator is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"annotator {annotator_id} not found")
+    return TokenOut(token=issue_token(session, annotator))
+
+
+@router.delete("/annotators/{annotator_id}/tokens", status_code=status.HTTP_200_OK)
+def revoke(annotator_id: int, session: SessionDep, _admin: Admin) -> dict[str, int]:
+    """Revoke all of an account's tokens."""
+    annotator = session.get(Annotator, annotator_id)
+    if annotator is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"annotator {annotator_id} not found")
+    return {"revoked": revoke_tokens(session, annotator)}

@@ -1,0 +1,137 @@
+"""Campaigns (researchers) and the annotator's queue."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Response, status
+from sqlalchemy import select
+
+from backend.api.deps import CurrentAnnotator, Researcher, SessionDep
+from backend.api.routes.datasets import segment_out
+from backend.api.schemas import CampaignCreate, CampaignMembers, CampaignOut, DemoOut, QueueItem
+from backend.db.models import Annotator, Campaign, Dataset, Demo, Mode, ProgressLabel, Role
+from backend.services.campaigns import choose_demos, is_member, next_segment
+
+router = APIRouter(tags=["campaigns"])
+
+
+def campaign_out(c: Campaign) -> CampaignOut:
+    """A campaign's response body."""
+    return CampaignOut(
+        id=c.id,
+        name=c.name,
+        dataset_id=c.dataset_id,
+        mode=c.mode,
+        fraction=c.fraction,
+        seed=c.seed,
+        k=c.k,
+        blind=c.blind,
+        demo_ids=[d.id for d in c.demos],
+        member_ids=[m.id for m in c.members],
+    )
+
+
+def _members(session: SessionDep, ids: list[int]) -> list[Annotator]:
+    found = {a.id: a for a in session.scalars(select(Annotator).where(Annotator.id.in_(ids)))}
+    missing = sorted(set(ids) - set(found))
+    if missing:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"annotators not found: {missing}")
+    return [found[i] for i in dict.fromkeys(ids)]
+
+
+@router.post("/campaigns", response_model=CampaignOut, status_code=status.HTTP_201_CREATED)
+def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) -> CampaignOut:
+    """A campaign over a seeded random fraction of a dataset's demos, or an explicit list."""
+    dataset = session.get(Dataset, body.dataset_id)
+    if dataset is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {body.dataset_id} not found")
+    demos = list(dataset.demos)
+    if body.demo_names is not None:
+        by_name = {d.name: d for d in demos}
+        unknown = [n for n in body.demo_names if n not in by_name]
+        if unknown:
+            raise HTTPException(
+                status.HTTP_404_NOT_FOUND, f"demos not in dataset {dataset.name!r}: {unknown}"
+            )
+        chosen = [by_name[n] for n in dict.fromkeys(body.demo_names)]
+    else:
+        chosen = choose_demos(demos, float(body.fraction or 0.0), body.seed)
+    campaign = Campaign(
+        name=body.name,
+        dataset_id=dataset.id,
+        mode=body.mode,
+        fraction=body.fraction,
+        seed=body.seed,
+        k=body.k,
+        blind=body.blind,
+        created_by=who.id,
+    )
+    campaign.demos = chosen
+    campaign.members = _members(session, body.members)
+    session.add(campaign)
+    session.flush()
+    return campaign_out(campaign)
+
+
+@router.get("/campaigns", response_model=list[CampaignOut])
+def list_campaigns(session: SessionDep, who: CurrentAnnotator) -> list[CampaignOut]:
+    """Researchers see every campaign; annotators the ones they belong to."""
+    rows = session.scalars(select(Campaign).order_by(Campaign.id))
+    return [campaign_out(c) for c in rows if who.role != Role.annotator or is_member(c, who)]
+
+
+def get_campaign(session: SessionDep, campaign_id: int, who: Annotator) -> Campaign:
+    """A campaign the caller may see: 404 if unknown, 403 for an annotator outside it."""
+    campaign = session.get(Campaign, campaign_id)
+    if campaign is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"campaign {campaign_id} not found")
+    if who.role == Role.annotator and not is_member(campaign, who):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign_id}")
+    return campaign
+
+
+@router.get("/campaigns/{campaign_id}", response_model=CampaignOut)
+def read_campaign(campaign_id: int, session: SessionDep, who: CurrentAnnotator) -> CampaignOut:
+    """One campaign."""
+    return campaign_out(get_campaign(session, campaign_id, who))
+
+
+@router.post("/campaigns/{campaign_id}/members", response_model=CampaignOut)
+def add_members(campaign_id: int, body: CampaignMembers, session: SessionDep, who: Researcher) -> CampaignOut:
+    """Let more annotators label in a campaign."""
+    campaign = get_campaign(session, campaign_id, who)
+    current = {m.id for m in campaign.members}
+    campaign.members.extend(a for a in _members(session, body.annotator_ids) if a.id not in current)
+    session.flush()
+    return campaign_out(campaign)
+
+
+@router.get("/queue/next", response_model=QueueItem, responses={204: {"description": "Nothing left for you"}})
+def queue_next(campaign_id: int, session: SessionDep, who: CurrentAnnotator) -> QueueItem | Response:
+    """The caller's next segment in a progress campaign (204 when nothing is left for them)."""
+    campaign = get_campaign(session, campaign_id, who)
+    if not is_member(campaign, who):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign_id}")
+    if campaign.mode != Mode.progress:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"campaign {campaign_id} collects preferences")
+    segment, remaining = next_segment(session, campaign, who)
+    if segment is None:
+        return Response(status_code=status.HTTP_204_NO_CONTENT)
+    others = None
+    if not campaign.blind:
+        others = list(
+            session.scalars(
+                select(ProgressLabel.value).where(
+                    ProgressLabel.segment_id == segment.id,
+                    ProgressLabel.campaign_id == campaign.id,
+                    ProgressLabel.deleted_at.is_(None),
+                )
+            )
+        )
+    demo = session.get(Demo, segment.demo_id)
+    return QueueItem(
+        campaign_id=campaign.id,
+        segment=segment_out(segment),
+        demo=DemoOut.model_validate(demo),
+        others=others,
+        remaining=remaining,
+    )

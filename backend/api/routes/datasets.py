@@ -1,0 +1,73 @@
+"""Datasets, their demos and segments."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, status
+from sqlalchemy import select
+
+from backend.api.deps import CurrentAnnotator, Researcher, SessionDep, SettingsDep
+from backend.api.schemas import DatasetCreate, DatasetOut, DemoOut, SegmentOut
+from backend.db.models import Dataset, Demo, Segment
+from backend.services.datasets import DatasetExistsError, register_dataset
+from phirl.demos.hdf5 import DatasetFormatError
+
+router = APIRouter(tags=["datasets"])
+
+
+def get_or_404(session: SessionDep, model: type, item_id: int, what: str) -> object:
+    """A row by primary key, or 404 naming what was not found."""
+    row = session.get(model, item_id)
+    if row is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{what} {item_id} not found")
+    return row
+
+
+@router.post("/datasets", response_model=DatasetOut, status_code=status.HTTP_201_CREATED)
+def create_dataset(
+    body: DatasetCreate, session: SessionDep, settings: SettingsDep, _who: Researcher
+) -> Dataset:
+    """Register a robomimic-layout HDF5 file that is on the server (checked, copied, segmented)."""
+    try:
+        return register_dataset(session, body.path, settings.data_dir, name=body.name)
+    except DatasetExistsError as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
+    except DatasetFormatError as exc:
+        raise HTTPException(status.HTTP_400_BAD_REQUEST, str(exc)) from exc
+
+
+@router.get("/datasets", response_model=list[DatasetOut])
+def list_datasets(session: SessionDep, _who: CurrentAnnotator) -> list[Dataset]:
+    """Every registered dataset."""
+    return list(session.scalars(select(Dataset).order_by(Dataset.id)))
+
+
+@router.get("/datasets/{dataset_id}", response_model=DatasetOut)
+def get_dataset(dataset_id: int, session: SessionDep, _who: CurrentAnnotator) -> object:
+    """One dataset."""
+    return get_or_404(session, Dataset, dataset_id, "dataset")
+
+
+@router.get("/datasets/{dataset_id}/demos", response_model=list[DemoOut])
+def list_demos(dataset_id: int, session: SessionDep, _who: CurrentAnnotator) -> list[Demo]:
+    """The dataset's demos."""
+    get_or_404(session, Dataset, dataset_id, "dataset")
+    return list(session.scalars(select(Demo).where(Demo.dataset_id == dataset_id).order_by(Demo.id)))
+
+
+def segment_out(segment: Segment) -> SegmentOut:
+    """A segment's response body."""
+    return SegmentOut(
+        id=segment.id,
+        demo_id=segment.demo_id,
+        index=segment.index,
+        start_frame=segment.start_frame,
+        end_frame=segment.end_frame,
+        has_clip=segment.clip is not None,
+    )
+
+
+@router.get("/demos/{demo_id}/segments", response_model=list[SegmentOut])
+def list_segments(demo_id: int, session: SessionDep, _who: CurrentAnnotator) -> list[SegmentOut]:
+    """A demo's segments in frame order."""
+    demo = get_or_404(session, Demo, demo_id, "demo")
+    return [segment_out(s) for s in demo.segments]  # type: ignore[attr-defined]

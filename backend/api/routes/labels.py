@@ -1,0 +1,224 @@
+"""Progress labels: submit (idempotent), read, edit, undo; import and export."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Header, HTTPException, Query, status
+from fastapi.encoders import jsonable_encoder
+from fastapi.responses import JSONResponse, PlainTextResponse
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+
+from backend.api.deps import CurrentAnnotator, Researcher, SessionDep
+from backend.api.routes.campaigns import get_campaign
+from backend.api.schemas import (
+    ImportOut,
+    LabelEditOut,
+    LabelImport,
+    ProgressCreate,
+    ProgressEdit,
+    ProgressOut,
+)
+from backend.db.models import (
+    Annotator,
+    CampaignDemo,
+    Dataset,
+    IdempotencyRecord,
+    Mode,
+    ProgressLabel,
+    Role,
+    Segment,
+)
+from backend.services.campaigns import is_member
+from backend.services.labels import (
+    LabelImportError,
+    add_progress_label,
+    edit_progress_label,
+    export_csv,
+    export_reference,
+    import_reference,
+    undo_progress_label,
+)
+from phirl.labels.progress import DemoProgress
+from phirl.labels.reference_json import LabelFormatError, parse_segments, read_labels, to_payload
+
+router = APIRouter(tags=["labels"])
+
+
+def label_out(label: ProgressLabel) -> ProgressOut:
+    """A label's response body, with its history."""
+    return ProgressOut(
+        id=label.id,
+        segment_id=label.segment_id,
+        annotator_id=label.annotator_id,
+        campaign_id=label.campaign_id,
+        value=label.value,
+        start_value=label.start_value,
+        source=label.source,
+        created_at=label.created_at,
+        updated_at=label.updated_at,
+        deleted=label.deleted_at is not None,
+        history=[LabelEditOut.model_validate(h) for h in label.history],
+    )
+
+
+@router.post("/labels/progress", response_model=ProgressOut, status_code=status.HTTP_201_CREATED)
+def submit_progress(
+    body: ProgressCreate,
+    session: SessionDep,
+    who: CurrentAnnotator,
+    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+) -> JSONResponse:
+    """Store a progress label. A retry with the same ``Idempotency-Key`` returns the first result."""
+    if idempotency_key:
+        done = session.scalar(
+            select(IdempotencyRecord).where(
+                IdempotencyRecord.annotator_id == who.id, IdempotencyRecord.key == idempotency_key
+            )
+        )
+        if done is not None:
+            return JSONResponse(done.response, status_code=done.status_code)
+    campaign = get_campaign(session, body.campaign_id, who)
+    if not is_member(campaign, who):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign.id}")
+    if campaign.mode != Mode.progress:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"campaign {campaign.id} collects preferences")
+    segment = session.get(Segment, body.segment_id)
+    if segment is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"segment {body.segment_id} not found")
+    in_campaign = session.scalar(
+        select(CampaignDemo).where(
+            CampaignDemo.campaign_id == campaign.id, CampaignDemo.demo_id == segment.demo_id
+        )
+    )
+    if in_campaign is None:
+        raise HTTPException(
+            status.HTTP_403_FORBIDDEN, f"segment {segment.id} is not part of campaign {campaign.id}"
+        )
+    already = session.scalar(
+        select(ProgressLabel.id).where(
+            ProgressLabel.segment_id == segment.id,
+            ProgressLabel.campaign_id == campaign.id,
+            ProgressLabel.annotator_id == who.id,
+            ProgressLabel.deleted_at.is_(None),
+        )
+    )
+    if already is not None:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, f"you labelled segment {segment.id} already (label {already})"
+        )
+    label = add_progress_label(session, segment, who, body.value, campaign_id=campaign.id)
+    payload = jsonable_encoder(label_out(label))
+    if idempotency_key:
+        record = IdempotencyRecord(
+            annotator_id=who.id, key=idempotency_key, status_code=201, response=payload
+        )
+        try:
+            with session.begin_nested():
+                session.add(record)
+        except IntegrityError:
+            # A concurrent retry won the race: its label stands, ours is dropped with the request.
+            session.rollback()
+            done = session.scalar(
+                select(IdempotencyRecord).where(
+                    IdempotencyRecord.annotator_id == who.id, IdempotencyRecord.key == idempotency_key
+                )
+            )
+            if done is None:
+                raise
+            return JSONResponse(done.response, status_code=done.status_code)
+    return JSONResponse(payload, status_code=status.HTTP_201_CREATED)
+
+
+def _own_label(session: SessionDep, label_id: int, who: Annotator, write: bool) -> ProgressLabel:
+    label = session.get(ProgressLabel, label_id)
+    if label is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"label {label_id} not found")
+    if label.annotator_id != who.id and (write or who.role == Role.annotator):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, f"label {label_id} is not yours")
+    return label
+
+
+@router.get("/labels/progress/{label_id}", response_model=ProgressOut)
+def read_progress(label_id: int, session: SessionDep, who: CurrentAnnotator) -> ProgressOut:
+    """One label with its history (one's own; researchers any)."""
+    return label_out(_own_label(session, label_id, who, write=False))
+
+
+@router.patch("/labels/progress/{label_id}", response_model=ProgressOut)
+def edit_progress(
+    label_id: int, body: ProgressEdit, session: SessionDep, who: CurrentAnnotator
+) -> ProgressOut:
+    """Change one's own label; the old value stays in its history."""
+    label = _own_label(session, label_id, who, write=True)
+    if label.deleted_at is not None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"label {label_id} was undone")
+    edit_progress_label(label, body.value)
+    session.flush()
+    return label_out(label)
+
+
+@router.delete("/labels/progress/{label_id}", response_model=ProgressOut)
+def undo_progress(label_id: int, session: SessionDep, who: CurrentAnnotator) -> ProgressOut:
+    """Undo one's own label (kept with its history, no longer counted)."""
+    label = _own_label(session, label_id, who, write=True)
+    if label.deleted_at is None:
+        undo_progress_label(label)
+        session.flush()
+    return label_out(label)
+
+
+def _dataset(session: SessionDep, dataset_id: int) -> Dataset:
+    dataset = session.get(Dataset, dataset_id)
+    if dataset is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {dataset_id} not found")
+    return dataset
+
+
+@router.post(
+    "/datasets/{dataset_id}/labels/import", response_model=ImportOut, status_code=status.HTTP_201_CREATED
+)
+def import_labels(dataset_id: int, body: LabelImport, session: SessionDep, who: Researcher) -> ImportOut:
+    """Import reference-format progress labels (one transaction: all or nothing)."""
+    dataset = _dataset(session, dataset_id)
+    try:
+        if body.path is not None:
+            labels, _report = read_labels(body.path)
+        else:
+            labels = {
+                name: DemoProgress(demo=name, segments=parse_segments(payload, f"labels[{name!r}]"))
+                for name, payload in (body.labels or {}).items()
+            }
+    except LabelFormatError as exc:
+        raise HTTPException(422, str(exc)) from exc
+    if not labels:
+        raise HTTPException(422, "no labels to import")
+    owner = who
+    if body.annotator_name and body.annotator_name != who.name:
+        owner = session.scalar(select(Annotator).where(Annotator.name == body.annotator_name))
+        if owner is None:
+            owner = Annotator(name=body.annotator_name, role=Role.annotator)
+            session.add(owner)
+            session.flush()
+    try:
+        count = import_reference(session, dataset, labels, owner, source=body.source)
+    except LabelImportError as exc:
+        raise HTTPException(422, str(exc)) from exc
+    return ImportOut(demos=len(labels), labels=count, annotator_id=owner.id)
+
+
+@router.get("/datasets/{dataset_id}/labels/export", response_model=None)
+def export_labels(
+    dataset_id: int,
+    session: SessionDep,
+    _who: Researcher,
+    format: Literal["json", "csv"] = "json",
+    annotator_id: Annotated[int | None, Query(description="Only this annotator's labels.")] = None,
+) -> JSONResponse | PlainTextResponse:
+    """Live progress labels: reference JSON (``{demo: [segments]}``) or CSV."""
+    dataset = _dataset(session, dataset_id)
+    if format == "csv":
+        return PlainTextResponse(export_csv(session, dataset, annotator_id), media_type="text/csv")
+    exported = export_reference(session, dataset, annotator_id)
+    return JSONResponse({name: to_payload(p) for name, p in exported.items()})

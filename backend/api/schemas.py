@@ -1,0 +1,202 @@
+"""Request and response bodies (pydantic)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from backend.db.models import Mode, Role, Source
+
+#: Progress on the 0-100 scale; NaN and infinities are refused.
+Progress = Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
+
+
+class ORM(BaseModel):
+    """A response read from ORM attributes."""
+
+    model_config = ConfigDict(from_attributes=True)
+
+
+class DatasetCreate(BaseModel):
+    """Register a file that is already on the server."""
+
+    path: str = Field(description="Server-side path of a robomimic-layout HDF5 file.")
+    name: str | None = Field(default=None, max_length=100, description="Default: the file's stem.")
+
+
+class DatasetOut(ORM):
+    """A registered dataset."""
+
+    id: int
+    name: str
+    env_name: str
+    env_type: int
+    num_demos: int
+    created_at: datetime
+    summary: dict[str, Any]
+
+
+class DemoOut(ORM):
+    """A demo of a dataset."""
+
+    id: int
+    dataset_id: int
+    name: str
+    length: int
+    operator: str | None
+
+
+class SegmentOut(ORM):
+    """A segment (frame range) of a demo."""
+
+    id: int
+    demo_id: int
+    index: int | None
+    start_frame: int
+    end_frame: int
+    has_clip: bool = False
+
+
+class AnnotatorCreate(BaseModel):
+    """A new account."""
+
+    name: str = Field(min_length=1, max_length=100)
+    role: Role = Role.annotator
+
+
+class AnnotatorOut(ORM):
+    """An account."""
+
+    id: int
+    name: str
+    role: Role
+    active: bool
+
+
+class AnnotatorWithToken(AnnotatorOut):
+    """A new account and its token, shown this once."""
+
+    token: str
+
+
+class TokenOut(BaseModel):
+    """A new token, shown this once."""
+
+    token: str
+
+
+class CampaignCreate(BaseModel):
+    """A new campaign: a seeded random ``fraction`` of the dataset's demos, or ``demo_names``."""
+
+    name: str = Field(min_length=1, max_length=200)
+    dataset_id: int
+    mode: Mode = Mode.progress
+    fraction: float | None = Field(default=None, gt=0.0, le=1.0)
+    demo_names: list[str] | None = Field(default=None, min_length=1)
+    seed: int = 0
+    k: int = Field(default=1, ge=1, le=100, description="Labels wanted per item.")
+    blind: bool = True
+    members: list[int] = Field(default_factory=list, description="Annotator ids who may label.")
+
+    @model_validator(mode="after")
+    def _one_selection(self) -> CampaignCreate:
+        if (self.fraction is None) == (self.demo_names is None):
+            raise ValueError("give exactly one of 'fraction' and 'demo_names'")
+        return self
+
+
+class CampaignOut(ORM):
+    """A campaign."""
+
+    id: int
+    name: str
+    dataset_id: int
+    mode: Mode
+    fraction: float | None
+    seed: int
+    k: int
+    blind: bool
+    demo_ids: list[int]
+    member_ids: list[int]
+
+
+class CampaignMembers(BaseModel):
+    """Annotators to add to a campaign."""
+
+    annotator_ids: list[int] = Field(min_length=1)
+
+
+class ProgressCreate(BaseModel):
+    """An annotator's progress for a segment's end frame."""
+
+    segment_id: int
+    campaign_id: int
+    value: Progress
+
+
+class ProgressEdit(BaseModel):
+    """A new value for one's own label."""
+
+    value: Progress
+
+
+class LabelEditOut(ORM):
+    """One entry of a label's history."""
+
+    action: str
+    old_value: float | None
+    new_value: float | None
+    at: datetime
+
+
+class ProgressOut(ORM):
+    """A progress label."""
+
+    id: int
+    segment_id: int
+    annotator_id: int
+    campaign_id: int | None
+    value: float
+    start_value: float | None
+    source: Source
+    created_at: datetime
+    updated_at: datetime
+    deleted: bool
+    history: list[LabelEditOut] = []
+
+
+class QueueItem(BaseModel):
+    """The next segment for the caller, with others' labels unless the campaign is blind."""
+
+    campaign_id: int
+    segment: SegmentOut
+    demo: DemoOut
+    others: list[float] | None
+    remaining: int
+
+
+class LabelImport(BaseModel):
+    """Reference-format labels: ``{demo name: [segments]}``, or a server path (file or folder)."""
+
+    labels: dict[str, Any] | None = None
+    path: str | None = None
+    annotator_name: str | None = Field(
+        default=None, max_length=100, description="Whose labels these are (created as an annotator if new)."
+    )
+    source: Source = Source.human
+
+    @model_validator(mode="after")
+    def _one_input(self) -> LabelImport:
+        if (self.labels is None) == (self.path is None):
+            raise ValueError("give exactly one of 'labels' and 'path'")
+        return self
+
+
+class ImportOut(BaseModel):
+    """What an import stored."""
+
+    demos: int
+    labels: int
+    annotator_id: int

@@ -1,0 +1,66 @@
+"""The ``phirl`` command: the core library's commands plus the service's (``db``, ``api``).
+
+The console script points here so that ``phirl/`` itself never imports the web stack; service
+modules are imported inside the commands.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from phirl.cli import app, console
+
+db_app = typer.Typer(help="The service's database (Alembic migrations).", no_args_is_help=True)
+app.add_typer(db_app, name="db")
+
+
+@db_app.command("upgrade")
+def db_upgrade(revision: Annotated[str, typer.Argument(help="Target revision.")] = "head") -> None:
+    """Migrate the database (PHIRL_DATABASE_URL, default a SQLite file in PHIRL_DATA_DIR) to head."""
+    from backend.core.config import get_settings
+    from backend.db.migrate import upgrade
+
+    url = get_settings().resolved_database_url
+    upgrade(url, revision)
+    console.print(f"database at {url.split('@')[-1]} is at {revision}")
+
+
+@db_app.command("downgrade")
+def db_downgrade(revision: Annotated[str, typer.Argument(help="Target revision.")] = "base") -> None:
+    """Migrate the database down (default: to empty)."""
+    from backend.core.config import get_settings
+    from backend.db.migrate import downgrade
+
+    url = get_settings().resolved_database_url
+    downgrade(url, revision)
+    console.print(f"database at {url.split('@')[-1]} is at {revision}")
+
+
+@app.command("api")
+def api(
+    host: Annotated[str, typer.Option(help="Interface to bind.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="Port.")] = 8000,
+    workers: Annotated[int, typer.Option(help="uvicorn worker processes.")] = 1,
+) -> None:
+    """Serve the REST API alone (migrate first with `phirl db upgrade`); docs at /docs."""
+    import uvicorn
+
+    from backend.core.config import get_settings
+    from backend.db.session import make_engine, make_session_factory, session_scope
+    from backend.services.accounts import bootstrap_admin
+
+    settings = get_settings()
+    with session_scope(make_session_factory(make_engine(settings.resolved_database_url))) as session:
+        made = bootstrap_admin(session, settings.admin_token)
+    if made is not None and not settings.admin_token:
+        console.print(f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]")
+    console.print(f"phirl API on http://{host}:{port}/api (docs: http://{host}:{port}/docs)")
+    uvicorn.run(
+        "backend.main:create_app", factory=True, host=host, port=port, workers=workers, log_level="info"
+    )
+
+
+if __name__ == "__main__":
+    app()

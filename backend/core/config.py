@@ -1,0 +1,38 @@
+"""Service settings, from ``PHIRL_*`` environment variables (pydantic-settings)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Everything the service reads from its environment; names are part of the user interface."""
+
+    model_config = SettingsConfigDict(env_prefix="PHIRL_", env_file=".env", extra="ignore")
+
+    #: Clips, uploads, registered datasets and artefacts live here.
+    data_dir: Path = Path("data")
+    #: SQLAlchemy URL; default a SQLite file under the data dir. Postgres:
+    #: ``postgresql+psycopg://user@host:5432/db``.
+    database_url: str | None = None
+    #: Bootstraps the first admin when the database has none (the token itself, kept hashed).
+    admin_token: str | None = None
+    #: Largest accepted upload, in megabytes.
+    max_upload_mb: int = Field(default=512, ge=1)
+
+    @property
+    def resolved_database_url(self) -> str:
+        """The database URL, defaulting to ``sqlite:///DATA_DIR/phirl.db``."""
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'phirl.db').resolve()}"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """The process's settings (read once)."""
+    return Settings()

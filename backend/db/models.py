@@ -1,0 +1,266 @@
+"""The service's tables (SQLAlchemy 2 typed models). Alembic migrations live in ``migrations/``."""
+
+from __future__ import annotations
+
+import enum
+from datetime import datetime, timezone
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Enum,
+    Float,
+    ForeignKey,
+    Integer,
+    MetaData,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+# Stable constraint names, so migrations can refer to them on every backend.
+NAMING = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+def utcnow() -> datetime:
+    """Timezone-aware now, in UTC."""
+    return datetime.now(timezone.utc)
+
+
+class Base(DeclarativeBase):
+    """Declarative base with the naming convention."""
+
+    metadata = MetaData(naming_convention=NAMING)
+
+
+class Role(str, enum.Enum):
+    """What an annotator account may do: admins manage accounts, researchers campaigns."""
+
+    admin = "admin"
+    researcher = "researcher"
+    annotator = "annotator"
+
+
+class Mode(str, enum.Enum):
+    """What a campaign collects."""
+
+    progress = "progress"
+    preference = "preference"
+
+
+class Source(str, enum.Enum):
+    """Where a label came from."""
+
+    human = "human"
+    simulated = "simulated"
+    model = "model"
+    vlm = "vlm"
+
+
+class Choice(str, enum.Enum):
+    """A preference answer."""
+
+    left = "left"
+    right = "right"
+    equal = "equal"
+    skip = "skip"
+
+
+def _enum(cls: type[enum.Enum]) -> Enum:
+    # Stored as strings with a CHECK constraint, the same on SQLite and Postgres.
+    return Enum(cls, native_enum=False, length=16, validate_strings=True)
+
+
+class Dataset(Base):
+    """A registered demonstration file (robomimic layout) under the data dir."""
+
+    __tablename__ = "datasets"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)
+    env_name: Mapped[str] = mapped_column(String(200))
+    env_type: Mapped[int] = mapped_column(Integer)
+    path: Mapped[str] = mapped_column(Text)
+    num_demos: Mapped[int] = mapped_column(Integer)
+    summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    clips_dir: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    demos: Mapped[list[Demo]] = relationship(back_populates="dataset", cascade="all, delete-orphan")
+
+
+class Demo(Base):
+    """One demonstration of a dataset; ``length`` is its number of transitions (frames - 1)."""
+
+    __tablename__ = "demos"
+    __table_args__ = (UniqueConstraint("dataset_id", "name"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    dataset_id: Mapped[int] = mapped_column(ForeignKey("datasets.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(100))
+    length: Mapped[int] = mapped_column(Integer)
+    operator: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    dataset: Mapped[Dataset] = relationship(back_populates="demos")
+    segments: Mapped[list[Segment]] = relationship(
+        back_populates="demo", cascade="all, delete-orphan", order_by="Segment.start_frame"
+    )
+
+
+class Segment(Base):
+    """Frames ``start_frame..end_frame`` of a demo.
+
+    A demo's default segments split it equally; imported labels may add others (their own
+    boundaries).
+    """
+
+    __tablename__ = "segments"
+    __table_args__ = (UniqueConstraint("demo_id", "start_frame", "end_frame"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    demo_id: Mapped[int] = mapped_column(ForeignKey("demos.id", ondelete="CASCADE"), index=True)
+    #: Position among the demo's default equal segments; None for segments added by imports.
+    index: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    start_frame: Mapped[int] = mapped_column(Integer)
+    end_frame: Mapped[int] = mapped_column(Integer)
+    #: Rendered files, relative to the dataset's clips dir (None until rendered).
+    clip: Mapped[str | None] = mapped_column(Text, nullable=True)
+    poster: Mapped[str | None] = mapped_column(Text, nullable=True)
+    demo: Mapped[Demo] = relationship(back_populates="segments")
+
+
+class Annotator(Base):
+    """A person (or a program) that labels, with a role."""
+
+    __tablename__ = "annotators"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)
+    role: Mapped[Role] = mapped_column(_enum(Role))
+    active: Mapped[bool] = mapped_column(Boolean, default=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Token(Base):
+    """A bearer token, stored as its SHA-256 only."""
+
+    __tablename__ = "tokens"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id", ondelete="CASCADE"), index=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    revoked_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    annotator: Mapped[Annotator] = relationship()
+
+
+class Campaign(Base):
+    """A labelling job: which demos of a dataset, what to collect, how many labels per item."""
+
+    __tablename__ = "campaigns"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    dataset_id: Mapped[int] = mapped_column(ForeignKey("datasets.id", ondelete="CASCADE"), index=True)
+    mode: Mapped[Mode] = mapped_column(_enum(Mode))
+    #: Seeded random share of the dataset's demos (None when ``demo_names`` was given).
+    fraction: Mapped[float | None] = mapped_column(Float, nullable=True)
+    seed: Mapped[int] = mapped_column(Integer, default=0)
+    #: Labels wanted per item (segment or pair).
+    k: Mapped[int] = mapped_column(Integer, default=1)
+    #: Blind: annotators never see others' labels.
+    blind: Mapped[bool] = mapped_column(Boolean, default=True)
+    created_by: Mapped[int] = mapped_column(ForeignKey("annotators.id"))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    demos: Mapped[list[Demo]] = relationship(secondary="campaign_demos", order_by="Demo.id")
+    members: Mapped[list[Annotator]] = relationship(secondary="campaign_members", order_by="Annotator.id")
+
+
+class CampaignDemo(Base):
+    """A demo chosen for a campaign."""
+
+    __tablename__ = "campaign_demos"
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id", ondelete="CASCADE"), primary_key=True)
+    demo_id: Mapped[int] = mapped_column(ForeignKey("demos.id", ondelete="CASCADE"), primary_key=True)
+
+
+class CampaignMember(Base):
+    """An annotator who may label in a campaign."""
+
+    __tablename__ = "campaign_members"
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id", ondelete="CASCADE"), primary_key=True)
+    annotator_id: Mapped[int] = mapped_column(
+        ForeignKey("annotators.id", ondelete="CASCADE"), primary_key=True
+    )
+
+
+class ProgressLabel(Base):
+    """Progress judged at a segment's end (``value``) and, for imports, at its start."""
+
+    __tablename__ = "progress_labels"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    segment_id: Mapped[int] = mapped_column(ForeignKey("segments.id", ondelete="CASCADE"), index=True)
+    annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id"), index=True)
+    campaign_id: Mapped[int | None] = mapped_column(ForeignKey("campaigns.id"), nullable=True, index=True)
+    value: Mapped[float] = mapped_column(Float)
+    #: Progress at the segment's start as the source gave it (reference files carry both ends).
+    start_value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    source: Mapped[Source] = mapped_column(_enum(Source), default=Source.human)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    #: Set by undo; undone labels are kept (with their history) but count for nothing.
+    deleted_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    segment: Mapped[Segment] = relationship()
+    history: Mapped[list[ProgressLabelEdit]] = relationship(
+        back_populates="label", cascade="all, delete-orphan", order_by="ProgressLabelEdit.id"
+    )
+
+
+class ProgressLabelEdit(Base):
+    """One change to a progress label: created, edited, undone."""
+
+    __tablename__ = "progress_label_edits"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    label_id: Mapped[int] = mapped_column(ForeignKey("progress_labels.id", ondelete="CASCADE"), index=True)
+    action: Mapped[str] = mapped_column(String(16))
+    old_value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    new_value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    label: Mapped[ProgressLabel] = relationship(back_populates="history")
+
+
+class PreferencePair(Base):
+    """Two segments shown side by side in a preference campaign."""
+
+    __tablename__ = "preference_pairs"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id", ondelete="CASCADE"), index=True)
+    left_segment_id: Mapped[int] = mapped_column(ForeignKey("segments.id", ondelete="CASCADE"))
+    right_segment_id: Mapped[int] = mapped_column(ForeignKey("segments.id", ondelete="CASCADE"))
+
+
+class PreferenceLabel(Base):
+    """One annotator's answer for a pair."""
+
+    __tablename__ = "preference_labels"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    pair_id: Mapped[int] = mapped_column(ForeignKey("preference_pairs.id", ondelete="CASCADE"), index=True)
+    annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id"), index=True)
+    choice: Mapped[Choice] = mapped_column(_enum(Choice))
+    source: Mapped[Source] = mapped_column(_enum(Source), default=Source.human)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    deleted_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+
+class IdempotencyRecord(Base):
+    """The first response to a request sent with an ``Idempotency-Key``, replayed on retries."""
+
+    __tablename__ = "idempotency_records"
+    __table_args__ = (UniqueConstraint("annotator_id", "key"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id", ondelete="CASCADE"))
+    key: Mapped[str] = mapped_column(String(200))
+    status_code: Mapped[int] = mapped_column(Integer)
+    response: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

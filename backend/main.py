@@ -1,0 +1,60 @@
+"""The FastAPI app: ``create_app(settings)``; ``phirl api`` serves it with uvicorn."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from backend.api.routes import annotators, campaigns, datasets, labels
+from backend.core.config import Settings, get_settings
+from backend.db.session import make_engine, make_session_factory, session_scope
+from backend.services.accounts import bootstrap_admin
+
+
+def _finite(value: Any) -> Any:
+    """Replace NaN and infinities (which JSON cannot carry) by their names, recursively."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+async def _validation_error(_request: Request, exc: Exception) -> JSONResponse:
+    # FastAPI's own handler echoes the rejected input; an "Infinity" in a body then fails to
+    # encode and the client would get a 500 instead of the 422.
+    errors = exc.errors() if isinstance(exc, RequestValidationError) else [{"msg": str(exc)}]
+    return JSONResponse(status_code=422, content={"detail": jsonable_encoder(_finite(list(errors)))})
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the app on the settings' database (which must be migrated: ``phirl db upgrade``)."""
+    settings = settings or get_settings()
+    app = FastAPI(title="phirl", version="0.1.0", docs_url="/docs", openapi_url="/openapi.json")
+    engine = make_engine(settings.resolved_database_url)
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.session_factory = make_session_factory(engine)
+    if settings.admin_token:
+        with session_scope(app.state.session_factory) as session:
+            bootstrap_admin(session, settings.admin_token)
+
+    api = APIRouter(prefix="/api")
+
+    @api.get("/health", tags=["meta"])
+    def health() -> dict[str, str]:
+        """Liveness check."""
+        return {"status": "ok"}
+
+    for module in (datasets, annotators, campaigns, labels):
+        api.include_router(module.router)
+    app.include_router(api)
+    return app

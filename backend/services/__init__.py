@@ -1,0 +1,1 @@
+"""Domain operations on the database; routes stay thin and call these."""

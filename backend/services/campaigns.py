@@ -1,0 +1,53 @@
+"""Campaigns: which demos, who labels, and what to show each annotator next."""
+
+from __future__ import annotations
+
+import numpy as np
+from sqlalchemy import and_, func, select
+from sqlalchemy.orm import Session
+
+from backend.db.models import Annotator, Campaign, CampaignDemo, Demo, ProgressLabel, Segment
+from phirl.demos.hdf5 import demo_sort_key
+
+
+def choose_demos(demos: list[Demo], fraction: float, seed: int) -> list[Demo]:
+    """A seeded random ``fraction`` of ``demos`` (at least one), in name order.
+
+    The same rule as the training loop's annotated subset: ``round(fraction * n)`` demos drawn
+    without replacement by ``numpy.random.default_rng(seed)`` from the name-sorted list.
+    """
+    ordered = sorted(demos, key=lambda d: demo_sort_key(d.name))
+    k = max(1, round(fraction * len(ordered)))
+    picked = np.random.default_rng(seed).choice(len(ordered), size=k, replace=False)
+    return [ordered[i] for i in sorted(int(i) for i in picked)]
+
+
+def is_member(campaign: Campaign, annotator: Annotator) -> bool:
+    """Whether ``annotator`` may label in ``campaign`` (a member, or its creator)."""
+    return campaign.created_by == annotator.id or any(m.id == annotator.id for m in campaign.members)
+
+
+def next_segment(session: Session, campaign: Campaign, annotator: Annotator) -> tuple[Segment | None, int]:
+    """The caller's next segment and how many remain for them.
+
+    A segment is due while it has fewer than ``k`` live labels in the campaign and none of them is
+    the caller's; segments come in demo order, then time order. Undone labels do not count.
+    """
+    live = and_(ProgressLabel.campaign_id == campaign.id, ProgressLabel.deleted_at.is_(None))
+    counts = (
+        select(ProgressLabel.segment_id, func.count().label("n"))
+        .where(live)
+        .group_by(ProgressLabel.segment_id)
+        .subquery()
+    )
+    mine = select(ProgressLabel.segment_id).where(live, ProgressLabel.annotator_id == annotator.id)
+    query = (
+        select(Segment)
+        .join(Demo, Demo.id == Segment.demo_id)
+        .join(CampaignDemo, and_(CampaignDemo.demo_id == Demo.id, CampaignDemo.campaign_id == campaign.id))
+        .outerjoin(counts, counts.c.segment_id == Segment.id)
+        .where(Segment.index.is_not(None), func.coalesce(counts.c.n, 0) < campaign.k, Segment.id.not_in(mine))
+        .order_by(Demo.id, Segment.index)
+    )
+    remaining = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    return session.scalars(query.limit(1)).first(), int(remaining)

@@ -1,0 +1,173 @@
+"""Progress labels: submit, edit, undo; import and export in the reference JSON format and CSV."""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Mapping
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.db.models import (
+    Annotator,
+    Dataset,
+    Demo,
+    ProgressLabel,
+    ProgressLabelEdit,
+    Segment,
+    Source,
+    utcnow,
+)
+from phirl.demos.hdf5 import demo_sort_key
+from phirl.labels.progress import DemoProgress
+from phirl.labels.progress import Segment as LabelSegment
+
+
+class LabelImportError(ValueError):
+    """Labels that do not fit the dataset (unknown demos, frames past a demo's end)."""
+
+
+def add_progress_label(
+    session: Session,
+    segment: Segment,
+    annotator: Annotator,
+    value: float,
+    campaign_id: int | None = None,
+    source: Source = Source.human,
+    start_value: float | None = None,
+) -> ProgressLabel:
+    """Store one label with its "created" history entry."""
+    label = ProgressLabel(
+        segment_id=segment.id,
+        annotator_id=annotator.id,
+        campaign_id=campaign_id,
+        value=value,
+        start_value=start_value,
+        source=source,
+    )
+    label.history.append(ProgressLabelEdit(action="created", old_value=None, new_value=value))
+    session.add(label)
+    session.flush()
+    return label
+
+
+def edit_progress_label(label: ProgressLabel, value: float) -> None:
+    """Change a label's value, keeping the old one in its history."""
+    label.history.append(ProgressLabelEdit(action="edited", old_value=label.value, new_value=value))
+    label.value = value
+    label.updated_at = utcnow()
+
+
+def undo_progress_label(label: ProgressLabel) -> None:
+    """Withdraw a label (kept, with history, but no longer counted or exported)."""
+    label.history.append(ProgressLabelEdit(action="undone", old_value=label.value, new_value=None))
+    label.deleted_at = utcnow()
+
+
+def import_reference(
+    session: Session,
+    dataset: Dataset,
+    labels: Mapping[str, DemoProgress],
+    annotator: Annotator,
+    source: Source = Source.human,
+) -> int:
+    """Store reference-format labels for ``dataset`` as ``annotator``'s; returns the label count.
+
+    Segments with the file's own boundaries are added where the dataset lacks them. Everything is
+    checked before anything is added; the caller's transaction makes the import all or nothing.
+    """
+    demos = {d.name: d for d in session.scalars(select(Demo).where(Demo.dataset_id == dataset.id))}
+    unknown = sorted(set(labels) - set(demos), key=demo_sort_key)
+    if unknown:
+        shown = ", ".join(unknown[:5]) + (" ..." if len(unknown) > 5 else "")
+        raise LabelImportError(f"{len(unknown)} demos are not in dataset {dataset.name!r}: {shown}")
+    for name, progress in labels.items():
+        last = demos[name].length - 1
+        for i, seg in enumerate(progress.segments):
+            if seg.end_step > last:
+                raise LabelImportError(
+                    f"{name}: segment {i} ends at frame {seg.end_step}, past the demo's last frame {last}"
+                )
+    count = 0
+    for name, progress in labels.items():
+        demo = demos[name]
+        existing = {(s.start_frame, s.end_frame): s for s in demo.segments}
+        for seg in progress.segments:
+            segment = existing.get((seg.start_step, seg.end_step))
+            if segment is None:
+                segment = Segment(demo_id=demo.id, start_frame=seg.start_step, end_frame=seg.end_step)
+                session.add(segment)
+                session.flush()
+                existing[(seg.start_step, seg.end_step)] = segment
+            add_progress_label(
+                session, segment, annotator, seg.end_progress, source=source, start_value=seg.start_progress
+            )
+            count += 1
+    return count
+
+
+def _live_labels(
+    session: Session, dataset: Dataset, annotator_id: int | None
+) -> list[tuple[Demo, Segment, ProgressLabel]]:
+    query = (
+        select(Demo, Segment, ProgressLabel)
+        .join(Segment, Segment.demo_id == Demo.id)
+        .join(ProgressLabel, ProgressLabel.segment_id == Segment.id)
+        .where(Demo.dataset_id == dataset.id, ProgressLabel.deleted_at.is_(None))
+        .order_by(Demo.id, Segment.start_frame, Segment.end_frame, ProgressLabel.id)
+    )
+    if annotator_id is not None:
+        query = query.where(ProgressLabel.annotator_id == annotator_id)
+    return [tuple(row) for row in session.execute(query)]  # type: ignore[misc]
+
+
+def export_reference(
+    session: Session, dataset: Dataset, annotator_id: int | None = None
+) -> dict[str, DemoProgress]:
+    """The live labels per demo in the reference format (one annotator's, or everyone's).
+
+    A segment's ``start_progress`` is the value given for it (imports) or else the previous
+    segment's end value (0 before the first).
+    """
+    out: dict[str, DemoProgress] = {}
+    for demo, segment, label in _live_labels(session, dataset, annotator_id):
+        progress = out.setdefault(demo.name, DemoProgress(demo=demo.name, segments=[]))
+        previous = progress.segments[-1].end_progress if progress.segments else 0.0
+        start = label.start_value if label.start_value is not None else previous
+        progress.segments.append(LabelSegment(segment.start_frame, segment.end_frame, start, label.value))
+    return dict(sorted(out.items(), key=lambda kv: demo_sort_key(kv[0])))
+
+
+CSV_FIELDS = (
+    "demo",
+    "start_step",
+    "end_step",
+    "start_progress",
+    "end_progress",
+    "annotator",
+    "source",
+    "label_id",
+)
+
+
+def export_csv(session: Session, dataset: Dataset, annotator_id: int | None = None) -> str:
+    """Every live label as one CSV row."""
+    names = {a.id: a.name for a in session.scalars(select(Annotator))}
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(CSV_FIELDS)
+    for demo, segment, label in _live_labels(session, dataset, annotator_id):
+        writer.writerow(
+            [
+                demo.name,
+                segment.start_frame,
+                segment.end_frame,
+                "" if label.start_value is None else label.start_value,
+                label.value,
+                names.get(label.annotator_id, ""),
+                label.source.value,
+                label.id,
+            ]
+        )
+    return buf.getvalue()

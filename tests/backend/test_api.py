@@ -1,0 +1,194 @@
+"""The REST API over httpx, on SQLite and Postgres: auth, datasets, campaigns, queue, labels."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import h5py
+import pytest
+from fastapi.testclient import TestClient
+
+from tests.backend.conftest import add_user
+
+
+def _register(client: TestClient, path: Path, name: str = "fl12") -> dict:
+    r = client.post("/api/datasets", json={"path": str(path), "name": name})
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def _campaign(client: TestClient, dataset_id: int, members: list[int], **kw: object) -> dict:
+    body = {"name": "c", "dataset_id": dataset_id, "fraction": 0.25, "seed": 1, "members": members, **kw}
+    r = client.post("/api/campaigns", json=body)
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def test_auth_errors(client: TestClient) -> None:
+    assert client.get("/api/health").json() == {"status": "ok"}
+    assert client.get("/api/me").json()["role"] == "admin"
+    assert client.get("/api/me", headers={"Authorization": ""}).status_code == 401
+    r = client.get("/api/me", headers={"Authorization": "Bearer nope"})
+    assert r.status_code == 401 and "invalid" in r.json()["detail"]
+    uid, ann = add_user(client, "ann")
+    assert client.get("/api/annotators", headers=ann).status_code == 403
+    assert client.post("/api/campaigns", headers=ann, json={}).status_code in (403, 422)
+    assert client.post("/api/annotators", json={"name": "ann"}).status_code == 409
+    # Revoked tokens stop working.
+    assert client.delete(f"/api/annotators/{uid}/tokens").json() == {"revoked": 1}
+    assert client.get("/api/me", headers=ann).status_code == 401
+
+
+def test_datasets_demos_segments(client: TestClient, demo_file: Path, tmp_path: Path) -> None:
+    ds = _register(client, demo_file)
+    assert ds["num_demos"] == 12 and ds["env_name"] == "phirl/FastLift-v0"
+    assert [d["id"] for d in client.get("/api/datasets").json()] == [ds["id"]]
+    demos = client.get(f"/api/datasets/{ds['id']}/demos").json()
+    assert [d["name"] for d in demos] == [f"demo_{i}" for i in range(12)]
+    segs = client.get(f"/api/demos/{demos[0]['id']}/segments").json()
+    assert len(segs) == 10 and segs[0]["start_frame"] == 0 and segs[-1]["end_frame"] == demos[0]["length"] - 1
+    assert all(a["end_frame"] == b["start_frame"] for a, b in itertools.pairwise(segs))
+    assert client.get("/api/datasets/999").status_code == 404
+    assert client.get("/api/demos/999/segments").status_code == 404
+    assert client.post("/api/datasets", json={"path": str(demo_file), "name": "fl12"}).status_code == 409
+    # A corrupt file: 400, and nothing registered.
+    bad = tmp_path / "bad.hdf5"
+    with h5py.File(bad, "w") as f:
+        f.create_group("data")
+    r = client.post("/api/datasets", json={"path": str(bad)})
+    assert r.status_code == 400 and "env_args" in r.json()["detail"]
+    assert len(client.get("/api/datasets").json()) == 1
+
+
+def test_campaign_selection(client: TestClient, demo_file: Path) -> None:
+    ds = _register(client, demo_file)
+    a = _campaign(client, ds["id"], [])
+    b = _campaign(client, ds["id"], [])
+    assert len(a["demo_ids"]) == 3 and a["demo_ids"] == b["demo_ids"]  # round(0.25 * 12), seeded
+    c = _campaign(client, ds["id"], [], seed=2)
+    assert c["demo_ids"] != a["demo_ids"]
+    named = client.post(
+        "/api/campaigns", json={"name": "n", "dataset_id": ds["id"], "demo_names": ["demo_3", "demo_1"]}
+    )
+    assert named.status_code == 201 and len(named.json()["demo_ids"]) == 2
+    both = {"name": "x", "dataset_id": ds["id"], "fraction": 0.5, "demo_names": ["demo_1"]}
+    assert client.post("/api/campaigns", json=both).status_code == 422
+    unknown = {"name": "x", "dataset_id": ds["id"], "demo_names": ["demo_99"]}
+    assert client.post("/api/campaigns", json=unknown).status_code == 404
+
+
+def test_queue_respects_k_and_never_repeats(client: TestClient, demo_file: Path) -> None:
+    ds = _register(client, demo_file)
+    ids, heads = zip(*(add_user(client, n) for n in ("a1", "a2", "a3")), strict=True)
+    camp = _campaign(client, ds["id"], list(ids), k=2, fraction=1 / 12, blind=False)
+    total = 10  # one demo, ten segments
+    seen: dict[int, list[int]] = {i: [] for i in range(3)}
+    for who in (0, 1):
+        for _ in range(total):
+            item = client.get(
+                "/api/queue/next", params={"campaign_id": camp["id"]}, headers=heads[who]
+            ).json()
+            seg = item["segment"]["id"]
+            assert seg not in seen[who]
+            if who == 1:
+                assert item["others"] == [50.0]  # not blind: a1's label is visible
+            seen[who].append(seg)
+            r = client.post(
+                "/api/labels/progress",
+                json={"segment_id": seg, "campaign_id": camp["id"], "value": 50},
+                headers=heads[who],
+            )
+            assert r.status_code == 201, r.text
+        assert (
+            client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=heads[who]).status_code
+            == 204
+        )
+    # Every segment has k = 2 labels: nothing is left for a third annotator.
+    assert (
+        client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=heads[2]).status_code == 204
+    )
+    _outsider_id, outsider = add_user(client, "out")
+    assert (
+        client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=outsider).status_code == 403
+    )
+
+
+def test_blind_campaign_hides_labels(client: TestClient, demo_file: Path) -> None:
+    ds = _register(client, demo_file)
+    (i1, h1), (i2, h2) = add_user(client, "b1"), add_user(client, "b2")
+    camp = _campaign(client, ds["id"], [i1, i2], k=2, fraction=1 / 12, blind=True)
+    item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=h1).json()
+    body = {"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": 40}
+    assert client.post("/api/labels/progress", json=body, headers=h1).status_code == 201
+    item2 = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=h2).json()
+    assert item2["segment"]["id"] == item["segment"]["id"] and item2["others"] is None
+
+
+@pytest.mark.parametrize("value", ["101", "-0.5", '"abc"', "null", '"NaN"', "Infinity", "NaN", "[50]"])
+def test_bad_progress_values_are_422_and_store_nothing(
+    client: TestClient, demo_file: Path, value: str
+) -> None:
+    ds = _register(client, demo_file)
+    uid, head = add_user(client, "v")
+    camp = _campaign(client, ds["id"], [uid], fraction=1 / 12)
+    seg = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=head).json()["segment"][
+        "id"
+    ]
+    payload = f'{{"segment_id": {seg}, "campaign_id": {camp["id"]}, "value": {value}}}'
+    r = client.post(
+        "/api/labels/progress", content=payload, headers={**head, "Content-Type": "application/json"}
+    )
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"][-1] == "value"
+    assert client.get(f"/api/datasets/{ds['id']}/labels/export").json() == {}
+
+
+def test_label_rules_idempotency_edit_undo(client: TestClient, demo_file: Path) -> None:
+    ds = _register(client, demo_file)
+    (i1, h1), (_i2, h2) = add_user(client, "e1"), add_user(client, "e2")
+    camp = _campaign(client, ds["id"], [i1], fraction=1 / 12)
+    item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=h1).json()
+    body = {"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": 30}
+    # Not a member: 403; unknown segment / campaign: 404.
+    assert client.post("/api/labels/progress", json=body, headers=h2).status_code == 403
+    assert (
+        client.post("/api/labels/progress", json={**body, "segment_id": 10**6}, headers=h1).status_code == 404
+    )
+    assert (
+        client.post("/api/labels/progress", json={**body, "campaign_id": 10**6}, headers=h1).status_code
+        == 404
+    )
+    # A segment of a demo outside the campaign: 403.
+    other_demo = next(
+        d for d in client.get(f"/api/datasets/{ds['id']}/demos").json() if d["id"] != item["demo"]["id"]
+    )
+    outside = client.get(f"/api/demos/{other_demo['id']}/segments").json()[0]["id"]
+    assert (
+        client.post("/api/labels/progress", json={**body, "segment_id": outside}, headers=h1).status_code
+        == 403
+    )
+    # Idempotent retries return the first label.
+    key = {"Idempotency-Key": "submit-1"}
+    first = client.post("/api/labels/progress", json=body, headers={**h1, **key})
+    again = client.post("/api/labels/progress", json={**body, "value": 99}, headers={**h1, **key})
+    assert first.status_code == again.status_code == 201 and first.json() == again.json()
+    label = first.json()
+    assert client.post("/api/labels/progress", json=body, headers=h1).status_code == 409  # no second label
+    # Edit keeps history; someone else's label is off limits.
+    edited = client.patch(f"/api/labels/progress/{label['id']}", json={"value": 35}, headers=h1).json()
+    assert edited["value"] == 35 and [h["action"] for h in edited["history"]] == ["created", "edited"]
+    assert edited["history"][1]["old_value"] == 30
+    assert (
+        client.patch(f"/api/labels/progress/{label['id']}", json={"value": 1}, headers=h2).status_code == 403
+    )
+    assert (
+        client.patch(f"/api/labels/progress/{label['id']}", json={"value": 200}, headers=h1).status_code
+        == 422
+    )
+    # Undo: the label stops counting and the segment comes back to the queue.
+    undone = client.delete(f"/api/labels/progress/{label['id']}", headers=h1).json()
+    assert undone["deleted"] and undone["history"][-1]["action"] == "undone"
+    nxt = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=h1).json()
+    assert nxt["segment"]["id"] == item["segment"]["id"]
+    assert client.get(f"/api/datasets/{ds['id']}/labels/export").json() == {}

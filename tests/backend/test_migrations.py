@@ -1,0 +1,22 @@
+"""Alembic: upgrade from empty creates the schema, downgrade removes it, upgrade again works."""
+
+from __future__ import annotations
+
+from sqlalchemy import create_engine, inspect
+
+from backend.db.migrate import downgrade, upgrade
+from backend.db.models import Base
+
+
+def test_upgrade_downgrade_upgrade(db_url: str) -> None:
+    upgrade(db_url)
+    engine = create_engine(db_url)
+    try:
+        tables = set(inspect(engine).get_table_names())
+        assert set(Base.metadata.tables) <= tables and "alembic_version" in tables
+        downgrade(db_url)
+        assert set(inspect(engine).get_table_names()) <= {"alembic_version"}
+        upgrade(db_url)
+        assert set(Base.metadata.tables) <= set(inspect(engine).get_table_names())
+    finally:
+        engine.dispose()
