@@ -1,0 +1,70 @@
+"""Clips and posters of segments, by id, with HTTP range requests and cache headers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import APIRouter, HTTPException, status
+from fastapi.responses import FileResponse
+from pydantic import BaseModel
+
+from backend.api.deps import CurrentAnnotator, Researcher, SessionDep
+from backend.db.models import Dataset, Segment
+from backend.services.clips import ClipsError, link_clips
+
+router = APIRouter(tags=["media"])
+
+#: Clips never change once rendered (a re-render gets new ETags), so browsers may keep them.
+CACHE = "private, max-age=86400"
+
+
+class ClipsLink(BaseModel):
+    """A folder written by ``phirl demos render`` on the server."""
+
+    dir: str
+
+
+@router.post("/datasets/{dataset_id}/clips")
+def attach_clips(dataset_id: int, body: ClipsLink, session: SessionDep, _who: Researcher) -> dict[str, int]:
+    """Link a rendered clips folder to the dataset's segments (all of them, or none)."""
+    dataset = session.get(Dataset, dataset_id)
+    if dataset is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {dataset_id} not found")
+    try:
+        return {"linked": link_clips(session, dataset, Path(body.dir))}
+    except ClipsError as exc:
+        raise HTTPException(status.HTTP_400_BAD_REQUEST, str(exc)) from exc
+
+
+def _file(session: SessionDep, segment_id: int, kind: str) -> Path:
+    segment = session.get(Segment, segment_id)
+    if segment is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"segment {segment_id} not found")
+    rel = segment.clip if kind == "clip" else segment.poster
+    root = segment.demo.dataset.clips_dir
+    if rel is None or root is None:
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"segment {segment_id} has no {kind} yet (not rendered)"
+        )
+    path = (Path(root) / rel).resolve()
+    if not path.is_relative_to(Path(root).resolve()) or not path.is_file():
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"the {kind} of segment {segment_id} is missing on disk"
+        )
+    return path
+
+
+@router.get("/segments/{segment_id}/clip", response_class=FileResponse)
+def segment_clip(segment_id: int, session: SessionDep, _who: CurrentAnnotator) -> FileResponse:
+    """The segment's H.264 MP4 (supports ``Range``: 206 partial content)."""
+    return FileResponse(
+        _file(session, segment_id, "clip"), media_type="video/mp4", headers={"Cache-Control": CACHE}
+    )
+
+
+@router.get("/segments/{segment_id}/poster", response_class=FileResponse)
+def segment_poster(segment_id: int, session: SessionDep, _who: CurrentAnnotator) -> FileResponse:
+    """The JPEG of the segment's end frame."""
+    return FileResponse(
+        _file(session, segment_id, "poster"), media_type="image/jpeg", headers={"Cache-Control": CACHE}
+    )

@@ -1,0 +1,50 @@
+"""Linking rendered clips (``phirl demos render`` output) to a dataset's segments."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from sqlalchemy.orm import Session
+
+from backend.db.models import Dataset
+
+
+class ClipsError(ValueError):
+    """A clips folder that does not fit the dataset (no manifest, other demos, missing files)."""
+
+
+def link_clips(session: Session, dataset: Dataset, directory: Path) -> int:
+    """Point the dataset's segments at the clips in ``directory``; returns how many were linked.
+
+    Every manifest segment must match one of the demo's segments by frame range and its files
+    must exist; otherwise nothing changes.
+    """
+    manifest_path = directory / "manifest.json"
+    if not manifest_path.is_file():
+        raise ClipsError(f"{directory}: no manifest.json (render with `phirl demos render` first)")
+    try:
+        manifest = json.loads(manifest_path.read_text())
+        entries = dict(manifest["demos"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ClipsError(f"{manifest_path}: not a clips manifest ({exc})") from exc
+    demos = {d.name: d for d in dataset.demos}
+    unknown = sorted(set(entries) - set(demos))
+    if unknown:
+        raise ClipsError(f"the manifest has demos that dataset {dataset.name!r} lacks: {unknown[:5]}")
+    updates = []
+    for name, entry in entries.items():
+        by_frames = {(s.start_frame, s.end_frame): s for s in demos[name].segments}
+        for seg in entry.get("segments", []):
+            key = (int(seg["start_frame"]), int(seg["end_frame"]))
+            if key not in by_frames:
+                raise ClipsError(f"{name}: no segment with frames {key[0]}-{key[1]} in the dataset")
+            for rel in (seg["clip"], seg["poster"]):
+                if not (directory / rel).is_file():
+                    raise ClipsError(f"{name}: missing file {rel}")
+            updates.append((by_frames[key], seg["clip"], seg["poster"]))
+    for segment, clip, poster in updates:
+        segment.clip, segment.poster = clip, poster
+    dataset.clips_dir = str(directory.resolve())
+    session.flush()
+    return len(updates)
