@@ -11,6 +11,12 @@ from backend.db.models import Mode, Role, Source
 
 #: Progress on the 0-100 scale; NaN and infinities are refused.
 Progress = Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
+#: Largest id / integer a column holds on every backend (Postgres INTEGER is 32-bit).
+INT_MAX = 2_147_483_647
+#: A row id in a request body.
+Id = Annotated[int, Field(ge=1, le=INT_MAX)]
+#: A server-side path: no NUL bytes (the OS refuses them).
+ServerPath = Annotated[str, Field(min_length=1, max_length=4096, pattern=r"^[^\x00]+$")]
 
 
 class ORM(BaseModel):
@@ -22,7 +28,7 @@ class ORM(BaseModel):
 class DatasetCreate(BaseModel):
     """Register a file that is already on the server."""
 
-    path: str = Field(description="Server-side path of a robomimic-layout HDF5 file.")
+    path: ServerPath = Field(description="Server-side path of a robomimic-layout HDF5 file.")
     name: str | None = Field(default=None, max_length=100, description="Default: the file's stem.")
 
 
@@ -91,14 +97,18 @@ class CampaignCreate(BaseModel):
     """A new campaign: a seeded random ``fraction`` of the dataset's demos, or ``demo_names``."""
 
     name: str = Field(min_length=1, max_length=200)
-    dataset_id: int
+    dataset_id: Id
     mode: Mode = Mode.progress
     fraction: float | None = Field(default=None, gt=0.0, le=1.0)
-    demo_names: list[str] | None = Field(default=None, min_length=1)
-    seed: int = 0
+    demo_names: list[Annotated[str, Field(max_length=100)]] | None = Field(
+        default=None, min_length=1, max_length=100_000
+    )
+    seed: int = Field(default=0, ge=0, le=INT_MAX)
     k: int = Field(default=1, ge=1, le=100, description="Labels wanted per item.")
     blind: bool = True
-    members: list[int] = Field(default_factory=list, description="Annotator ids who may label.")
+    members: list[Id] = Field(
+        default_factory=list, max_length=1000, description="Annotator ids who may label."
+    )
 
     @model_validator(mode="after")
     def _one_selection(self) -> CampaignCreate:
@@ -125,14 +135,14 @@ class CampaignOut(ORM):
 class CampaignMembers(BaseModel):
     """Annotators to add to a campaign."""
 
-    annotator_ids: list[int] = Field(min_length=1)
+    annotator_ids: list[Id] = Field(min_length=1, max_length=1000)
 
 
 class ProgressCreate(BaseModel):
     """An annotator's progress for a segment's end frame."""
 
-    segment_id: int
-    campaign_id: int
+    segment_id: Id
+    campaign_id: Id
     value: Progress
 
 
@@ -181,7 +191,7 @@ class LabelImport(BaseModel):
     """Reference-format labels: ``{demo name: [segments]}``, or a server path (file or folder)."""
 
     labels: dict[str, Any] | None = None
-    path: str | None = None
+    path: ServerPath | None = None
     annotator_name: str | None = Field(
         default=None, max_length=100, description="Whose labels these are (created as an annotator if new)."
     )

@@ -292,7 +292,6 @@ def upgrade() -> None:
         batch_op.create_index(batch_op.f("ix_progress_label_edits_label_id"), ["label_id"], unique=False)
 
 
-
 def downgrade() -> None:
     """Revert this revision."""
     with op.batch_alter_table("progress_label_edits", schema=None) as batch_op:

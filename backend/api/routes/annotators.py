@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, status
 from sqlalchemy import select
 
-from backend.api.deps import Admin, CurrentAnnotator, SessionDep
+from backend.api.deps import Admin, CurrentAnnotator, PathId, SessionDep
 from backend.api.schemas import AnnotatorCreate, AnnotatorOut, AnnotatorWithToken, TokenOut
 from backend.db.models import Annotator
 from backend.services.accounts import create_annotator, issue_token, revoke_tokens
@@ -39,7 +39,7 @@ def list_annotators(session: SessionDep, _admin: Admin) -> list[Annotator]:
 @router.post(
     "/annotators/{annotator_id}/tokens", response_model=TokenOut, status_code=status.HTTP_201_CREATED
 )
-def new_token(annotator_id: int, session: SessionDep, _admin: Admin) -> TokenOut:
+def new_token(annotator_id: PathId, session: SessionDep, _admin: Admin) -> TokenOut:
     """Issue another token for an account (shown once)."""
     annotator = session.get(Annotator, annotator_id)
     if annotator is None:
@@ -48,7 +48,7 @@ def new_token(annotator_id: int, session: SessionDep, _admin: Admin) -> TokenOut
 
 
 @router.delete("/annotators/{annotator_id}/tokens", status_code=status.HTTP_200_OK)
-def revoke(annotator_id: int, session: SessionDep, _admin: Admin) -> dict[str, int]:
+def revoke(annotator_id: PathId, session: SessionDep, _admin: Admin) -> dict[str, int]:
     """Revoke all of an account's tokens."""
     annotator = session.get(Annotator, annotator_id)
     if annotator is None:

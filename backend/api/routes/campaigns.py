@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Response, status
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Query, Response, status
 from sqlalchemy import select
 
-from backend.api.deps import CurrentAnnotator, Researcher, SessionDep
+from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.routes.datasets import segment_out
-from backend.api.schemas import CampaignCreate, CampaignMembers, CampaignOut, DemoOut, QueueItem
+from backend.api.schemas import INT_MAX, CampaignCreate, CampaignMembers, CampaignOut, DemoOut, QueueItem
 from backend.db.models import Annotator, Campaign, Dataset, Demo, Mode, ProgressLabel, Role
 from backend.services.campaigns import choose_demos, is_member, next_segment
 
@@ -90,13 +92,15 @@ def get_campaign(session: SessionDep, campaign_id: int, who: Annotator) -> Campa
 
 
 @router.get("/campaigns/{campaign_id}", response_model=CampaignOut)
-def read_campaign(campaign_id: int, session: SessionDep, who: CurrentAnnotator) -> CampaignOut:
+def read_campaign(campaign_id: PathId, session: SessionDep, who: CurrentAnnotator) -> CampaignOut:
     """One campaign."""
     return campaign_out(get_campaign(session, campaign_id, who))
 
 
 @router.post("/campaigns/{campaign_id}/members", response_model=CampaignOut)
-def add_members(campaign_id: int, body: CampaignMembers, session: SessionDep, who: Researcher) -> CampaignOut:
+def add_members(
+    campaign_id: PathId, body: CampaignMembers, session: SessionDep, who: Researcher
+) -> CampaignOut:
     """Let more annotators label in a campaign."""
     campaign = get_campaign(session, campaign_id, who)
     current = {m.id for m in campaign.members}
@@ -106,7 +110,9 @@ def add_members(campaign_id: int, body: CampaignMembers, session: SessionDep, wh
 
 
 @router.get("/queue/next", response_model=QueueItem, responses={204: {"description": "Nothing left for you"}})
-def queue_next(campaign_id: int, session: SessionDep, who: CurrentAnnotator) -> QueueItem | Response:
+def queue_next(
+    campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)], session: SessionDep, who: CurrentAnnotator
+) -> QueueItem | Response:
     """The caller's next segment in a progress campaign (204 when nothing is left for them)."""
     campaign = get_campaign(session, campaign_id, who)
     if not is_member(campaign, who):

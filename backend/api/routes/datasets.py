@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, status
 from sqlalchemy import select
 
-from backend.api.deps import CurrentAnnotator, Researcher, SessionDep, SettingsDep
+from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep, SettingsDep
 from backend.api.schemas import DatasetCreate, DatasetOut, DemoOut, SegmentOut
 from backend.db.models import Dataset, Demo, Segment
 from backend.services.datasets import DatasetExistsError, register_dataset
@@ -31,7 +31,7 @@ def create_dataset(
         return register_dataset(session, body.path, settings.data_dir, name=body.name)
     except DatasetExistsError as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
-    except DatasetFormatError as exc:
+    except (DatasetFormatError, OSError) as exc:
         raise HTTPException(status.HTTP_400_BAD_REQUEST, str(exc)) from exc
 
 
@@ -42,13 +42,13 @@ def list_datasets(session: SessionDep, _who: CurrentAnnotator) -> list[Dataset]:
 
 
 @router.get("/datasets/{dataset_id}", response_model=DatasetOut)
-def get_dataset(dataset_id: int, session: SessionDep, _who: CurrentAnnotator) -> object:
+def get_dataset(dataset_id: PathId, session: SessionDep, _who: CurrentAnnotator) -> object:
     """One dataset."""
     return get_or_404(session, Dataset, dataset_id, "dataset")
 
 
 @router.get("/datasets/{dataset_id}/demos", response_model=list[DemoOut])
-def list_demos(dataset_id: int, session: SessionDep, _who: CurrentAnnotator) -> list[Demo]:
+def list_demos(dataset_id: PathId, session: SessionDep, _who: CurrentAnnotator) -> list[Demo]:
     """The dataset's demos."""
     get_or_404(session, Dataset, dataset_id, "dataset")
     return list(session.scalars(select(Demo).where(Demo.dataset_id == dataset_id).order_by(Demo.id)))
@@ -67,7 +67,7 @@ def segment_out(segment: Segment) -> SegmentOut:
 
 
 @router.get("/demos/{demo_id}/segments", response_model=list[SegmentOut])
-def list_segments(demo_id: int, session: SessionDep, _who: CurrentAnnotator) -> list[SegmentOut]:
+def list_segments(demo_id: PathId, session: SessionDep, _who: CurrentAnnotator) -> list[SegmentOut]:
     """A demo's segments in frame order."""
     demo = get_or_404(session, Demo, demo_id, "demo")
     return [segment_out(s) for s in demo.segments]  # type: ignore[attr-defined]

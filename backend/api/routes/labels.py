@@ -10,9 +10,10 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 
-from backend.api.deps import CurrentAnnotator, Researcher, SessionDep
+from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.routes.campaigns import get_campaign
 from backend.api.schemas import (
+    INT_MAX,
     ImportOut,
     LabelEditOut,
     LabelImport,
@@ -141,14 +142,14 @@ def _own_label(session: SessionDep, label_id: int, who: Annotator, write: bool) 
 
 
 @router.get("/labels/progress/{label_id}", response_model=ProgressOut)
-def read_progress(label_id: int, session: SessionDep, who: CurrentAnnotator) -> ProgressOut:
+def read_progress(label_id: PathId, session: SessionDep, who: CurrentAnnotator) -> ProgressOut:
     """One label with its history (one's own; researchers any)."""
     return label_out(_own_label(session, label_id, who, write=False))
 
 
 @router.patch("/labels/progress/{label_id}", response_model=ProgressOut)
 def edit_progress(
-    label_id: int, body: ProgressEdit, session: SessionDep, who: CurrentAnnotator
+    label_id: PathId, body: ProgressEdit, session: SessionDep, who: CurrentAnnotator
 ) -> ProgressOut:
     """Change one's own label; the old value stays in its history."""
     label = _own_label(session, label_id, who, write=True)
@@ -160,7 +161,7 @@ def edit_progress(
 
 
 @router.delete("/labels/progress/{label_id}", response_model=ProgressOut)
-def undo_progress(label_id: int, session: SessionDep, who: CurrentAnnotator) -> ProgressOut:
+def undo_progress(label_id: PathId, session: SessionDep, who: CurrentAnnotator) -> ProgressOut:
     """Undo one's own label (kept with its history, no longer counted)."""
     label = _own_label(session, label_id, who, write=True)
     if label.deleted_at is None:
@@ -179,7 +180,7 @@ def _dataset(session: SessionDep, dataset_id: int) -> Dataset:
 @router.post(
     "/datasets/{dataset_id}/labels/import", response_model=ImportOut, status_code=status.HTTP_201_CREATED
 )
-def import_labels(dataset_id: int, body: LabelImport, session: SessionDep, who: Researcher) -> ImportOut:
+def import_labels(dataset_id: PathId, body: LabelImport, session: SessionDep, who: Researcher) -> ImportOut:
     """Import reference-format progress labels (one transaction: all or nothing)."""
     dataset = _dataset(session, dataset_id)
     try:
@@ -190,7 +191,7 @@ def import_labels(dataset_id: int, body: LabelImport, session: SessionDep, who: 
                 name: DemoProgress(demo=name, segments=parse_segments(payload, f"labels[{name!r}]"))
                 for name, payload in (body.labels or {}).items()
             }
-    except LabelFormatError as exc:
+    except (LabelFormatError, OSError) as exc:
         raise HTTPException(422, str(exc)) from exc
     if not labels:
         raise HTTPException(422, "no labels to import")
@@ -210,11 +211,13 @@ def import_labels(dataset_id: int, body: LabelImport, session: SessionDep, who: 
 
 @router.get("/datasets/{dataset_id}/labels/export", response_model=None)
 def export_labels(
-    dataset_id: int,
+    dataset_id: PathId,
     session: SessionDep,
     _who: Researcher,
     format: Literal["json", "csv"] = "json",
-    annotator_id: Annotated[int | None, Query(description="Only this annotator's labels.")] = None,
+    annotator_id: Annotated[
+        int | None, Query(ge=1, le=INT_MAX, description="Only this annotator's labels.")
+    ] = None,
 ) -> JSONResponse | PlainTextResponse:
     """Live progress labels: reference JSON (``{demo: [segments]}``) or CSV."""
     dataset = _dataset(session, dataset_id)

@@ -8,7 +8,8 @@ from fastapi import APIRouter, HTTPException, status
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
-from backend.api.deps import CurrentAnnotator, Researcher, SessionDep
+from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.schemas import ServerPath
 from backend.db.models import Dataset, Segment
 from backend.services.clips import ClipsError, link_clips
 
@@ -21,18 +22,20 @@ CACHE = "private, max-age=86400"
 class ClipsLink(BaseModel):
     """A folder written by ``phirl demos render`` on the server."""
 
-    dir: str
+    dir: ServerPath
 
 
 @router.post("/datasets/{dataset_id}/clips")
-def attach_clips(dataset_id: int, body: ClipsLink, session: SessionDep, _who: Researcher) -> dict[str, int]:
+def attach_clips(
+    dataset_id: PathId, body: ClipsLink, session: SessionDep, _who: Researcher
+) -> dict[str, int]:
     """Link a rendered clips folder to the dataset's segments (all of them, or none)."""
     dataset = session.get(Dataset, dataset_id)
     if dataset is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {dataset_id} not found")
     try:
         return {"linked": link_clips(session, dataset, Path(body.dir))}
-    except ClipsError as exc:
+    except (ClipsError, OSError) as exc:
         raise HTTPException(status.HTTP_400_BAD_REQUEST, str(exc)) from exc
 
 
@@ -55,7 +58,7 @@ def _file(session: SessionDep, segment_id: int, kind: str) -> Path:
 
 
 @router.get("/segments/{segment_id}/clip", response_class=FileResponse)
-def segment_clip(segment_id: int, session: SessionDep, _who: CurrentAnnotator) -> FileResponse:
+def segment_clip(segment_id: PathId, session: SessionDep, _who: CurrentAnnotator) -> FileResponse:
     """The segment's H.264 MP4 (supports ``Range``: 206 partial content)."""
     return FileResponse(
         _file(session, segment_id, "clip"), media_type="video/mp4", headers={"Cache-Control": CACHE}
@@ -63,7 +66,7 @@ def segment_clip(segment_id: int, session: SessionDep, _who: CurrentAnnotator) -
 
 
 @router.get("/segments/{segment_id}/poster", response_class=FileResponse)
-def segment_poster(segment_id: int, session: SessionDep, _who: CurrentAnnotator) -> FileResponse:
+def segment_poster(segment_id: PathId, session: SessionDep, _who: CurrentAnnotator) -> FileResponse:
     """The JPEG of the segment's end frame."""
     return FileResponse(
         _file(session, segment_id, "poster"), media_type="image/jpeg", headers={"Cache-Control": CACHE}
