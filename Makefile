@@ -4,8 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DATA_DIR ?= data
+PORT ?= 8000
 
-.PHONY: up test lint fmt install clean-venv
+.PHONY: up demo test lint fmt install clean-venv
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,9 +20,16 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 install: $(STAMP)
 
-# Until the web app exists (issues 4-6), `make up` runs the core demo: generate fast-task demos,
-# simulate progress labels, train PHIRL for a short budget and evaluate it.
+# `make up`: migrate the SQLite database under $(DATA_DIR), seed a small demo dataset and
+# campaign (printing the first admin's token once), then serve the API (URL printed). The embedded
+# training worker and the browser app join when their issues land.
 up: install
+	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl db upgrade
+	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl seed
+	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl api --host 127.0.0.1 --port $(PORT)
+
+# The core library's demo without the service: fast-task demos, simulated labels, PHIRL, evaluation.
+demo: install
 	$(BIN)/phirl demo --out $(DATA_DIR)/demo
 
 test: install

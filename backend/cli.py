@@ -38,6 +38,51 @@ def db_downgrade(revision: Annotated[str, typer.Argument(help="Target revision."
     console.print(f"database at {url.split('@')[-1]} is at {revision}")
 
 
+@app.command("seed")
+def seed(
+    demos: Annotated[int, typer.Option(help="Fast-task demos in the demo dataset.")] = 30,
+) -> None:
+    """Seed a small demo dataset and campaign (idempotent); creates the first admin if none exists."""
+    from sqlalchemy import select
+
+    from backend.core.config import get_settings
+    from backend.db.models import Annotator, Campaign, Dataset, Mode, Role
+    from backend.db.session import make_engine, make_session_factory, session_scope
+    from backend.services.accounts import bootstrap_admin
+    from backend.services.campaigns import choose_demos
+    from backend.services.datasets import register_dataset
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+
+    settings = get_settings()
+    factory = make_session_factory(make_engine(settings.resolved_database_url))
+    with session_scope(factory) as session:
+        made = bootstrap_admin(session, settings.admin_token)
+        if made is not None and not settings.admin_token:
+            console.print(f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]")
+        admin = session.scalar(select(Annotator).where(Annotator.role == Role.admin).order_by(Annotator.id))
+        assert admin is not None
+        if session.scalar(select(Dataset).where(Dataset.name == "demo-fastlift-mh")) is None:
+            source = settings.data_dir / "seed" / "demo-fastlift-mh.hdf5"
+            write_dataset(source, generate_fastlift("mh", demos, seed=0, full_horizon=True))
+            dataset = register_dataset(session, source, settings.data_dir, name="demo-fastlift-mh")
+            campaign = Campaign(
+                name="demo: progress, 20% of demos",
+                dataset_id=dataset.id,
+                mode=Mode.progress,
+                fraction=0.2,
+                seed=0,
+                k=1,
+                blind=True,
+                created_by=admin.id,
+            )
+            campaign.demos = choose_demos(list(dataset.demos), 0.2, 0)
+            session.add(campaign)
+            console.print(f"seeded dataset 'demo-fastlift-mh' ({demos} demos) and a progress campaign")
+        else:
+            console.print("demo dataset already seeded")
+
+
 @app.command("api")
 def api(
     host: Annotated[str, typer.Option(help="Interface to bind.")] = "127.0.0.1",
