@@ -192,3 +192,27 @@ def test_label_rules_idempotency_edit_undo(client: TestClient, demo_file: Path) 
     nxt = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=h1).json()
     assert nxt["segment"]["id"] == item["segment"]["id"]
     assert client.get(f"/api/datasets/{ds['id']}/labels/export").json() == {}
+
+
+def test_agreement_alpha_fits_and_coverage(client: TestClient, demo_file: Path) -> None:
+    ds = _register(client, demo_file)
+    (i1, h1), (i2, h2) = add_user(client, "g1"), add_user(client, "g2")
+    camp = _campaign(client, ds["id"], [i1, i2], k=2, fraction=1 / 12)
+    segs = []
+    for head, values in ((h1, [0, 10, 20]), (h2, [0, 20, 40])):
+        for v in values:
+            item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=head).json()
+            segs.append(item["segment"]["id"])
+            body = {"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": v}
+            assert client.post("/api/labels/progress", json=body, headers=head).status_code == 201
+    r = client.get(f"/api/campaigns/{camp['id']}/agreement").json()
+    # Interval alpha by hand for units (0, 0), (10, 20), (20, 40), n = 6 pairable values:
+    # D_o = (2 * 10**2 + 2 * 20**2) / 6 = 1000 / 6; D_e = (sum over ordered pairs of all six values)
+    # / (6 * 5) = 13800 / 30 = 460; alpha = 1 - D_o / D_e = 0.6377.
+    assert r["alpha"] == pytest.approx(1 - (1000 / 6) / 460)
+    fits = {a["name"]: a for a in r["annotators"]}
+    assert fits["g2"]["scale"] == pytest.approx(2.0) and fits["g2"]["offset"] == pytest.approx(0.0)
+    assert fits["g1"]["scale"] == pytest.approx(0.5) and fits["g1"]["labels"] == 3
+    assert r["coverage"] == {"labelled": 6, "wanted": 20, "fraction": 0.3}
+    _, ann = add_user(client, "g3")
+    assert client.get(f"/api/campaigns/{camp['id']}/agreement", headers=ann).status_code == 403

@@ -11,6 +11,7 @@ from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.routes.datasets import segment_out
 from backend.api.schemas import INT_MAX, CampaignCreate, CampaignMembers, CampaignOut, DemoOut, QueueItem
 from backend.db.models import Annotator, Campaign, Dataset, Demo, Mode, ProgressLabel, Role
+from backend.services.agreement import campaign_agreement
 from backend.services.campaigns import choose_demos, is_member, next_segment
 
 router = APIRouter(tags=["campaigns"])
@@ -107,6 +108,16 @@ def add_members(
     campaign.members.extend(a for a in _members(session, body.annotator_ids) if a.id not in current)
     session.flush()
     return campaign_out(campaign)
+
+
+@router.get("/campaigns/{campaign_id}/agreement")
+def agreement(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict:
+    """Krippendorff's alpha (interval), each annotator's offset and scale, coverage.
+
+    Offset and scale fit each annotator's values to the mean of the others'; coverage counts
+    labels up to k per segment, over segments x k.
+    """
+    return campaign_agreement(session, get_campaign(session, campaign_id, who))
 
 
 @router.get("/queue/next", response_model=QueueItem, responses={204: {"description": "Nothing left for you"}})

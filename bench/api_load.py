@@ -1,0 +1,220 @@
+"""Load on the label endpoint: concurrent clients posting progress labels against a real uvicorn.
+
+    python bench/api_load.py [--clients 32] [--seconds 30] [--database sqlite|postgres] [--workers 1]
+
+Starts ``phirl api`` (uvicorn) on a fresh, migrated database with one dataset (100 fast-task
+demos, 1,000 segments) and a campaign in which every client is a member and ``k`` equals the
+number of clients, so no client runs out of segments. Each client loops: ``POST
+/api/labels/progress`` with an ``Idempotency-Key``, one request at a time. Reports throughput,
+p50 / p99 latency, and acknowledged (201) labels against the rows stored. Writes
+``bench/out/api_load_<database>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+OUT = Path(__file__).resolve().parent / "out"
+ADMIN = "phirl_bench-admin"
+POSTGRES = os.environ.get("PHIRL_TEST_POSTGRES", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def database(kind: str, root: Path) -> tuple[str, str | None]:
+    """A fresh database URL (and the Postgres schema to drop afterwards)."""
+    if kind == "sqlite":
+        return f"sqlite:///{root / 'phirl.db'}", None
+    from sqlalchemy import create_engine, text
+
+    schema = f"bench_{uuid.uuid4().hex[:10]}"
+    engine = create_engine(POSTGRES)
+    with engine.begin() as conn:
+        conn.execute(text(f'CREATE SCHEMA "{schema}"'))
+    engine.dispose()
+    return f"{POSTGRES}?options=-csearch_path%3D{schema}", schema
+
+
+def drop_schema(schema: str | None) -> None:
+    if schema is None:
+        return
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(POSTGRES)
+    with engine.begin() as conn:
+        conn.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+    engine.dispose()
+
+
+def seed(base: str, demos_path: Path, clients: int) -> tuple[int, list[str], list[int]]:
+    """Dataset, campaign, client accounts; returns the campaign id, client tokens, segment ids."""
+    admin = {"Authorization": f"Bearer {ADMIN}"}
+    with httpx.Client(base_url=base, headers=admin, timeout=120) as c:
+        ds = c.post("/api/datasets", json={"path": str(demos_path), "name": "load"}).raise_for_status().json()
+        tokens, ids = [], []
+        for i in range(clients):
+            r = c.post("/api/annotators", json={"name": f"client{i}", "role": "annotator"}).raise_for_status()
+            tokens.append(r.json()["token"])
+            ids.append(r.json()["id"])
+        body = {"name": "load", "dataset_id": ds["id"], "fraction": 1.0, "k": clients, "members": ids}
+        camp = c.post("/api/campaigns", json=body).raise_for_status().json()
+        segments = []
+        for demo in c.get(f"/api/datasets/{ds['id']}/demos").raise_for_status().json():
+            segments += [s["id"] for s in c.get(f"/api/demos/{demo['id']}/segments").json()]
+    return int(camp["id"]), tokens, segments
+
+
+async def client_loop(
+    base: str,
+    token: str,
+    campaign: int,
+    segments: list[int],
+    until: float,
+    lat: list[float],
+    acked: list[int],
+) -> int:
+    errors = 0
+    async with httpx.AsyncClient(
+        base_url=base, headers={"Authorization": f"Bearer {token}"}, timeout=30
+    ) as c:
+        for seg in segments:
+            if time.perf_counter() >= until:
+                break
+            t0 = time.perf_counter()
+            r = await c.post(
+                "/api/labels/progress",
+                json={"segment_id": seg, "campaign_id": campaign, "value": float(seg % 101)},
+                headers={"Idempotency-Key": f"{token[-8:]}-{seg}"},
+            )
+            lat.append(time.perf_counter() - t0)
+            if r.status_code == 201:
+                acked.append(r.json()["id"])
+            else:
+                errors += 1
+    return errors
+
+
+async def load(base: str, tokens: list[str], campaign: int, segments: list[int], seconds: float) -> dict:
+    lat: list[float] = []
+    acked: list[int] = []
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    until = t0 + seconds
+    tasks = [
+        client_loop(base, tok, campaign, [int(s) for s in rng.permutation(segments)], until, lat, acked)
+        for tok in tokens
+    ]
+    errors = sum(await asyncio.gather(*tasks))
+    wall = time.perf_counter() - t0
+    ms = np.array(lat) * 1000
+    return {
+        "requests": len(lat),
+        "acknowledged": len(acked),
+        "errors": errors,
+        "wall_s": round(wall, 2),
+        "labels_per_s": round(len(acked) / wall, 1),
+        "p50_ms": round(float(np.percentile(ms, 50)), 2),
+        "p99_ms": round(float(np.percentile(ms, 99)), 2),
+        "acked_ids": acked,
+    }
+
+
+def stored_labels(url: str) -> int:
+    from sqlalchemy import create_engine, func, select
+
+    from backend.db.models import ProgressLabel
+
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        n = conn.scalar(
+            select(func.count()).select_from(ProgressLabel).where(ProgressLabel.deleted_at.is_(None))
+        )
+    engine.dispose()
+    return int(n or 0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--clients", type=int, default=32)
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--database", choices=("sqlite", "postgres"), default="sqlite")
+    ap.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
+    args = ap.parse_args()
+    from backend.db.migrate import upgrade
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+
+    OUT.mkdir(exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        demos = root / "load.hdf5"
+        write_dataset(demos, generate_fastlift("mh", 100, seed=0, full_horizon=True))
+        url, schema = database(args.database, root)
+        try:
+            upgrade(url)
+            port = free_port()
+            env = {
+                **os.environ,
+                "PHIRL_DATABASE_URL": url,
+                "PHIRL_DATA_DIR": str(root / "data"),
+                "PHIRL_ADMIN_TOKEN": ADMIN,
+            }
+            cmd = [
+                sys.executable,
+                "-m",
+                "backend.cli",
+                "api",
+                "--port",
+                str(port),
+                "--workers",
+                str(args.workers),
+            ]
+            server = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            base = f"http://127.0.0.1:{port}"
+            try:
+                for _ in range(100):
+                    try:
+                        if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+                            break
+                    except httpx.HTTPError:
+                        time.sleep(0.2)
+                campaign, tokens, segments = seed(base, demos, args.clients)
+                result = asyncio.run(load(base, tokens, campaign, segments, args.seconds))
+            finally:
+                server.terminate()
+                server.wait(timeout=30)
+            stored = stored_labels(url)
+        finally:
+            drop_schema(schema)
+    acked = result.pop("acked_ids")
+    result.update(
+        database=args.database,
+        clients=args.clients,
+        uvicorn_workers=args.workers,
+        stored=stored,
+        lost=len(set(acked)) - stored if stored <= len(set(acked)) else 0,
+        extra_rows=max(0, stored - len(set(acked))),
+    )
+    (OUT / f"api_load_{args.database}.json").write_text(json.dumps(result, indent=2))
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
