@@ -57,7 +57,7 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
 def settings(db_url: str, tmp_path: Path) -> Settings:
     """Settings on a migrated database with a bootstrap admin token."""
     upgrade(db_url)
-    return Settings(data_dir=tmp_path / "data", database_url=db_url, admin_token=ADMIN_TOKEN)
+    return Settings(data_dir=tmp_path / "data", database_url=db_url, admin_token=ADMIN_TOKEN, max_upload_mb=1)
 
 
 @pytest.fixture

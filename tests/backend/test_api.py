@@ -216,3 +216,18 @@ def test_agreement_alpha_fits_and_coverage(client: TestClient, demo_file: Path) 
     assert r["coverage"] == {"labelled": 6, "wanted": 20, "fraction": 0.3}
     _, ann = add_user(client, "g3")
     assert client.get(f"/api/campaigns/{camp['id']}/agreement", headers=ann).status_code == 403
+
+
+def test_dataset_upload(client: TestClient, demo_file: Path, tmp_path: Path, settings: object) -> None:
+    with demo_file.open("rb") as f:
+        r = client.post("/api/datasets/upload", files={"file": ("mine.hdf5", f)}, data={"name": "up"})
+    assert r.status_code == 201, r.text
+    assert r.json()["name"] == "up" and r.json()["num_demos"] == 12
+    r = client.post("/api/datasets/upload", files={"file": ("junk.hdf5", b"not an hdf5 file")})
+    assert r.status_code == 400 and "junk.hdf5" in r.json()["detail"]
+    big = b"\0" * (settings.max_upload_mb * (1 << 20) + 1)  # type: ignore[attr-defined]
+    r = client.post("/api/datasets/upload", files={"file": ("big.hdf5", big)})
+    assert r.status_code == 413
+    assert [d["name"] for d in client.get("/api/datasets").json()] == ["up"]
+    uploads = settings.data_dir / "uploads"  # type: ignore[attr-defined]
+    assert not any(uploads.iterdir())  # nothing half-written is left behind

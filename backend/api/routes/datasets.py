@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, status
+import uuid
+from typing import Annotated
+
+from fastapi import APIRouter, File, Form, HTTPException, UploadFile, status
 from sqlalchemy import select
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep, SettingsDep
@@ -33,6 +36,43 @@ def create_dataset(
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
     except (DatasetFormatError, OSError) as exc:
         raise HTTPException(status.HTTP_400_BAD_REQUEST, str(exc)) from exc
+
+
+#: Bytes read per chunk while streaming an upload to disk.
+CHUNK = 1 << 20
+
+
+@router.post("/datasets/upload", response_model=DatasetOut, status_code=status.HTTP_201_CREATED)
+def upload_dataset(
+    file: Annotated[UploadFile, File(description="A robomimic-layout HDF5 file.")],
+    session: SessionDep,
+    settings: SettingsDep,
+    _who: Researcher,
+    name: Annotated[str | None, Form(max_length=100)] = None,
+) -> Dataset:
+    """Register an uploaded file (413 past ``PHIRL_MAX_UPLOAD_MB``; a corrupt file is 400, no rows)."""
+    uploads = settings.data_dir / "uploads"
+    uploads.mkdir(parents=True, exist_ok=True)
+    tmp = uploads / f"{uuid.uuid4().hex}.hdf5"
+    limit = settings.max_upload_mb * (1 << 20)
+    stem = (file.filename or "upload").rsplit("/", 1)[-1].removesuffix(".hdf5").removesuffix(
+        ".h5"
+    ) or "upload"
+    try:
+        written = 0
+        with tmp.open("wb") as out:
+            while chunk := file.file.read(CHUNK):
+                written += len(chunk)
+                if written > limit:
+                    raise HTTPException(413, f"upload exceeds {settings.max_upload_mb} MB")
+                out.write(chunk)
+        return register_dataset(session, tmp, settings.data_dir, name=name or stem)
+    except DatasetExistsError as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
+    except (DatasetFormatError, OSError) as exc:
+        raise HTTPException(status.HTTP_400_BAD_REQUEST, f"{file.filename}: {exc}") from exc
+    finally:
+        tmp.unlink(missing_ok=True)  # the registry keeps its own copy
 
 
 @router.get("/datasets", response_model=list[DatasetOut])
