@@ -10,7 +10,7 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from backend.api.routes import annotators, campaigns, datasets, labels, media
+from backend.api.routes import annotators, campaigns, datasets, labels, media, preferences
 from backend.core.config import Settings, get_settings
 from backend.db.session import make_engine, make_session_factory, session_scope
 from backend.services.accounts import bootstrap_admin
@@ -54,7 +54,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         """Liveness check."""
         return {"status": "ok"}
 
-    for module in (datasets, annotators, campaigns, labels, media):
+    for module in (datasets, annotators, campaigns, labels, preferences, media):
         api.include_router(module.router)
     app.include_router(api)
     return app

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from backend.db.models import Mode, Role, Source
+from backend.db.models import Choice, Mode, Role, Source
 
 #: Progress on the 0-100 scale; NaN and infinities are refused.
 Progress = Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
@@ -109,6 +109,7 @@ class CampaignCreate(BaseModel):
     members: list[Id] = Field(
         default_factory=list, max_length=1000, description="Annotator ids who may label."
     )
+    pairs: int = Field(default=100, ge=1, le=100_000, description="Preference campaigns: pairs to judge.")
 
     @model_validator(mode="after")
     def _one_selection(self) -> CampaignCreate:
@@ -185,6 +186,34 @@ class QueueItem(BaseModel):
     demo: DemoOut
     others: list[float] | None
     remaining: int
+
+
+class PairItem(BaseModel):
+    """The next pair for the caller in a preference campaign."""
+
+    campaign_id: int
+    pair_id: int
+    left: SegmentOut
+    right: SegmentOut
+    remaining: int
+
+
+class PreferenceCreate(BaseModel):
+    """An answer for a pair: which segment made more progress."""
+
+    pair_id: Id
+    choice: Choice
+
+
+class PreferenceOut(ORM):
+    """A preference label."""
+
+    id: int
+    pair_id: int
+    annotator_id: int
+    choice: Choice
+    source: Source
+    created_at: datetime
 
 
 class LabelImport(BaseModel):

@@ -6,7 +6,16 @@ import numpy as np
 from sqlalchemy import and_, func, select
 from sqlalchemy.orm import Session
 
-from backend.db.models import Annotator, Campaign, CampaignDemo, Demo, ProgressLabel, Segment
+from backend.db.models import (
+    Annotator,
+    Campaign,
+    CampaignDemo,
+    Demo,
+    PreferenceLabel,
+    PreferencePair,
+    ProgressLabel,
+    Segment,
+)
 from phirl.demos.hdf5 import demo_sort_key
 
 
@@ -48,6 +57,48 @@ def next_segment(session: Session, campaign: Campaign, annotator: Annotator) -> 
         .outerjoin(counts, counts.c.segment_id == Segment.id)
         .where(Segment.index.is_not(None), func.coalesce(counts.c.n, 0) < campaign.k, Segment.id.not_in(mine))
         .order_by(Demo.id, Segment.index)
+    )
+    remaining = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    return session.scalars(query.limit(1)).first(), int(remaining)
+
+
+def make_pairs(session: Session, campaign: Campaign, num_pairs: int) -> int:
+    """Draw ``num_pairs`` pairs of distinct default segments of the campaign's demos (seeded)."""
+    segments = [s for d in campaign.demos for s in d.segments if s.index is not None]
+    if len(segments) < 2:
+        raise ValueError("a preference campaign needs at least two segments")
+    rng = np.random.default_rng(campaign.seed)
+    for _ in range(num_pairs):
+        i, j = rng.choice(len(segments), size=2, replace=False)
+        session.add(
+            PreferencePair(
+                campaign_id=campaign.id,
+                left_segment_id=segments[int(i)].id,
+                right_segment_id=segments[int(j)].id,
+            )
+        )
+    session.flush()
+    return num_pairs
+
+
+def next_pair(
+    session: Session, campaign: Campaign, annotator: Annotator
+) -> tuple[PreferencePair | None, int]:
+    """The caller's next pair (fewer than ``k`` live answers, none the caller's) and how many remain."""
+    live = PreferenceLabel.deleted_at.is_(None)
+    counts = (
+        select(PreferenceLabel.pair_id, func.count().label("n")).where(live).group_by(PreferenceLabel.pair_id)
+    ).subquery()
+    mine = select(PreferenceLabel.pair_id).where(live, PreferenceLabel.annotator_id == annotator.id)
+    query = (
+        select(PreferencePair)
+        .outerjoin(counts, counts.c.pair_id == PreferencePair.id)
+        .where(
+            PreferencePair.campaign_id == campaign.id,
+            func.coalesce(counts.c.n, 0) < campaign.k,
+            PreferencePair.id.not_in(mine),
+        )
+        .order_by(PreferencePair.id)
     )
     remaining = session.scalar(select(func.count()).select_from(query.subquery())) or 0
     return session.scalars(query.limit(1)).first(), int(remaining)

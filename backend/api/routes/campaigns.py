@@ -9,10 +9,18 @@ from sqlalchemy import select
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.routes.datasets import segment_out
-from backend.api.schemas import INT_MAX, CampaignCreate, CampaignMembers, CampaignOut, DemoOut, QueueItem
-from backend.db.models import Annotator, Campaign, Dataset, Demo, Mode, ProgressLabel, Role
+from backend.api.schemas import (
+    INT_MAX,
+    CampaignCreate,
+    CampaignMembers,
+    CampaignOut,
+    DemoOut,
+    PairItem,
+    QueueItem,
+)
+from backend.db.models import Annotator, Campaign, Dataset, Demo, Mode, ProgressLabel, Role, Segment
 from backend.services.agreement import campaign_agreement
-from backend.services.campaigns import choose_demos, is_member, next_segment
+from backend.services.campaigns import choose_demos, is_member, make_pairs, next_pair, next_segment
 
 router = APIRouter(tags=["campaigns"])
 
@@ -72,6 +80,11 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
     campaign.members = _members(session, body.members)
     session.add(campaign)
     session.flush()
+    if campaign.mode == Mode.preference:
+        try:
+            make_pairs(session, campaign, body.pairs)
+        except ValueError as exc:
+            raise HTTPException(422, str(exc)) from exc
     return campaign_out(campaign)
 
 
@@ -150,5 +163,30 @@ def queue_next(
         segment=segment_out(segment),
         demo=DemoOut.model_validate(demo),
         others=others,
+        remaining=remaining,
+    )
+
+
+@router.get(
+    "/queue/next-pair", response_model=PairItem, responses={204: {"description": "Nothing left for you"}}
+)
+def queue_next_pair(
+    campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)], session: SessionDep, who: CurrentAnnotator
+) -> PairItem | Response:
+    """The caller's next pair in a preference campaign (204 when nothing is left for them)."""
+    campaign = get_campaign(session, campaign_id, who)
+    if not is_member(campaign, who):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign_id}")
+    if campaign.mode != Mode.preference:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"campaign {campaign_id} collects progress labels")
+    pair, remaining = next_pair(session, campaign, who)
+    if pair is None:
+        return Response(status_code=status.HTTP_204_NO_CONTENT)
+    left, right = session.get(Segment, pair.left_segment_id), session.get(Segment, pair.right_segment_id)
+    return PairItem(
+        campaign_id=campaign.id,
+        pair_id=pair.id,
+        left=segment_out(left),
+        right=segment_out(right),
         remaining=remaining,
     )

@@ -1,0 +1,135 @@
+"""Preference labels: answer a pair (idempotent), undo, export in phirl's preference format."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Header, HTTPException, status
+from fastapi.encoders import jsonable_encoder
+from fastapi.responses import JSONResponse
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.routes.campaigns import get_campaign
+from backend.api.schemas import PreferenceCreate, PreferenceOut
+from backend.db.models import (
+    Annotator,
+    Campaign,
+    Demo,
+    IdempotencyRecord,
+    PreferenceLabel,
+    PreferencePair,
+    Segment,
+    utcnow,
+)
+from backend.services.campaigns import is_member
+
+router = APIRouter(tags=["preferences"])
+
+
+def _replay(session: Session, who: Annotator, key: str) -> JSONResponse | None:
+    done = session.scalar(
+        select(IdempotencyRecord).where(
+            IdempotencyRecord.annotator_id == who.id, IdempotencyRecord.key == key
+        )
+    )
+    return None if done is None else JSONResponse(done.response, status_code=done.status_code)
+
+
+@router.post("/labels/preference", response_model=PreferenceOut, status_code=status.HTTP_201_CREATED)
+def submit_preference(
+    body: PreferenceCreate,
+    session: SessionDep,
+    who: CurrentAnnotator,
+    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+) -> JSONResponse:
+    """Answer a pair: left, right, equal or skip.
+
+    A retry with the same ``Idempotency-Key`` returns the first result.
+    """
+    key = f"preference:{idempotency_key}" if idempotency_key else None
+    if key and (replayed := _replay(session, who, key)) is not None:
+        return replayed
+    pair = session.get(PreferencePair, body.pair_id)
+    if pair is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"pair {body.pair_id} not found")
+    campaign = get_campaign(session, pair.campaign_id, who)
+    if not is_member(campaign, who):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign.id}")
+    already = session.scalar(
+        select(PreferenceLabel.id).where(
+            PreferenceLabel.pair_id == pair.id,
+            PreferenceLabel.annotator_id == who.id,
+            PreferenceLabel.deleted_at.is_(None),
+        )
+    )
+    if already is not None:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, f"you answered pair {pair.id} already (label {already})"
+        )
+    label = PreferenceLabel(pair_id=pair.id, annotator_id=who.id, choice=body.choice)
+    session.add(label)
+    session.flush()
+    payload = jsonable_encoder(PreferenceOut.model_validate(label))
+    if key:
+        try:
+            with session.begin_nested():
+                session.add(
+                    IdempotencyRecord(annotator_id=who.id, key=key, status_code=201, response=payload)
+                )
+        except IntegrityError:
+            session.rollback()
+            replayed = _replay(session, who, key)
+            if replayed is None:
+                raise
+            return replayed
+    return JSONResponse(payload, status_code=status.HTTP_201_CREATED)
+
+
+@router.delete("/labels/preference/{label_id}", response_model=PreferenceOut)
+def undo_preference(label_id: PathId, session: SessionDep, who: CurrentAnnotator) -> PreferenceLabel:
+    """Undo one's own answer (kept, no longer counted)."""
+    label = session.get(PreferenceLabel, label_id)
+    if label is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"label {label_id} not found")
+    if label.annotator_id != who.id:
+        raise HTTPException(status.HTTP_403_FORBIDDEN, f"label {label_id} is not yours")
+    if label.deleted_at is None:
+        label.deleted_at = utcnow()
+        session.flush()
+    return label
+
+
+@router.get("/campaigns/{campaign_id}/preferences")
+def export_preferences(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict:
+    """Every live answer in phirl's preference format (``phirl.labels.preferences``)."""
+    campaign: Campaign = get_campaign(session, campaign_id, who)
+    names = dict(session.execute(select(Annotator.id, Annotator.name)).all())
+    rows = []
+    labels = session.scalars(
+        select(PreferenceLabel)
+        .join(PreferencePair, PreferencePair.id == PreferenceLabel.pair_id)
+        .where(PreferencePair.campaign_id == campaign.id, PreferenceLabel.deleted_at.is_(None))
+        .order_by(PreferenceLabel.id)
+    )
+    for label in labels:
+        pair = session.get(PreferencePair, label.pair_id)
+        assert pair is not None
+        sides = []
+        for seg_id in (pair.left_segment_id, pair.right_segment_id):
+            seg = session.get(Segment, seg_id)
+            demo = session.get(Demo, seg.demo_id) if seg else None
+            assert seg is not None and demo is not None
+            sides.append({"demo": demo.name, "start_step": seg.start_frame, "end_step": seg.end_frame})
+        rows.append(
+            {
+                "left": sides[0],
+                "right": sides[1],
+                "label": label.choice.value,
+                "annotator": names.get(label.annotator_id, ""),
+                "source": label.source.value,
+            }
+        )
+    return {"pairs": rows}

@@ -1,0 +1,58 @@
+"""Preference campaigns: seeded pairs, the pair queue, answers (idempotent), undo, export."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from fastapi.testclient import TestClient
+
+from phirl.labels.preferences import read_preferences
+from tests.backend.conftest import add_user
+
+
+def test_preference_campaign_flow(client: TestClient, demo_file: Path, tmp_path: Path) -> None:
+    ds = client.post("/api/datasets", json={"path": str(demo_file), "name": "p"}).json()
+    (i1, h1), (i2, h2) = add_user(client, "p1"), add_user(client, "p2")
+    body = {
+        "name": "pref",
+        "dataset_id": ds["id"],
+        "mode": "preference",
+        "fraction": 0.25,
+        "pairs": 3,
+        "k": 1,
+        "members": [i1, i2],
+    }
+    camp = client.post("/api/campaigns", json=body).json()
+    q = {"campaign_id": camp["id"]}
+    assert client.get("/api/queue/next", params=q, headers=h1).status_code == 409  # not a progress campaign
+    item = client.get("/api/queue/next-pair", params=q, headers=h1).json()
+    assert item["remaining"] == 3 and item["left"]["id"] != item["right"]["id"]
+    key = {"Idempotency-Key": "p-1"}
+    a = client.post(
+        "/api/labels/preference", json={"pair_id": item["pair_id"], "choice": "left"}, headers={**h1, **key}
+    )
+    b = client.post(
+        "/api/labels/preference", json={"pair_id": item["pair_id"], "choice": "right"}, headers={**h1, **key}
+    )
+    assert a.status_code == b.status_code == 201 and a.json() == b.json()
+    again = {"pair_id": item["pair_id"], "choice": "equal"}
+    assert client.post("/api/labels/preference", json=again, headers=h1).status_code == 409
+    assert (
+        client.post("/api/labels/preference", json={**again, "choice": "both"}, headers=h1).status_code == 422
+    )
+    # k = 1: the answered pair is not offered to the second annotator.
+    nxt = client.get("/api/queue/next-pair", params=q, headers=h2).json()
+    assert nxt["pair_id"] != item["pair_id"] and nxt["remaining"] == 2
+    _, outsider = add_user(client, "p3")
+    assert client.post("/api/labels/preference", json=again, headers=outsider).status_code == 403
+    assert client.delete(f"/api/labels/preference/{a.json()['id']}", headers=h2).status_code == 403
+    exported = client.get(f"/api/campaigns/{camp['id']}/preferences").json()
+    out = tmp_path / "prefs.json"
+    out.write_text(json.dumps(exported))
+    labels = read_preferences(out)
+    assert [lab.label for lab in labels] == ["left"] and labels[0].annotator == "p1"
+    assert labels[0].left.end_step > labels[0].left.start_step
+    # Undo: the pair comes back to the queue.
+    assert client.delete(f"/api/labels/preference/{a.json()['id']}", headers=h1).status_code == 200
+    assert client.get("/api/queue/next-pair", params=q, headers=h2).json()["remaining"] == 3
