@@ -11,6 +11,7 @@ from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
 from backend.db.models import Annotator, Role
+from backend.db.session import session_scope
 from backend.services.accounts import annotator_for_token
 
 _bearer = HTTPBearer(auto_error=False)
@@ -18,15 +19,8 @@ _bearer = HTTPBearer(auto_error=False)
 
 def get_session(request: Request) -> Iterator[Session]:
     """A session whose transaction commits when the route returns and rolls back on errors."""
-    session = request.app.state.session_factory()
-    try:
+    with session_scope(request.app.state.session_factory) as session:
         yield session
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    finally:
-        session.close()
 
 
 def get_app_settings(request: Request) -> Settings:

@@ -105,6 +105,17 @@ def get_campaign(session: SessionDep, campaign_id: int, who: Annotator) -> Campa
     return campaign
 
 
+def labelling_campaign(session: SessionDep, campaign_id: int, who: Annotator, mode: Mode) -> Campaign:
+    """A campaign the caller labels in: 404 unknown, 403 not a member, 409 the other mode."""
+    campaign = get_campaign(session, campaign_id, who)
+    if not is_member(campaign, who):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign_id}")
+    if campaign.mode != mode:
+        other = "preferences" if campaign.mode == Mode.preference else "progress labels"
+        raise HTTPException(status.HTTP_409_CONFLICT, f"campaign {campaign_id} collects {other}")
+    return campaign
+
+
 @router.get("/campaigns/{campaign_id}", response_model=CampaignOut)
 def read_campaign(campaign_id: PathId, session: SessionDep, who: CurrentAnnotator) -> CampaignOut:
     """One campaign."""
@@ -138,11 +149,7 @@ def queue_next(
     campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)], session: SessionDep, who: CurrentAnnotator
 ) -> QueueItem | Response:
     """The caller's next segment in a progress campaign (204 when nothing is left for them)."""
-    campaign = get_campaign(session, campaign_id, who)
-    if not is_member(campaign, who):
-        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign_id}")
-    if campaign.mode != Mode.progress:
-        raise HTTPException(status.HTTP_409_CONFLICT, f"campaign {campaign_id} collects preferences")
+    campaign = labelling_campaign(session, campaign_id, who, Mode.progress)
     segment, remaining = next_segment(session, campaign, who)
     if segment is None:
         return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -174,11 +181,7 @@ def queue_next_pair(
     campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)], session: SessionDep, who: CurrentAnnotator
 ) -> PairItem | Response:
     """The caller's next pair in a preference campaign (204 when nothing is left for them)."""
-    campaign = get_campaign(session, campaign_id, who)
-    if not is_member(campaign, who):
-        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign_id}")
-    if campaign.mode != Mode.preference:
-        raise HTTPException(status.HTTP_409_CONFLICT, f"campaign {campaign_id} collects progress labels")
+    campaign = labelling_campaign(session, campaign_id, who, Mode.preference)
     pair, remaining = next_pair(session, campaign, who)
     if pair is None:
         return Response(status_code=status.HTTP_204_NO_CONTENT)

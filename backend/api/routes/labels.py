@@ -11,7 +11,7 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
-from backend.api.routes.campaigns import get_campaign
+from backend.api.routes.campaigns import labelling_campaign
 from backend.api.schemas import (
     INT_MAX,
     ImportOut,
@@ -31,7 +31,6 @@ from backend.db.models import (
     Role,
     Segment,
 )
-from backend.services.campaigns import is_member
 from backend.services.labels import (
     LabelImportError,
     add_progress_label,
@@ -80,11 +79,7 @@ def submit_progress(
         )
         if done is not None:
             return JSONResponse(done.response, status_code=done.status_code)
-    campaign = get_campaign(session, body.campaign_id, who)
-    if not is_member(campaign, who):
-        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign.id}")
-    if campaign.mode != Mode.progress:
-        raise HTTPException(status.HTTP_409_CONFLICT, f"campaign {campaign.id} collects preferences")
+    campaign = labelling_campaign(session, body.campaign_id, who, Mode.progress)
     segment = session.get(Segment, body.segment_id)
     if segment is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"segment {body.segment_id} not found")

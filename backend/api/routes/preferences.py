@@ -12,19 +12,19 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
-from backend.api.routes.campaigns import get_campaign
+from backend.api.routes.campaigns import get_campaign, labelling_campaign
 from backend.api.schemas import PreferenceCreate, PreferenceOut
 from backend.db.models import (
     Annotator,
     Campaign,
     Demo,
     IdempotencyRecord,
+    Mode,
     PreferenceLabel,
     PreferencePair,
     Segment,
     utcnow,
 )
-from backend.services.campaigns import is_member
 
 router = APIRouter(tags=["preferences"])
 
@@ -55,9 +55,7 @@ def submit_preference(
     pair = session.get(PreferencePair, body.pair_id)
     if pair is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"pair {body.pair_id} not found")
-    campaign = get_campaign(session, pair.campaign_id, who)
-    if not is_member(campaign, who):
-        raise HTTPException(status.HTTP_403_FORBIDDEN, f"you are not a member of campaign {campaign.id}")
+    labelling_campaign(session, pair.campaign_id, who, Mode.preference)
     already = session.scalar(
         select(PreferenceLabel.id).where(
             PreferenceLabel.pair_id == pair.id,
