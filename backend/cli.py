@@ -6,11 +6,37 @@ modules are imported inside the commands.
 
 from __future__ import annotations
 
-from typing import Annotated
+from pathlib import Path
+from typing import Annotated, Any
 
 import typer
 
-from phirl.cli import app, console
+from phirl.cli import IMPORT_HOOKS, app, console
+
+
+def _register_in_database(result: Any, data_dir: Path) -> str | None:
+    """After ``phirl demos import``: make the registered file a dataset of the service too."""
+    from sqlalchemy import inspect
+
+    from backend.core.config import Settings
+    from backend.db.session import make_engine, make_session_factory, session_scope
+    from backend.services.datasets import DatasetExistsError, add_dataset_rows
+
+    settings = Settings(data_dir=data_dir)
+    engine = make_engine(settings.resolved_database_url)
+    try:
+        if "datasets" not in inspect(engine).get_table_names():
+            return "(no service database here yet: `phirl db upgrade`, then import again to add it)"
+        with session_scope(make_session_factory(engine)) as session:
+            dataset = add_dataset_rows(session, result.path, result.name, result.summary)
+            return f"added to the service database as dataset {dataset.id} ({dataset.num_demos} demos)"
+    except DatasetExistsError:
+        return f"the service database already has a dataset named {result.name!r}"
+    finally:
+        engine.dispose()
+
+
+IMPORT_HOOKS.append(_register_in_database)
 
 db_app = typer.Typer(help="The service's database (Alembic migrations).", no_args_is_help=True)
 app.add_typer(db_app, name="db")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -22,6 +23,11 @@ labels_app = typer.Typer(help="Progress labels in the reference JSON format.", n
 app.add_typer(demos_app, name="demos")
 app.add_typer(labels_app, name="labels")
 console = Console()
+
+#: Called as ``hook(result, data_dir)`` after a successful ``demos import``; a returned string is
+#: printed. The service (``backend.cli``) adds its database registration here, so this module
+#: never imports the web stack.
+IMPORT_HOOKS: list[Callable[[Any, Path], str | None]] = []
 
 
 def _fail(message: str) -> typer.Exit:
@@ -225,6 +231,10 @@ def demos_import(
     if result.filled_obs:
         console.print("the file had no observations: recomputed them by replaying states")
     console.print(f"registered at {result.path}")
+    for hook in IMPORT_HOOKS:
+        message = hook(result, data_dir)
+        if message:
+            console.print(message)
 
 
 @demos_app.command("hacking")

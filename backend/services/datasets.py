@@ -34,14 +34,21 @@ def register_dataset(
     if session.scalar(select(Dataset).where(Dataset.name == name)) is not None:
         raise DatasetExistsError(f"a dataset named {name!r} exists")
     result = import_dataset(source, data_dir, name=name, force=True)
-    ds = read_dataset(result.path, load_obs=False)
+    return add_dataset_rows(session, result.path, name, result.summary)
+
+
+def add_dataset_rows(session: Session, path: Path, name: str, summary: dict) -> Dataset:
+    """Rows for a file already in the registry: the dataset, its demos, their equal segments."""
+    if session.scalar(select(Dataset).where(Dataset.name == name)) is not None:
+        raise DatasetExistsError(f"a dataset named {name!r} exists")
+    ds = read_dataset(path, load_obs=False)
     dataset = Dataset(
         name=name,
         env_name=ds.env_name,
         env_type=int(ds.env_args.get("type", 0)),
-        path=str(result.path),
+        path=str(path),
         num_demos=len(ds.demos),
-        summary=result.summary,
+        summary=summary,
     )
     for d in ds.demos:
         demo = Demo(name=d.name, length=len(d), operator=d.operator)
