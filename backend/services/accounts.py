@@ -27,12 +27,11 @@ def issue_token(session: Session, annotator: Annotator, token: str | None = None
 
 def annotator_for_token(session: Session, token: str) -> Annotator | None:
     """The active account a token belongs to, if the token is valid and not revoked."""
-    row = session.scalar(
-        select(Token).where(Token.token_hash == hash_token(token), Token.revoked_at.is_(None))
+    return session.scalar(
+        select(Annotator)
+        .join(Token, Token.annotator_id == Annotator.id)
+        .where(Token.token_hash == hash_token(token), Token.revoked_at.is_(None), Annotator.active.is_(True))
     )
-    if row is None or not row.annotator.active:
-        return None
-    return row.annotator
 
 
 def revoke_tokens(session: Session, annotator: Annotator) -> int:

@@ -10,6 +10,7 @@ from backend.db.models import (
     Annotator,
     Campaign,
     CampaignDemo,
+    CampaignMember,
     Demo,
     PreferenceLabel,
     PreferencePair,
@@ -33,7 +34,18 @@ def choose_demos(demos: list[Demo], fraction: float, seed: int) -> list[Demo]:
 
 def is_member(campaign: Campaign, annotator: Annotator) -> bool:
     """Whether ``annotator`` may label in ``campaign`` (a member, or its creator)."""
-    return campaign.created_by == annotator.id or any(m.id == annotator.id for m in campaign.members)
+    if campaign.created_by == annotator.id:
+        return True
+    session = Session.object_session(campaign)
+    if session is None:
+        return any(m.id == annotator.id for m in campaign.members)
+    # One indexed lookup instead of loading every member.
+    found = session.scalar(
+        select(CampaignMember.annotator_id).where(
+            CampaignMember.campaign_id == campaign.id, CampaignMember.annotator_id == annotator.id
+        )
+    )
+    return found is not None
 
 
 def next_segment(session: Session, campaign: Campaign, annotator: Annotator) -> tuple[Segment | None, int]:

@@ -80,26 +80,35 @@ def submit_progress(
         if done is not None:
             return JSONResponse(done.response, status_code=done.status_code)
     campaign = labelling_campaign(session, body.campaign_id, who, Mode.progress)
-    segment = session.get(Segment, body.segment_id)
-    if segment is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"segment {body.segment_id} not found")
-    in_campaign = session.scalar(
-        select(CampaignDemo).where(
-            CampaignDemo.campaign_id == campaign.id, CampaignDemo.demo_id == segment.demo_id
-        )
+    # One query for the three checks: the segment exists, belongs to the campaign, is not ours yet.
+    in_campaign = (
+        select(CampaignDemo.demo_id)
+        .where(CampaignDemo.campaign_id == campaign.id, CampaignDemo.demo_id == Segment.demo_id)
+        .exists()
     )
-    if in_campaign is None:
-        raise HTTPException(
-            status.HTTP_403_FORBIDDEN, f"segment {segment.id} is not part of campaign {campaign.id}"
-        )
-    already = session.scalar(
-        select(ProgressLabel.id).where(
-            ProgressLabel.segment_id == segment.id,
+    mine = (
+        select(ProgressLabel.id)
+        .where(
+            ProgressLabel.segment_id == Segment.id,
             ProgressLabel.campaign_id == campaign.id,
             ProgressLabel.annotator_id == who.id,
             ProgressLabel.deleted_at.is_(None),
         )
+        .limit(1)
+        .scalar_subquery()
     )
+    row = session.execute(
+        select(Segment, in_campaign.label("in_campaign"), mine.label("mine")).where(
+            Segment.id == body.segment_id
+        )
+    ).first()
+    if row is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"segment {body.segment_id} not found")
+    segment, is_in, already = row
+    if not is_in:
+        raise HTTPException(
+            status.HTTP_403_FORBIDDEN, f"segment {segment.id} is not part of campaign {campaign.id}"
+        )
     if already is not None:
         raise HTTPException(
             status.HTTP_409_CONFLICT, f"you labelled segment {segment.id} already (label {already})"
