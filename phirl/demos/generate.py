@@ -279,7 +279,7 @@ def robosuite_demo_succeeded(env: Any, demo: Demo) -> bool:
 
     restore_scene(env, demo)
     for state in demo.states:
-        env.set_state(state)
+        env.set_sim_state(state)  # the check needs kinematics, not observations
         if env.is_success():
             return True
     return False

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,8 @@ from typing import Any
 
 import h5py
 import numpy as np
+
+from phirl.common.files import atomic_path
 
 ENV_TYPE_ROBOSUITE = 1
 ENV_TYPE_GYM = 2
@@ -93,37 +94,28 @@ def demo_sort_key(name: str) -> tuple[int, str]:
 
 def write_dataset(path: str | os.PathLike[str], dataset: DemoDataset) -> None:
     """Write a dataset atomically: a temporary file in the same folder, renamed when complete."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            data = f.create_group("data")
-            data.attrs["total"] = int(sum(len(d) for d in dataset.demos))
-            data.attrs["env_args"] = json.dumps(dataset.env_args)
-            for demo in dataset.demos:
-                g = data.create_group(demo.name)
-                g.attrs["num_samples"] = len(demo)
-                g.attrs["model_file"] = demo.model_file
-                if demo.operator is not None:
-                    g.attrs["operator"] = demo.operator
-                g.create_dataset("states", data=demo.states)
-                g.create_dataset("actions", data=demo.actions)
-                g.create_dataset("rewards", data=demo.rewards)
-                g.create_dataset("dones", data=demo.dones)
-                for group, arrays in (("obs", demo.obs), ("next_obs", demo.next_obs)):
-                    og = g.create_group(group)
-                    for key, arr in arrays.items():
-                        og.create_dataset(key, data=arr)
-            if dataset.masks:
-                mask = f.create_group("mask")
-                for key, names in dataset.masks.items():
-                    mask.create_dataset(key, data=np.array([n.encode() for n in names], dtype="S"))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        data = f.create_group("data")
+        data.attrs["total"] = int(sum(len(d) for d in dataset.demos))
+        data.attrs["env_args"] = json.dumps(dataset.env_args)
+        for demo in dataset.demos:
+            g = data.create_group(demo.name)
+            g.attrs["num_samples"] = len(demo)
+            g.attrs["model_file"] = demo.model_file
+            if demo.operator is not None:
+                g.attrs["operator"] = demo.operator
+            g.create_dataset("states", data=demo.states)
+            g.create_dataset("actions", data=demo.actions)
+            g.create_dataset("rewards", data=demo.rewards)
+            g.create_dataset("dones", data=demo.dones)
+            for group, arrays in (("obs", demo.obs), ("next_obs", demo.next_obs)):
+                og = g.create_group(group)
+                for key, arr in arrays.items():
+                    og.create_dataset(key, data=arr)
+        if dataset.masks:
+            mask = f.create_group("mask")
+            for key, names in dataset.masks.items():
+                mask.create_dataset(key, data=np.array([n.encode() for n in names], dtype="S"))
 
 
 def _require(group: h5py.Group, key: str, where: str) -> Any:

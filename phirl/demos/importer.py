@@ -12,11 +12,11 @@ import json
 import os
 import re
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from phirl.common.files import atomic_path, atomic_write_text
 from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, DatasetFormatError, read_dataset, write_dataset
 from phirl.demos.replay import ReplayReport, check_replay, env_for_dataset, replay_observations
 from phirl.demos.summary import summarize
@@ -77,18 +77,11 @@ def import_dataset(
         finally:
             env.close()
     summary = summarize(dataset)
-    dest.parent.mkdir(parents=True, exist_ok=True)
     if filled:
         write_dataset(dest, dataset)
     else:
-        fd, tmp = tempfile.mkstemp(prefix=dest.name + ".", suffix=".tmp", dir=dest.parent)
-        os.close(fd)
-        try:
+        with atomic_path(dest) as tmp:
             shutil.copyfile(source, tmp)
-            os.replace(tmp, dest)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
     record = {
         "name": name,
         "source": str(source.resolve()),
@@ -104,5 +97,5 @@ def import_dataset(
             "within_tolerance": replay.worst <= REPLAY_TOLERANCE,
         },
     }
-    dest.with_suffix(".json").write_text(json.dumps(record, indent=2))
+    atomic_write_text(dest.with_suffix(".json"), json.dumps(record, indent=2))
     return ImportResult(name, dest, summary, replay, filled)

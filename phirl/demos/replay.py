@@ -28,15 +28,14 @@ def env_for_dataset(dataset: DemoDataset, **overrides: Any) -> Any:
     kwargs = {**dict(args.get("env_kwargs") or {}), **overrides}
     env_type = args.get("type")
     if env_type == ENV_TYPE_ROBOSUITE:
-        from phirl.tasks.robosuite_tasks import ROBOSUITE_ENVS, LiftEnv, PickPlaceCanEnv
+        from phirl.tasks.robosuite_tasks import ENV_CLASSES
 
-        classes = {"Lift": LiftEnv, "PickPlaceCan": PickPlaceCanEnv}
         name = dataset.env_name
-        if name not in classes:
+        if name not in ENV_CLASSES:
             raise DatasetFormatError(
-                f"robosuite env {name!r} is not supported: use one of {sorted(ROBOSUITE_ENVS.values())}"
+                f"robosuite env {name!r} is not supported: use one of {sorted(ENV_CLASSES)}"
             )
-        return classes[name](**kwargs)
+        return ENV_CLASSES[name](**kwargs)
     if env_type == ENV_TYPE_GYM:
         import gymnasium as gym
 

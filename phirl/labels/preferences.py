@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from phirl.common.files import atomic_write_text
 from phirl.demos.hdf5 import Demo
 from phirl.labels.progress import equal_segments
 
@@ -100,12 +101,8 @@ class SimulatedPreferenceAnnotator:
 
 def write_preferences(path: str | os.PathLike[str], labels: Iterable[PreferenceLabel]) -> int:
     """Write a preference file (atomically); returns the number of pairs."""
-    path = Path(path)
     rows = [asdict(lab) for lab in labels]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"pairs": rows}, indent=1))
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps({"pairs": rows}, indent=1))
     return len(rows)
 
 

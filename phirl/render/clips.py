@@ -32,6 +32,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from phirl.common.files import atomic_write_text
 from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, DatasetFormatError, Demo, read_dataset
 from phirl.labels.progress import equal_segments
 
@@ -143,38 +144,28 @@ def render_demo(env: Any, demo: Demo, out: Path, spec: RenderSpec) -> dict[str, 
     return entry
 
 
-def _render_chunk(path: str, names: list[str], out: str, spec: RenderSpec) -> dict[str, dict[str, Any]]:
-    from phirl.demos.replay import env_for_dataset
-
-    dataset = read_dataset(path, load_obs=False)
-    by_name = dataset.by_name()
-    env = env_for_dataset(dataset, render_camera=spec.camera, render_size=spec.size)
-    try:
-        return {n: render_demo(env, by_name[n], Path(out), spec) for n in names}
-    finally:
-        env.close()
-
-
-def _render_serial(
+def _render_chunk(
     path: str,
     names: list[str],
-    out: Path,
+    out: str,
     spec: RenderSpec,
-    entries: dict[str, dict[str, Any]],
-    on_demo: Callable[[str], None] | None,
-) -> None:
+    on_demo: Callable[[str], None] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Render ``names`` with one env; ``on_demo`` after each (in-process runs only)."""
     from phirl.demos.replay import env_for_dataset
 
     dataset = read_dataset(path, load_obs=False)
     by_name = dataset.by_name()
     env = env_for_dataset(dataset, render_camera=spec.camera, render_size=spec.size)
+    entries = {}
     try:
         for name in names:
-            entries[name] = render_demo(env, by_name[name], out, spec)
+            entries[name] = render_demo(env, by_name[name], Path(out), spec)
             if on_demo is not None:
                 on_demo(name)
     finally:
         env.close()
+    return entries
 
 
 def _finished(out: Path, name: str) -> dict[str, Any] | None:
@@ -218,7 +209,7 @@ def render_dataset(
     workers = max(1, min(workers, len(todo)))
     if todo:
         if workers == 1:
-            _render_serial(str(path), todo, out, spec, entries, on_demo)
+            entries.update(_render_chunk(str(path), todo, str(out), spec, on_demo))
         else:
             # spawn, not fork: a forked child would inherit the parent's GL state.
             ctx = multiprocessing.get_context("spawn")
@@ -242,7 +233,5 @@ def render_dataset(
         "segments_per_demo": spec.segments,
         "demos": {d.name: entries[d.name] for d in dataset.demos},
     }
-    tmp = out / "manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=2))
-    os.replace(tmp, out / "manifest.json")
+    atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=2))
     return manifest

@@ -34,9 +34,6 @@ class TaskInfo:
     env_id: str
     #: Privileged progress oracle (state vector -> 0..100), for simulated annotators.
     progress_from_state: Callable[[np.ndarray], float] | None = None
-    #: robosuite env name for robosuite tasks (their oracle needs the simulator, see
-    #: ``phirl.tasks.robosuite_tasks``); None for pure-python tasks.
-    robosuite_name: str | None = None
     #: The vec env that trains fastest: "dummy" for cheap envs, "subproc" (all cores) for physics.
     vec_env: str = "dummy"
 
@@ -49,8 +46,8 @@ def _fastlift_progress(state: np.ndarray) -> float:
 
 TASKS: dict[str, TaskInfo] = {
     "fastlift": TaskInfo(FASTLIFT_ID, _fastlift_progress),
-    "lift": TaskInfo(LIFT_ID, robosuite_name="Lift", vec_env="subproc"),
-    "can": TaskInfo(CAN_ID, robosuite_name="PickPlaceCan", vec_env="subproc"),
+    "lift": TaskInfo(LIFT_ID, vec_env="subproc"),
+    "can": TaskInfo(CAN_ID, vec_env="subproc"),
 }
 
 

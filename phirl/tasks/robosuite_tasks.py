@@ -179,8 +179,7 @@ class RobosuiteTaskEnv(gym.Env):
 
     def set_state(self, state: np.ndarray) -> np.ndarray:
         """Set the simulator state, recompute kinematics; returns the flat observation."""
-        self._env.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
-        self._env.sim.forward()
+        self.set_sim_state(state)
         return self._flat(self._env._get_observations(force_update=True))
 
     def reset_to(self, state: np.ndarray, model_xml: str | None = None) -> np.ndarray:
@@ -188,14 +187,12 @@ class RobosuiteTaskEnv(gym.Env):
         # Rebuilding the sim costs ~0.5 s; demos recorded in this very scene skip it.
         if model_xml and model_xml != self._current_xml:
             try:
-                self._env.reset_from_xml_string(self._env.edit_model_xml(model_xml))
+                self._load_xml(model_xml)
             except Exception as exc:
                 # robosuite fails in assorted ways (missing names, bad assets) on a scene another
                 # version wrote; leave the env usable in its own scene and say so.
                 self._load_xml(self._own_xml)
                 raise SceneLoadError(str(exc) or type(exc).__name__) from exc
-            self._env.sim.reset()
-            self._current_xml = model_xml
         self._t = 0
         return self.set_state(state)
 
@@ -234,11 +231,6 @@ class RobosuiteTaskEnv(gym.Env):
         robot = self._env.robots[0]
         return np.array(self.sim.data.site_xpos[robot.eef_site_id["right"]])
 
-    def aperture(self) -> float:
-        """Finger opening, 1 fully open (8 cm) to 0 closed."""
-        q = self.sim.data.qpos[self._env.robots[0]._ref_gripper_joint_pos_indexes["right"]]
-        return float(np.clip((q[0] - q[1]) / 0.08, 0.0, 1.0))
-
     def object_pos(self) -> np.ndarray:
         """Centre of the object to be manipulated."""
         raise NotImplementedError
@@ -253,7 +245,7 @@ class RobosuiteTaskEnv(gym.Env):
 
     def progress_of_state(self, state: np.ndarray) -> float:
         """Progress of a given simulator state (sets it; for annotating replayed demos)."""
-        self.set_state(state)
+        self.set_sim_state(state)
         return self.progress()
 
     def _flat(self, raw: dict[str, Any]) -> np.ndarray:
@@ -442,3 +434,7 @@ class PickPlaceCanEnv(RobosuiteTaskEnv):
 
 #: Horizontal distance over which hover progress counts (bin 1 to the target spot is ~40 cm).
 HOVER_RANGE = 0.4
+
+
+#: The env class of each supported robosuite env name.
+ENV_CLASSES: dict[str, type[RobosuiteTaskEnv]] = {"Lift": LiftEnv, "PickPlaceCan": PickPlaceCanEnv}

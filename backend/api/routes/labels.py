@@ -8,9 +8,9 @@ from fastapi import APIRouter, Header, HTTPException, Query, status
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse, PlainTextResponse
 from sqlalchemy import select
-from sqlalchemy.exc import IntegrityError
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.idempotency import created, replay, scoped_key
 from backend.api.routes.campaigns import labelling_campaign
 from backend.api.schemas import (
     INT_MAX,
@@ -25,7 +25,6 @@ from backend.db.models import (
     Annotator,
     CampaignDemo,
     Dataset,
-    IdempotencyRecord,
     Mode,
     ProgressLabel,
     Role,
@@ -71,14 +70,9 @@ def submit_progress(
     idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
 ) -> JSONResponse:
     """Store a progress label. A retry with the same ``Idempotency-Key`` returns the first result."""
-    if idempotency_key:
-        done = session.scalar(
-            select(IdempotencyRecord).where(
-                IdempotencyRecord.annotator_id == who.id, IdempotencyRecord.key == idempotency_key
-            )
-        )
-        if done is not None:
-            return JSONResponse(done.response, status_code=done.status_code)
+    key = scoped_key("progress", idempotency_key)
+    if (first := replay(session, who, key)) is not None:
+        return first
     campaign = labelling_campaign(session, body.campaign_id, who, Mode.progress)
     # One query for the three checks: the segment exists, belongs to the campaign, is not ours yet.
     in_campaign = (
@@ -114,26 +108,7 @@ def submit_progress(
             status.HTTP_409_CONFLICT, f"you labelled segment {segment.id} already (label {already})"
         )
     label = add_progress_label(session, segment, who, body.value, campaign_id=campaign.id)
-    payload = jsonable_encoder(label_out(label))
-    if idempotency_key:
-        record = IdempotencyRecord(
-            annotator_id=who.id, key=idempotency_key, status_code=201, response=payload
-        )
-        try:
-            with session.begin_nested():
-                session.add(record)
-        except IntegrityError:
-            # A concurrent retry won the race: its label stands, ours is dropped with the request.
-            session.rollback()
-            done = session.scalar(
-                select(IdempotencyRecord).where(
-                    IdempotencyRecord.annotator_id == who.id, IdempotencyRecord.key == idempotency_key
-                )
-            )
-            if done is None:
-                raise
-            return JSONResponse(done.response, status_code=done.status_code)
-    return JSONResponse(payload, status_code=status.HTTP_201_CREATED)
+    return created(session, who, key, jsonable_encoder(label_out(label)))
 
 
 def _own_label(session: SessionDep, label_id: int, who: Annotator, write: bool) -> ProgressLabel:

@@ -8,17 +8,15 @@ from fastapi import APIRouter, Header, HTTPException, status
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse
 from sqlalchemy import select
-from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.idempotency import created, replay, scoped_key
 from backend.api.routes.campaigns import get_campaign, labelling_campaign
 from backend.api.schemas import PreferenceCreate, PreferenceOut
 from backend.db.models import (
     Annotator,
     Campaign,
     Demo,
-    IdempotencyRecord,
     Mode,
     PreferenceLabel,
     PreferencePair,
@@ -27,15 +25,6 @@ from backend.db.models import (
 )
 
 router = APIRouter(tags=["preferences"])
-
-
-def _replay(session: Session, who: Annotator, key: str) -> JSONResponse | None:
-    done = session.scalar(
-        select(IdempotencyRecord).where(
-            IdempotencyRecord.annotator_id == who.id, IdempotencyRecord.key == key
-        )
-    )
-    return None if done is None else JSONResponse(done.response, status_code=done.status_code)
 
 
 @router.post("/labels/preference", response_model=PreferenceOut, status_code=status.HTTP_201_CREATED)
@@ -49,9 +38,9 @@ def submit_preference(
 
     A retry with the same ``Idempotency-Key`` returns the first result.
     """
-    key = f"preference:{idempotency_key}" if idempotency_key else None
-    if key and (replayed := _replay(session, who, key)) is not None:
-        return replayed
+    key = scoped_key("preference", idempotency_key)
+    if (first := replay(session, who, key)) is not None:
+        return first
     pair = session.get(PreferencePair, body.pair_id)
     if pair is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"pair {body.pair_id} not found")
@@ -70,20 +59,7 @@ def submit_preference(
     label = PreferenceLabel(pair_id=pair.id, annotator_id=who.id, choice=body.choice)
     session.add(label)
     session.flush()
-    payload = jsonable_encoder(PreferenceOut.model_validate(label))
-    if key:
-        try:
-            with session.begin_nested():
-                session.add(
-                    IdempotencyRecord(annotator_id=who.id, key=key, status_code=201, response=payload)
-                )
-        except IntegrityError:
-            session.rollback()
-            replayed = _replay(session, who, key)
-            if replayed is None:
-                raise
-            return replayed
-    return JSONResponse(payload, status_code=status.HTTP_201_CREATED)
+    return created(session, who, key, jsonable_encoder(PreferenceOut.model_validate(label)))
 
 
 @router.delete("/labels/preference/{label_id}", response_model=PreferenceOut)

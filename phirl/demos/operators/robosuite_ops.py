@@ -131,8 +131,8 @@ class PickOperator(ScriptedOperator):
                 target = np.array([eef[0], eef[1], carry_z])
                 if eef[2] > carry_z - 0.03:
                     self.phase = "carry"
-            else:
-                target = np.array([eef[0], eef[1], self._lift_z(env)])
+            elif isinstance(env, LiftEnv):
+                target = np.array([eef[0], eef[1], env.table_height() + self.LIFT + 0.02])
         if self.phase == "carry" and isinstance(env, PickPlaceCanEnv):
             goal = env.target_pos()
             target = np.array([goal[0], goal[1], env.bin_floor() + env.CARRY_HEIGHT])
@@ -148,10 +148,6 @@ class PickOperator(ScriptedOperator):
             self._release_steps += 1
             target = eef + np.array([0.0, 0.0, 0.02 if self._release_steps > 3 else 0.0])
         return self._finish(sk.gain * (target - eef) / ACTION_SCALE, grip)
-
-    def _lift_z(self, env: RobosuiteTaskEnv) -> float:
-        base = env.table_height() if isinstance(env, LiftEnv) else 0.0
-        return base + self.LIFT + 0.02
 
     def _finish(self, move: np.ndarray, grip: float) -> np.ndarray:
         sk = self.skill
