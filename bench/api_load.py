@@ -81,7 +81,74 @@ def seed(base: str, demos_path: Path, clients: int) -> tuple[int, list[str], lis
     return int(camp["id"]), tokens, segments
 
 
-async def client_loop(
+class RawClient:
+    """A minimal HTTP/1.1 keep-alive client on asyncio streams (JSON POSTs only).
+
+    httpx spends about as much CPU per request as the server does; on a two-core machine that
+    caps what the benchmark can see, so the measuring loop uses this instead.
+    """
+
+    def __init__(self, host: str, port: int, token: str) -> None:
+        self.host, self.port, self.token = host, port, token
+        self.reader: asyncio.StreamReader | None = None
+        self.writer: asyncio.StreamWriter | None = None
+
+    async def post(self, path: str, body: bytes, headers: dict[str, str]) -> tuple[int, bytes]:
+        if self.writer is None:
+            self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+        extra = "".join(f"{k}: {v}\r\n" for k, v in headers.items())
+        head = (
+            f"POST {path} HTTP/1.1\r\nHost: {self.host}\r\nAuthorization: Bearer {self.token}\r\n"
+            f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n{extra}\r\n"
+        )
+        self.writer.write(head.encode() + body)
+        assert self.reader is not None
+        status_line = await self.reader.readline()
+        status_code = int(status_line.split()[1])
+        length = 0
+        while (line := await self.reader.readline()) not in (b"\r\n", b""):
+            name, _, value = line.partition(b":")
+            if name.strip().lower() == b"content-length":
+                length = int(value)
+        return status_code, await self.reader.readexactly(length)
+
+    async def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
+async def raw_client_loop(
+    base: str,
+    token: str,
+    campaign: int,
+    segments: list[int],
+    until: float,
+    lat: list[float],
+    acked: list[int],
+) -> int:
+    host, port = base.removeprefix("http://").split(":")
+    client = RawClient(host, int(port), token)
+    errors = 0
+    try:
+        for seg in segments:
+            if time.perf_counter() >= until:
+                break
+            body = json.dumps({"segment_id": seg, "campaign_id": campaign, "value": float(seg % 101)})
+            t0 = time.perf_counter()
+            code, payload = await client.post(
+                "/api/labels/progress", body.encode(), {"Idempotency-Key": f"{token[-8:]}-{seg}"}
+            )
+            lat.append(time.perf_counter() - t0)
+            if code == 201:
+                acked.append(json.loads(payload)["id"])
+            else:
+                errors += 1
+    finally:
+        await client.close()
+    return errors
+
+
+async def httpx_client_loop(
     base: str,
     token: str,
     campaign: int,
@@ -111,14 +178,17 @@ async def client_loop(
     return errors
 
 
-async def load(base: str, tokens: list[str], campaign: int, segments: list[int], seconds: float) -> dict:
+async def load(
+    base: str, tokens: list[str], campaign: int, segments: list[int], seconds: float, client: str
+) -> dict:
     lat: list[float] = []
     acked: list[int] = []
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     until = t0 + seconds
+    loop_fn = raw_client_loop if client == "raw" else httpx_client_loop
     tasks = [
-        client_loop(base, tok, campaign, [int(s) for s in rng.permutation(segments)], until, lat, acked)
+        loop_fn(base, tok, campaign, [int(s) for s in rng.permutation(segments)], until, lat, acked)
         for tok in tokens
     ]
     errors = sum(await asyncio.gather(*tasks))
@@ -156,6 +226,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--database", choices=("sqlite", "postgres"), default="sqlite")
     ap.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
+    ap.add_argument("--client", choices=("raw", "httpx"), default="raw", help="load generator")
     args = ap.parse_args()
     from backend.db.migrate import upgrade
     from phirl.demos.generate import generate_fastlift
@@ -196,7 +267,7 @@ def main() -> None:
                     except httpx.HTTPError:
                         time.sleep(0.2)
                 campaign, tokens, segments = seed(base, demos, args.clients)
-                result = asyncio.run(load(base, tokens, campaign, segments, args.seconds))
+                result = asyncio.run(load(base, tokens, campaign, segments, args.seconds, args.client))
             finally:
                 server.terminate()
                 server.wait(timeout=30)

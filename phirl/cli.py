@@ -52,6 +52,9 @@ def train(
     config: Annotated[
         Path | None, typer.Option(help="JSON with any TrainConfig fields (overridden by flags).")
     ] = None,
+    bc_epochs: Annotated[
+        int | None, typer.Option(help="Behaviour-cloning warm start epochs (default 0: none).")
+    ] = None,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.")] = False,
 ) -> None:
     """Train a reward (AIRL or PHIRL) and a PPO policy on it; writes metrics, summary, nets."""
@@ -73,6 +76,8 @@ def train(
         n_envs=n_envs,
         eval_episodes=eval_episodes,
     )
+    if bc_epochs is not None:
+        base["bc_epochs"] = bc_epochs
     try:
         cfg = TrainConfig.from_dict(base)
         trainer = Trainer(cfg, out)
@@ -147,6 +152,9 @@ def demos_generate(
     horizon: Annotated[
         int | None, typer.Option(help="Env horizon (default 100 fastlift, 256 robosuite).")
     ] = None,
+    terminate_on_success: Annotated[
+        bool, typer.Option(help="fastlift: episodes (demos and training) end on success.")
+    ] = False,
 ) -> None:
     """Generate demos with scripted operators of graded skill."""
     from phirl.demos.generate import GENERATOR_TASKS, PROFILES, generate
@@ -159,8 +167,18 @@ def demos_generate(
         raise _fail(f"unknown profile {profile!r}: use one of {', '.join(PROFILES)}")
     if num < 1:
         raise _fail("--num must be at least 1")
+    if terminate_on_success and task != "fastlift":
+        raise _fail("--terminate-on-success is a fastlift option; robosuite tasks only truncate")
     with tqdm(total=num, unit="demo", desc=f"{task} {profile}") as bar:
-        ds = generate(task, profile, num, seed=seed, horizon=horizon, on_demo=lambda _i: bar.update(1))
+        ds = generate(
+            task,
+            profile,
+            num,
+            seed=seed,
+            horizon=horizon,
+            on_demo=lambda _i: bar.update(1),
+            terminate_on_success=terminate_on_success,
+        )
     write_dataset(out, ds)
     _print_dataset(summarize(ds, with_success=True), title=f"wrote {num} demos to {out}")
 

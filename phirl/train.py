@@ -36,6 +36,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 import phirl
 from phirl.algos.airl import AIRL, AIRLConfig
 from phirl.algos.base import RewardLearner
+from phirl.algos.bc import behaviour_clone
 from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlignment
 from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
@@ -105,8 +106,15 @@ class TrainConfig:
     gamma: float = 0.99
     #: Env constructor overrides on top of the dataset's ``env_args["env_kwargs"]``.
     env_kwargs: dict[str, Any] = field(default_factory=dict)
-    #: Treat each demo's last transition as a termination (False: demo ends are not MDP ends).
-    expert_terminal_at_end: bool = False
+    #: Treat each demo's last transition as a termination. None (auto): only when the env ends its
+    #: episodes on success (``env_kwargs["terminate_on_success"]``), since then a demo's end is the
+    #: MDP's end; otherwise demo ends are not MDP ends.
+    expert_terminal_at_end: bool | None = None
+    #: Behaviour-cloning epochs on the demos before the first round (0: none); a warm start for
+    #: the policy, see ``phirl.algos.bc``. Its loss and an evaluation are logged as round 0.
+    bc_epochs: int = 0
+    #: Adam learning rate of the behaviour-cloning warm start.
+    bc_lr: float = 1e-3
     #: Probability that a training episode starts from a random demo state instead of the env's
     #: own reset (reference-state initialisation, see ``phirl.common.demo_reset``); 0 disables.
     #: robosuite demos must come from the env's own scene (generated files) for this.
@@ -248,7 +256,11 @@ class Trainer:
         self.obs_keys = obs_keys_for(probe, self.dataset)
         probe.close()
         frames = demo_frames(self.dataset, self.obs_keys)
-        expert = expert_transitions(self.dataset, frames, config.expert_terminal_at_end)
+        terminal_at_end = config.expert_terminal_at_end
+        if terminal_at_end is None:
+            terminal_at_end = bool(self.env_kwargs.get("terminate_on_success", False))
+        expert = expert_transitions(self.dataset, frames, terminal_at_end)
+        self.expert = expert
 
         self.venv = TransitionRecorder(self._make_venv())
         obs_dim = int(np.prod(self.venv.observation_space.shape))
@@ -387,6 +399,18 @@ class Trainer:
             kept = [ln for ln in lines if ln.strip() and json.loads(ln)["round"] <= self.round]
             metrics.write_text("".join(ln + "\n" for ln in kept))
 
+    def _warm_start(self) -> None:
+        """Behaviour cloning before round 1; logged (loss and an evaluation) as round 0."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        loss = behaviour_clone(self.model.policy, self.expert, cfg.bc_epochs, lr=cfg.bc_lr, seed=cfg.seed)
+        line: dict[str, Any] = {"round": 0, "steps": 0, "bc_loss": loss}
+        line.update(self.evaluate(cfg.eval_episodes_during).summary())
+        self.elapsed += time.perf_counter() - t0
+        line["time_s"] = round(self.elapsed, 3)
+        with (self.out / "metrics.jsonl").open("a") as f:
+            f.write(json.dumps(line) + "\n")
+
     # -- main loop ------------------------------------------------------------------------------
     def run(
         self, resume: bool = False, on_round: Callable[[dict[str, Any]], None] | None = None
@@ -398,6 +422,8 @@ class Trainer:
             self.load_checkpoint()
         else:
             (self.out / "metrics.jsonl").write_text("")
+            if cfg.bc_epochs > 0:
+                self._warm_start()
         (self.out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
         model = self.model
         _, callback = model._setup_learn(cfg.total_steps, reset_num_timesteps=not resume)

@@ -45,6 +45,11 @@ class AIRLConfig:
     entropy_in_reward: bool = False
     #: L2 penalty on the reward net's weights (Adam weight decay).
     weight_decay: float = 0.0
+    #: Subtract ``log pi(a|s)`` in the discriminator's logit (AIRL's ``D = exp f / (exp f + pi)``).
+    #: False makes the logit ``f`` alone (a GAIL-style classifier with AIRL's reward structure): with
+    #: the policy term, expert transitions whose action the policy finds unlikely (a grasp it has
+    #: never tried) are classified for free and ``f`` is never pushed up there (docs/BENCHMARKS.md).
+    disc_policy_term: bool = True
     #: Weight of a gradient penalty on expert transitions: ``E ||d f / d(s, s')||^2`` with respect
     #: to the normalised inputs (R1, as AMP uses); 0 disables it.
     grad_penalty: float = 0.0
@@ -66,9 +71,10 @@ class AIRL:
 
     # -- discriminator --------------------------------------------------------------------------
     def disc_logits(self, batch: Transitions, log_pi: torch.Tensor) -> torch.Tensor:
-        """``logit D = f(s, a, s') - log pi(a|s)`` (high for expert)."""
+        """``logit D = f(s, a, s') - log pi(a|s)`` (high for expert; ``f`` alone without the policy term)."""
         obs, _acts, next_obs, term = batch.tensors()
-        return self.reward_net.f(obs, next_obs, term) - log_pi
+        f = self.reward_net.f(obs, next_obs, term)
+        return f - log_pi if self.config.disc_policy_term else f
 
     def policy_reward(self, batch: Transitions, log_pi: np.ndarray) -> np.ndarray:
         """Reward for PPO: ``log D - log(1 - D)`` = ``f - log pi`` (or ``f``, see config)."""

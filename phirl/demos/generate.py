@@ -57,10 +57,12 @@ def record_fastlift_demo(
         action = operator.act(state)
         if operator.done and not full_horizon:
             break
-        _, reward, _, _, _ = env.step(action)
+        _, reward, terminated, _, _ = env.step(action)
         states.append(state)
         actions.append(action)
         rewards.append(reward)
+        if terminated:
+            break
     states_arr = np.asarray(states, dtype=np.float64)
     next_states = np.concatenate([states_arr[1:], env.get_state()[None]], axis=0)
     obs = np.stack([obs_from_state(s) for s in states_arr])
@@ -87,10 +89,13 @@ def generate_fastlift(
     on_demo: Callable[[int], None] | None = None,
     full_horizon: bool = False,
     cube_range: float = 0.03,
+    terminate_on_success: bool = False,
 ) -> DemoDataset:
     """Generate ``num`` FastLift demos with the operators of ``profile``.
 
     ``cube_range`` is the env's half-width of the cube's random start position (0: fixed).
+    ``terminate_on_success`` records demos in (and names in ``env_args``) the env variant that
+    terminates on success: each demo then ends on its first successful step.
 
     ``full_horizon`` makes every demo exactly ``horizon`` steps long (see
     :func:`record_fastlift_demo`).
@@ -101,7 +106,7 @@ def generate_fastlift(
     if num < 1:
         raise ValueError("num must be >= 1")
     ops = operators_for_profile(profile)
-    env = FastLiftEnv(horizon=horizon, cube_range=cube_range)
+    env = FastLiftEnv(horizon=horizon, cube_range=cube_range, terminate_on_success=terminate_on_success)
     rng = np.random.default_rng(seed)
     operators = {oid: FastLiftOperator(SKILLS[skill], rng) for oid, skill in ops}
     demos: list[Demo] = []
@@ -113,11 +118,10 @@ def generate_fastlift(
         demos.append(demo)
         if on_demo is not None:
             on_demo(i)
-    env_args = {
-        "env_name": FASTLIFT_ID,
-        "type": ENV_TYPE_GYM,
-        "env_kwargs": {"horizon": horizon, "cube_range": env.cube_range},
-    }
+    env_kwargs: dict[str, Any] = {"horizon": horizon, "cube_range": env.cube_range}
+    if terminate_on_success:
+        env_kwargs["terminate_on_success"] = True
+    env_args = {"env_name": FASTLIFT_ID, "type": ENV_TYPE_GYM, "env_kwargs": env_kwargs}
     return DemoDataset(env_args=env_args, demos=demos, masks=build_masks(demos, ops, seed))
 
 
@@ -257,20 +261,36 @@ def generate(
     seed: int = 0,
     horizon: int | None = None,
     on_demo: Callable[[int], None] | None = None,
+    terminate_on_success: bool = False,
 ) -> DemoDataset:
-    """Generate a dataset for any task in :data:`GENERATOR_TASKS` (default horizons 100 / 256)."""
+    """Generate a dataset for any task in :data:`GENERATOR_TASKS` (default horizons 100 / 256).
+
+    ``terminate_on_success`` (FastLift only) records demos in the env variant that ends episodes on
+    success, and names that variant in the file's ``env_args`` so training uses it too.
+    """
     if task == "fastlift":
-        return generate_fastlift(profile, num, seed=seed, horizon=horizon or 100, on_demo=on_demo)
+        return generate_fastlift(
+            profile,
+            num,
+            seed=seed,
+            horizon=horizon or 100,
+            on_demo=on_demo,
+            terminate_on_success=terminate_on_success,
+        )
+    if terminate_on_success:
+        raise ValueError("terminate_on_success is a FastLift option; robosuite tasks only truncate")
     if task in ("lift", "can"):
         return generate_robosuite(task, profile, num, seed=seed, horizon=horizon or 256, on_demo=on_demo)
     raise ValueError(f"no scripted operators for task {task!r}: use one of {GENERATOR_TASKS}")
 
 
 def demo_succeeded(demo: Demo) -> bool:
-    """Whether a FastLift demo reached the task's success state."""
+    """Whether a FastLift demo reached the task's success state (its last next state included)."""
     from phirl.tasks.fastlift import SUCCESS_HEIGHT
 
-    return bool(np.any(demo.states[:, 6] > SUCCESS_HEIGHT))
+    final = demo.next_obs.get("cube_pos")
+    ended_lifted = final is not None and len(final) > 0 and float(final[-1, 2]) > SUCCESS_HEIGHT
+    return ended_lifted or bool(np.any(demo.states[:, 6] > SUCCESS_HEIGHT))
 
 
 def robosuite_demo_succeeded(env: Any, demo: Demo) -> bool:

@@ -13,8 +13,9 @@ State vector (what ``get_state`` returns and the HDF5 ``states`` dataset stores)
 ``CUBE_APERTURE`` (the cube's width), which is how a policy can tell a grasp from an empty close.
 
 Reward: robosuite Lift's shaped reward (reach ``1 - tanh(10 d)`` plus 0.25 while grasping, 2.25 on
-success), scaled by 1/2.25 so one step pays at most 1. The episode never terminates; it is truncated
-at ``horizon``, as robomimic's Lift (``ignore_done``) is.
+success), scaled by 1/2.25 so one step pays at most 1. By default the episode never terminates; it
+is truncated at ``horizon``, as robomimic's Lift (``ignore_done``) is. With ``terminate_on_success``
+it terminates on the first successful step instead (see the constructor).
 """
 
 from __future__ import annotations
@@ -118,18 +119,28 @@ class FastLiftEnv(gym.Env):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": int(1 / DT)}
     obs_keys = OBS_KEYS
 
-    def __init__(self, horizon: int = 100, cube_range: float = 0.03, reward_shaping: bool = True) -> None:
+    def __init__(
+        self,
+        horizon: int = 100,
+        cube_range: float = 0.03,
+        reward_shaping: bool = True,
+        terminate_on_success: bool = False,
+    ) -> None:
         """Create the env.
 
         Args:
             horizon: steps before the episode is truncated (robomimic Lift uses 256 in the paper).
             cube_range: the cube's initial x and y are uniform in ``[-cube_range, cube_range]``.
             reward_shaping: dense robosuite-style reward when True, sparse success reward otherwise.
+            terminate_on_success: end the episode (``terminated``) on the first successful step, as
+                robomimic's data collection stopped its demos; off by default (robomimic's Lift
+                training env ignores ``done`` and only truncates).
         """
         super().__init__()
         self.horizon = int(horizon)
         self.cube_range = float(cube_range)
         self.reward_shaping = bool(reward_shaping)
+        self.terminate_on_success = bool(terminate_on_success)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self._s = [0.0] * STATE_DIM
@@ -225,4 +236,5 @@ class FastLiftEnv(gym.Env):
         half = 0.04 * ap
         obs = np.array([ex, ey, ez, half, -half, cx, cy, cz, cx - ex, cy - ey, cz - ez], dtype=np.float32)
         truncated = t >= self.horizon
-        return obs, reward, False, truncated, {"is_success": success, "grasped": grasped > 0.5}
+        terminated = success and self.terminate_on_success
+        return obs, reward, terminated, truncated, {"is_success": success, "grasped": grasped > 0.5}

@@ -64,3 +64,25 @@ def test_errors_are_messages_not_tracebacks(tmp_path: Path) -> None:
     assert result.exit_code == 2 and "non-empty JSON list" in result.output
     result = runner.invoke(app, ["evaluate", str(tmp_path)])
     assert result.exit_code == 2 and "not a finished" in result.output
+
+
+def test_terminating_demos_and_bc_warm_start(tmp_path: Path) -> None:
+    from phirl.demos.hdf5 import read_dataset
+
+    demos, run = tmp_path / "term.hdf5", tmp_path / "run"
+    invoke("demos", "generate", "--num", "3", "--terminate-on-success", "--out", str(demos))
+    assert read_dataset(demos, load_obs=False).env_args["env_kwargs"]["terminate_on_success"] is True
+    refused = runner.invoke(
+        app, ["demos", "generate", "--task", "lift", "--terminate-on-success", "--out", str(tmp_path / "x")]
+    )
+    assert refused.exit_code == 2 and "fastlift option" in refused.output
+    assert not (tmp_path / "x").exists()
+    config = tmp_path / "tiny.json"
+    config.write_text(json.dumps({"ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1}, "eval_every": 0}))
+    invoke(
+        "train", "--algo", "airl", "--demos", str(demos), "--out", str(run), "--steps", "256",
+        "--n-envs", "2", "--eval-episodes", "2", "--bc-epochs", "2", "--config", str(config),
+    )  # fmt: skip
+    first = json.loads((run / "metrics.jsonl").read_text().splitlines()[0])
+    assert first["round"] == 0 and "bc_loss" in first
+    assert json.loads((run / "config.json").read_text())["bc_epochs"] == 2

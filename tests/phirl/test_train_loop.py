@@ -127,3 +127,32 @@ def test_config_round_trips_through_json() -> None:
     cfg = TrainConfig(demos="x.hdf5", ppo=PPOConfig(net_arch=(32, 32)))
     back = TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
     assert back == cfg
+
+
+def test_bc_warm_start_is_logged_as_round_zero(tmp_path: Path, mh_files) -> None:
+    trainer = Trainer(config(mh_files, algo="airl", labels=None, bc_epochs=3, checkpoint_every=0), tmp_path)
+    before = [p.detach().clone() for p in trainer.model.policy.action_net.parameters()]
+    trainer.run()
+    lines = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert lines[0]["round"] == 0 and lines[0]["steps"] == 0
+    assert np.isfinite(lines[0]["bc_loss"]) and "eval_success" in lines[0]
+    assert [ln["round"] for ln in lines[1:]] == list(range(1, len(lines)))
+    after = list(trainer.model.policy.action_net.parameters())
+    assert not all(torch.equal(a, b) for a, b in zip(before, after, strict=True))
+
+
+def test_expert_terminal_follows_the_env_by_default(tmp_path: Path) -> None:
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+
+    for term in (False, True):
+        path = tmp_path / f"d{term}.hdf5"
+        ds = generate_fastlift("better", 3, seed=0, terminate_on_success=term)
+        write_dataset(path, ds)
+        trainer = Trainer(TrainConfig(algo="airl", demos=str(path), **TINY), tmp_path / f"run{term}")
+        ends = np.cumsum([len(d) for d in ds.demos]) - 1
+        expected = np.zeros(len(trainer.expert))
+        if term:
+            expected[ends] = 1.0
+        np.testing.assert_array_equal(trainer.expert.terminated, expected)
+        assert trainer.venv.envs[0].unwrapped.terminate_on_success is term

@@ -34,6 +34,9 @@ def test_f_and_discriminator_logit() -> None:
     assert logit.item() == pytest.approx(5.5)
     # terminated drops the next potential: 3 - 1 = 2
     assert airl.disc_logits(batch(1.0), torch.tensor([0.0])).item() == pytest.approx(2.0)
+    # without the policy term the logit is f whatever log pi is
+    gail_style = AIRL(net, batch(), AIRLConfig(disc_policy_term=False))
+    assert gail_style.disc_logits(batch(), torch.tensor([-2.0])).item() == pytest.approx(3.5)
 
 
 def test_policy_reward_with_and_without_entropy() -> None:

@@ -29,6 +29,19 @@ def test_mh_has_six_operators_and_robomimic_masks(mh_dataset) -> None:
     )
 
 
+def test_terminating_demos_end_on_success_and_name_the_variant() -> None:
+    ds = generate_fastlift("better", 4, seed=0, terminate_on_success=True)
+    assert ds.env_args["env_kwargs"]["terminate_on_success"] is True
+    plain = generate_fastlift("better", 4, seed=0)
+    assert "terminate_on_success" not in plain.env_args["env_kwargs"]
+    for d, p in zip(ds.demos, plain.demos, strict=True):
+        assert demo_succeeded(d)
+        # the last transition lands on the first lifted state; no state before it is lifted
+        assert d.next_obs["cube_pos"][-1, 2] > 0.04
+        assert np.all(d.states[:, 6] <= 0.04)
+        assert len(d) < len(p)
+
+
 def test_generation_is_reproducible() -> None:
     a = generate_fastlift("okay", 3, seed=5)
     b = generate_fastlift("okay", 3, seed=5)

@@ -65,6 +65,29 @@ def test_grasp_lift_succeeds_and_release_drops_the_cube() -> None:
     assert not env.is_success()
 
 
+def test_terminate_on_success_ends_on_the_first_successful_step() -> None:
+    default = fl.FastLiftEnv(horizon=200)
+    default.reset(seed=3)
+    assert all(not default.step(a)[2] for a in [np.zeros(4, dtype=np.float32)] * 3)
+
+    env = fl.FastLiftEnv(horizon=200, terminate_on_success=True)
+    env.reset(seed=3)
+    flags = []
+    for _ in range(60):
+        s = env.get_state()
+        delta = s[4:7] - s[0:3]
+        if s[8] < 0.5 and np.linalg.norm(delta) > 0.004:
+            a = np.r_[np.clip(delta / fl.MAX_STEP, -1, 1), -1.0]
+        else:
+            a = np.array([0, 0, 1.0 if s[8] > 0.5 else 0.0, 1.0])
+        _, _, terminated, _trunc, info = env.step(a.astype(np.float32))
+        flags.append((terminated, info["is_success"]))
+        if terminated:
+            break
+    assert flags[-1] == (True, True)
+    assert all(not t and not ok for t, ok in flags[:-1])
+
+
 def test_empty_close_does_not_grasp() -> None:
     env = fl.FastLiftEnv()
     env.reset(seed=0)
