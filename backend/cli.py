@@ -114,6 +114,9 @@ def api(
     host: Annotated[str, typer.Option(help="Interface to bind.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port.")] = 8000,
     workers: Annotated[int, typer.Option(help="uvicorn worker processes.")] = 1,
+    access_log: Annotated[
+        bool, typer.Option(help="Log every request (about a tenth of a label submit's CPU).")
+    ] = True,
 ) -> None:
     """Serve the REST API alone (migrate first with `phirl db upgrade`); docs at /docs."""
     import uvicorn
@@ -129,7 +132,13 @@ def api(
         console.print(f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]")
     console.print(f"phirl API on http://{host}:{port}/api (docs: http://{host}:{port}/docs)")
     uvicorn.run(
-        "backend.main:create_app", factory=True, host=host, port=port, workers=workers, log_level="info"
+        "backend.main:create_app",
+        factory=True,
+        host=host,
+        port=port,
+        workers=workers,
+        log_level="info",
+        access_log=access_log,
     )
 
 

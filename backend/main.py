@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import gc
 import math
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request
@@ -11,9 +14,11 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from backend.api.routes import annotators, campaigns, datasets, labels, media, preferences
+from backend.api.schemas import ProgressOut
 from backend.core.config import Settings, get_settings
 from backend.db.session import make_engine, make_session_factory, session_scope
 from backend.services.accounts import bootstrap_admin
+from backend.services.label_writer import ProgressWriter
 
 
 def _finite(value: Any) -> Any:
@@ -37,12 +42,29 @@ async def _validation_error(_request: Request, exc: Exception) -> JSONResponse:
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app on the settings' database (which must be migrated: ``phirl db upgrade``)."""
     settings = settings or get_settings()
-    app = FastAPI(title="phirl", version="0.1.0", docs_url="/docs", openapi_url="/openapi.json")
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # Move everything built at start-up (imports, the app, the ORM's registries) out of the
+        # collector's reach: full collections over that heap stalled every request in flight for
+        # 30-70 ms, the whole p99 of a label submit under load (docs/BENCHMARKS.md).
+        gc.freeze()
+        yield
+        app.state.progress_writer.close()
+        app.state.engine.dispose()
+
+    app = FastAPI(
+        title="phirl", version="0.1.0", docs_url="/docs", openapi_url="/openapi.json", lifespan=lifespan
+    )
     engine = make_engine(settings.resolved_database_url)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.state.settings = settings
     app.state.engine = engine
     app.state.session_factory = make_session_factory(engine)
+    # Progress labels are written in batches by one thread (see backend.services.label_writer).
+    app.state.progress_writer = ProgressWriter.for_url(
+        settings.resolved_database_url, render=lambda fields: ProgressOut(**fields).model_dump(mode="json")
+    )
     if settings.admin_token:
         with session_scope(app.state.session_factory) as session:
             bootstrap_admin(session, settings.admin_token)

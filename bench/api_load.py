@@ -201,23 +201,24 @@ async def load(
         "wall_s": round(wall, 2),
         "labels_per_s": round(len(acked) / wall, 1),
         "p50_ms": round(float(np.percentile(ms, 50)), 2),
+        "p90_ms": round(float(np.percentile(ms, 90)), 2),
         "p99_ms": round(float(np.percentile(ms, 99)), 2),
+        "max_ms": round(float(ms.max()), 2),
         "acked_ids": acked,
     }
 
 
-def stored_labels(url: str) -> int:
-    from sqlalchemy import create_engine, func, select
+def stored_labels(url: str) -> set[int]:
+    """Ids of the labels in the database after the run."""
+    from sqlalchemy import create_engine, select
 
     from backend.db.models import ProgressLabel
 
     engine = create_engine(url)
     with engine.connect() as conn:
-        n = conn.scalar(
-            select(func.count()).select_from(ProgressLabel).where(ProgressLabel.deleted_at.is_(None))
-        )
+        ids = set(conn.scalars(select(ProgressLabel.id).where(ProgressLabel.deleted_at.is_(None))))
     engine.dispose()
-    return int(n or 0)
+    return {int(i) for i in ids}
 
 
 def main() -> None:
@@ -227,6 +228,7 @@ def main() -> None:
     ap.add_argument("--database", choices=("sqlite", "postgres"), default="sqlite")
     ap.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
     ap.add_argument("--client", choices=("raw", "httpx"), default="raw", help="load generator")
+    ap.add_argument("--no-access-log", action="store_true", help="start phirl api --no-access-log")
     args = ap.parse_args()
     from backend.db.migrate import upgrade
     from phirl.demos.generate import generate_fastlift
@@ -256,6 +258,7 @@ def main() -> None:
                 str(port),
                 "--workers",
                 str(args.workers),
+                *(["--no-access-log"] if args.no_access_log else []),
             ]
             server = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             base = f"http://127.0.0.1:{port}"
@@ -274,14 +277,17 @@ def main() -> None:
             stored = stored_labels(url)
         finally:
             drop_schema(schema)
-    acked = result.pop("acked_ids")
+    acked = set(result.pop("acked_ids"))
     result.update(
         database=args.database,
         clients=args.clients,
         uvicorn_workers=args.workers,
-        stored=stored,
-        lost=len(set(acked)) - stored if stored <= len(set(acked)) else 0,
-        extra_rows=max(0, stored - len(set(acked))),
+        client=args.client,
+        access_log=not args.no_access_log,
+        stored=len(stored),
+        # acknowledged ids missing from the database, and rows nobody was told about
+        lost=len(acked - stored),
+        extra_rows=len(stored - acked),
     )
     (OUT / f"api_load_{args.database}.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))

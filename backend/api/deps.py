@@ -34,9 +34,11 @@ PathId = Annotated[int, Path(ge=1, le=2_147_483_647)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
-def current_annotator(
-    session: SessionDep, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
-) -> Annotator:
+#: The bearer credentials, if any (no database work; routes that check tokens themselves).
+Bearer = Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+
+
+def current_annotator(session: SessionDep, creds: Bearer) -> Annotator:
     """The account behind the bearer token; 401 without a valid one."""
     if creds is None:
         raise HTTPException(

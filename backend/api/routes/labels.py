@@ -4,14 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Header, HTTPException, Query, status
-from fastapi.encoders import jsonable_encoder
+from fastapi import APIRouter, Header, HTTPException, Query, Request, status
 from fastapi.responses import JSONResponse, PlainTextResponse
 from sqlalchemy import select
 
-from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
-from backend.api.idempotency import created, replay, scoped_key
-from backend.api.routes.campaigns import labelling_campaign
+from backend.api.deps import Bearer, CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.idempotency import scoped_key
 from backend.api.schemas import (
     INT_MAX,
     ImportOut,
@@ -23,16 +21,13 @@ from backend.api.schemas import (
 )
 from backend.db.models import (
     Annotator,
-    CampaignDemo,
     Dataset,
-    Mode,
     ProgressLabel,
     Role,
-    Segment,
 )
+from backend.services.label_writer import ProgressSubmission, ProgressWriter
 from backend.services.labels import (
     LabelImportError,
-    add_progress_label,
     edit_progress_label,
     export_csv,
     export_reference,
@@ -62,53 +57,44 @@ def label_out(label: ProgressLabel) -> ProgressOut:
     )
 
 
-@router.post("/labels/progress", response_model=ProgressOut, status_code=status.HTTP_201_CREATED)
-def submit_progress(
+@router.post(
+    "/labels/progress",
+    response_model=ProgressOut,
+    status_code=status.HTTP_201_CREATED,
+    responses={
+        401: {"description": "missing, invalid or revoked token"},
+        403: {"description": "not a member of the campaign, or the segment is outside it"},
+        404: {"description": "unknown campaign or segment"},
+        409: {"description": "a preference campaign, or a segment one has labelled already"},
+        503: {"description": "the database refused the batch; retry with the same key"},
+    },
+)
+async def submit_progress(
     body: ProgressCreate,
-    session: SessionDep,
-    who: CurrentAnnotator,
+    request: Request,
+    creds: Bearer,
     idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
 ) -> JSONResponse:
-    """Store a progress label. A retry with the same ``Idempotency-Key`` returns the first result."""
-    key = scoped_key("progress", idempotency_key)
-    if (first := replay(session, who, key)) is not None:
-        return first
-    campaign = labelling_campaign(session, body.campaign_id, who, Mode.progress)
-    # One query for the three checks: the segment exists, belongs to the campaign, is not ours yet.
-    in_campaign = (
-        select(CampaignDemo.demo_id)
-        .where(CampaignDemo.campaign_id == campaign.id, CampaignDemo.demo_id == Segment.demo_id)
-        .exists()
-    )
-    mine = (
-        select(ProgressLabel.id)
-        .where(
-            ProgressLabel.segment_id == Segment.id,
-            ProgressLabel.campaign_id == campaign.id,
-            ProgressLabel.annotator_id == who.id,
-            ProgressLabel.deleted_at.is_(None),
-        )
-        .limit(1)
-        .scalar_subquery()
-    )
-    row = session.execute(
-        select(Segment, in_campaign.label("in_campaign"), mine.label("mine")).where(
-            Segment.id == body.segment_id
-        )
-    ).first()
-    if row is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"segment {body.segment_id} not found")
-    segment, is_in, already = row
-    if not is_in:
+    """Store a progress label. A retry with the same ``Idempotency-Key`` returns the first result.
+
+    Runs on the event loop and hands the label to the batching writer
+    (``backend.services.label_writer``); it answers once the label is committed.
+    """
+    if creds is None:
         raise HTTPException(
-            status.HTTP_403_FORBIDDEN, f"segment {segment.id} is not part of campaign {campaign.id}"
+            status.HTTP_401_UNAUTHORIZED, "missing bearer token", headers={"WWW-Authenticate": "Bearer"}
         )
-    if already is not None:
-        raise HTTPException(
-            status.HTTP_409_CONFLICT, f"you labelled segment {segment.id} already (label {already})"
+    writer: ProgressWriter = request.app.state.progress_writer
+    outcome = await writer.submit(
+        ProgressSubmission(
+            token=creds.credentials,
+            segment_id=body.segment_id,
+            campaign_id=body.campaign_id,
+            value=body.value,
+            idempotency_key=scoped_key("progress", idempotency_key),
         )
-    label = add_progress_label(session, segment, who, body.value, campaign_id=campaign.id)
-    return created(session, who, key, jsonable_encoder(label_out(label)))
+    )
+    return JSONResponse(outcome.body, status_code=outcome.status_code, headers=outcome.headers or None)
 
 
 def _own_label(session: SessionDep, label_id: int, who: Annotator, write: bool) -> ProgressLabel:
