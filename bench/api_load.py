@@ -2,8 +2,8 @@
 
     python bench/api_load.py [--clients 32] [--seconds 30] [--database sqlite|postgres] [--workers 1]
 
-Starts ``phirl api`` (uvicorn) on a fresh, migrated database with one dataset (100 fast-task
-demos, 1,000 segments) and a campaign in which every client is a member and ``k`` equals the
+Starts ``phirl api`` (uvicorn) on a fresh, migrated database with one dataset (400 fast-task
+demos, 4,000 segments) and a campaign in which every client is a member and ``k`` equals the
 number of clients, so no client runs out of segments. Each client loops: ``POST
 /api/labels/progress`` with an ``Idempotency-Key``, one request at a time. Reports throughput,
 p50 / p99 latency, and acknowledged (201) labels against the rows stored. Writes
@@ -238,7 +238,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         demos = root / "load.hdf5"
-        write_dataset(demos, generate_fastlift("mh", 100, seed=0, full_horizon=True))
+        write_dataset(demos, generate_fastlift("mh", 400, seed=0, full_horizon=True))
         url, schema = database(args.database, root)
         try:
             upgrade(url)
