@@ -20,9 +20,10 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 install: $(STAMP)
 
-# `make up`: migrate the SQLite database under $(DATA_DIR), seed a small demo dataset and
-# campaign (printing the first admin's token once), then serve the API (URL printed). The embedded
-# training worker and the browser app join when their issues land.
+# `make up`: migrate the SQLite database under $(DATA_DIR), seed a small demo dataset with clips,
+# a campaign and an annotator (printing the first admin's token and the annotator's sign-in link
+# once), then serve the API and the browser app (URL printed). The embedded training worker joins
+# when its issue lands.
 up: install
 	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl db upgrade
 	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl seed

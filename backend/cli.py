@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from tqdm import tqdm
 
 from phirl.cli import IMPORT_HOOKS, app, console
 
@@ -67,18 +68,26 @@ def db_downgrade(revision: Annotated[str, typer.Argument(help="Target revision."
 @app.command("seed")
 def seed(
     demos: Annotated[int, typer.Option(help="Fast-task demos in the demo dataset.")] = 30,
+    url: Annotated[str, typer.Option(help="Where the app will be served (for the printed link).")] = (
+        "http://127.0.0.1:8000"
+    ),
 ) -> None:
-    """Seed a small demo dataset and campaign (idempotent); creates the first admin if none exists."""
+    """Seed a small demo dataset with clips, a campaign and an annotator (idempotent).
+
+    Creates the first admin if none exists. The annotator's sign-in link is printed once.
+    """
     from sqlalchemy import select
 
     from backend.core.config import get_settings
     from backend.db.models import Annotator, Campaign, Dataset, Mode, Role
     from backend.db.session import make_engine, make_session_factory, session_scope
-    from backend.services.accounts import bootstrap_admin
+    from backend.services.accounts import bootstrap_admin, create_annotator
     from backend.services.campaigns import choose_demos
+    from backend.services.clips import link_clips
     from backend.services.datasets import register_dataset
     from phirl.demos.generate import generate_fastlift
     from phirl.demos.hdf5 import write_dataset
+    from phirl.render.clips import RenderSpec, render_dataset
 
     settings = get_settings()
     factory = make_session_factory(make_engine(settings.resolved_database_url))
@@ -92,6 +101,11 @@ def seed(
             source = settings.data_dir / "seed" / "demo-fastlift-mh.hdf5"
             write_dataset(source, generate_fastlift("mh", demos, seed=0, full_horizon=True))
             dataset = register_dataset(session, source, settings.data_dir, name="demo-fastlift-mh")
+            clips = settings.data_dir / "clips" / dataset.name
+            with tqdm(total=demos, unit="demo", desc="rendering clips") as bar:
+                render_dataset(dataset.path, clips, RenderSpec(size=192), on_demo=lambda _n: bar.update(1))
+            link_clips(session, dataset, clips)
+            annotator, token = create_annotator(session, "demo-annotator", Role.annotator)
             campaign = Campaign(
                 name="demo: progress, 20% of demos",
                 dataset_id=dataset.id,
@@ -103,8 +117,10 @@ def seed(
                 created_by=admin.id,
             )
             campaign.demos = choose_demos(list(dataset.demos), 0.2, 0)
+            campaign.members = [annotator]
             session.add(campaign)
-            console.print(f"seeded dataset 'demo-fastlift-mh' ({demos} demos) and a progress campaign")
+            console.print(f"seeded dataset 'demo-fastlift-mh' ({demos} demos, clips) and a progress campaign")
+            console.print(f"annotate in the browser (link shown once): [bold]{url}/?token={token}[/bold]")
         else:
             console.print("demo dataset already seeded")
 

@@ -6,12 +6,14 @@ import gc
 import math
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
 
 from backend.api.routes import annotators, campaigns, datasets, labels, media, preferences
 from backend.api.schemas import ProgressOut
@@ -19,6 +21,9 @@ from backend.core.config import Settings, get_settings
 from backend.db.session import make_engine, make_session_factory, session_scope
 from backend.services.accounts import bootstrap_admin
 from backend.services.label_writer import ProgressWriter
+
+#: The browser app's files (``frontend/`` of the checkout).
+FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
 
 
 def _finite(value: Any) -> Any:
@@ -79,4 +84,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (datasets, annotators, campaigns, labels, preferences, media):
         api.include_router(module.router)
     app.include_router(api)
+    if FRONTEND.is_dir():  # the browser app: plain ES modules and CSS, no build step
+        app.mount("/", StaticFiles(directory=FRONTEND, html=True), name="frontend")
     return app

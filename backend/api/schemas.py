@@ -186,6 +186,8 @@ class QueueItem(BaseModel):
     demo: DemoOut
     others: list[float] | None
     remaining: int
+    #: The caller's live labels in the campaign so far (the app shows done / (done + remaining)).
+    done: int = 0
 
 
 class PairItem(BaseModel):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from sqlalchemy import and_, func, select
 from sqlalchemy.orm import Session
@@ -48,11 +50,15 @@ def is_member(campaign: Campaign, annotator: Annotator) -> bool:
     return found is not None
 
 
-def next_segment(session: Session, campaign: Campaign, annotator: Annotator) -> tuple[Segment | None, int]:
+def next_segment(
+    session: Session, campaign: Campaign, annotator: Annotator, exclude: Sequence[int] = ()
+) -> tuple[Segment | None, int]:
     """The caller's next segment and how many remain for them.
 
     A segment is due while it has fewer than ``k`` live labels in the campaign and none of them is
     the caller's; segments come in demo order, then time order. Undone labels do not count.
+    ``exclude`` (segments the caller skipped, or the one on screen when the app looks ahead) is
+    passed over when picking, but still counts as remaining.
     """
     live = and_(ProgressLabel.campaign_id == campaign.id, ProgressLabel.deleted_at.is_(None))
     counts = (
@@ -71,6 +77,8 @@ def next_segment(session: Session, campaign: Campaign, annotator: Annotator) -> 
         .order_by(Demo.id, Segment.index)
     )
     remaining = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    if exclude:
+        query = query.where(Segment.id.not_in(list(exclude)))
     return session.scalars(query.limit(1)).first(), int(remaining)
 
 

@@ -1,10 +1,12 @@
-"""Render a robosuite dataset's demos to video clips for annotators.
+"""Render a dataset's demos to video clips for annotators.
 
-For each demo: replay its states headless (``MUJOCO_GL=egl``), write one H.264 MP4 of the whole
-demo, one per segment (10 equal segments by default, the segment boundaries of the labels), and a
-JPEG poster of each segment's end frame. MP4s are ``yuv420p`` so Chromium plays them. A demo is
-written into a temporary folder and renamed into place when complete, so an interrupted run
-resumes by skipping finished demos. ``manifest.json`` maps demo -> segments -> frames -> files.
+robosuite datasets replay headless (``MUJOCO_GL=egl``); FastLift datasets are drawn with numpy
+(:func:`phirl.tasks.fastlift.render_state`). For each demo: replay its states, write one H.264
+MP4 of the whole demo, one per segment (10 equal segments by default, the segment boundaries of
+the labels), and a JPEG poster of each segment's end frame. MP4s are ``yuv420p`` so Chromium plays
+them. A demo is written into a temporary folder and renamed into place when complete, so an
+interrupted run resumes by skipping finished demos. ``manifest.json`` maps demo -> segments ->
+frames -> files.
 
 Layout::
 
@@ -35,6 +37,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from phirl.common.files import atomic_write_text
 from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, DatasetFormatError, Demo, read_dataset
 from phirl.labels.progress import equal_segments
+from phirl.tasks import FASTLIFT_ID
 
 #: Frames per second of the clips: the tasks' control rate, so a clip plays in real time.
 FPS = 20
@@ -98,9 +101,10 @@ def render_demo(env: Any, demo: Demo, out: Path, spec: RenderSpec) -> dict[str, 
     tmp = out / f".{demo.name}.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    from phirl.demos.replay import restore_scene
+    if hasattr(env, "reset_to"):  # robosuite: the demo's own scene first
+        from phirl.demos.replay import restore_scene
 
-    restore_scene(env, demo)
+        restore_scene(env, demo)
     n = len(demo.states)
     bounds = [int(b) for b in equal_segments(n, spec.segments)]
     spans = list(itertools.pairwise(bounds))
@@ -156,7 +160,9 @@ def _render_chunk(
 
     dataset = read_dataset(path, load_obs=False)
     by_name = dataset.by_name()
-    env = env_for_dataset(dataset, render_camera=spec.camera, render_size=spec.size)
+    robosuite = dataset.env_args.get("type") == ENV_TYPE_ROBOSUITE
+    overrides = {"render_camera": spec.camera, "render_size": spec.size} if robosuite else {}
+    env = env_for_dataset(dataset, **overrides)
     entries = {}
     try:
         for name in names:
@@ -193,8 +199,10 @@ def render_dataset(
     spec = spec or RenderSpec()
     out = Path(out)
     dataset = read_dataset(path, load_obs=False)
-    if dataset.env_args.get("type") != ENV_TYPE_ROBOSUITE:
-        raise DatasetFormatError(f"{path}: only robosuite datasets (env_args type 1) can be rendered")
+    if dataset.env_args.get("type") != ENV_TYPE_ROBOSUITE and dataset.env_name != FASTLIFT_ID:
+        raise DatasetFormatError(
+            f"{path}: only robosuite and FastLift datasets can be rendered, not {dataset.env_name!r}"
+        )
     out.mkdir(parents=True, exist_ok=True)
     entries: dict[str, dict[str, Any]] = {}
     todo = []

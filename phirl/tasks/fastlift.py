@@ -157,6 +157,17 @@ class FastLiftEnv(gym.Env):
         self._s = [float(v) for v in state]
         return obs_from_state(state)
 
+    def set_sim_state(self, state: np.ndarray) -> None:
+        """Restore a state without computing an observation (the renderer's interface)."""
+        self.set_state(state)
+
+    def render_frame(self, camera: str = "side", size: int = 256) -> np.ndarray:
+        """The current state drawn by :func:`render_state`.
+
+        ``camera`` is accepted for the renderer's interface; FastLift has one view.
+        """
+        return render_state(np.asarray(self._s), size)
+
     def progress(self) -> float:
         """Oracle progress (0-100) of the current state."""
         return progress_from_state(np.asarray(self._s))
@@ -238,3 +249,59 @@ class FastLiftEnv(gym.Env):
         truncated = t >= self.horizon
         terminated = success and self.terminate_on_success
         return obs, reward, terminated, truncated, {"is_success": success, "grasped": grasped > 0.5}
+
+
+#: What the side camera shows (metres): x across, z up; the table top is z = 0.
+_VIEW_X = (-0.16, 0.16)
+_VIEW_Z = (-0.03, 0.22)
+
+
+def render_state(state: np.ndarray, size: int = 256) -> np.ndarray:
+    """A side view (x across, z up) of a state as an ``(size, size, 3)`` uint8 image.
+
+    Drawn with numpy, no GL: the table, the cube (red; green once above the success height),
+    the two fingers at the current aperture and the wrist above them, and in the top-right corner
+    a small top view (x, y) of gripper and cube. Enough to judge reach, grasp and lift by eye.
+    """
+    ex, ey, ez, ap, cx, cy, cz = (float(v) for v in state[:7])
+    img = np.empty((size, size, 3), dtype=np.uint8)
+    img[:] = np.linspace(236, 200, size, dtype=np.float32)[:, None, None].astype(np.uint8)
+
+    def px(x: float, z: float) -> tuple[int, int]:
+        u = (x - _VIEW_X[0]) / (_VIEW_X[1] - _VIEW_X[0]) * size
+        v = (1.0 - (z - _VIEW_Z[0]) / (_VIEW_Z[1] - _VIEW_Z[0])) * size
+        return round(u), round(v)
+
+    def box(x0: float, z0: float, x1: float, z1: float, color: tuple[int, int, int]) -> None:
+        (u0, v1), (u1, v0) = px(x0, z0), px(x1, z1)
+        u0, u1 = max(0, min(u0, u1)), min(size, max(u0, u1))
+        v0, v1 = max(0, min(v0, v1)), min(size, max(v0, v1))
+        if u1 > u0 and v1 > v0:
+            img[v0:v1, u0:u1] = color
+
+    box(_VIEW_X[0], _VIEW_Z[0], _VIEW_X[1], 0.0, (150, 110, 75))  # table
+    cube = (70, 170, 80) if cz > SUCCESS_HEIGHT else (200, 50, 45)
+    box(cx - CUBE_HALF, cz - CUBE_HALF, cx + CUBE_HALF, cz + CUBE_HALF, cube)
+    half = 0.04 * ap  # finger centre offset: open fingers span 8 cm
+    finger_w, finger_h = 0.008, 0.035
+    for side in (-1.0, 1.0):
+        fx = ex + side * (half + finger_w / 2)
+        box(fx - finger_w / 2, ez - finger_h / 2, fx + finger_w / 2, ez + finger_h / 2, (60, 60, 70))
+    box(ex - half - finger_w, ez + finger_h / 2, ex + half + finger_w, ez + finger_h / 2 + 0.01, (60, 60, 70))
+    box(ex - 0.006, ez + finger_h / 2 + 0.01, ex + 0.006, _VIEW_Z[1], (120, 120, 130))  # wrist
+
+    # Top view inset: a quarter of the width, x across, y up, +-0.15 m.
+    inset = size // 4
+    u0, v0 = size - inset - 4, 4
+    img[v0 : v0 + inset, u0 : u0 + inset] = (250, 250, 250)
+
+    def ipx(x: float, y: float) -> tuple[int, int]:
+        return (
+            u0 + int(np.clip((x + 0.15) / 0.3, 0, 1) * (inset - 1)),
+            v0 + int(np.clip(1 - (y + 0.15) / 0.3, 0, 1) * (inset - 1)),
+        )
+
+    for (x, y), color, r in (((cx, cy), cube, 2), ((ex, ey), (60, 60, 70), 1)):
+        u, v = ipx(x, y)
+        img[max(v0, v - r) : v + r + 1, max(u0, u - r) : u + r + 1] = color
+    return img

@@ -231,3 +231,28 @@ def test_dataset_upload(client: TestClient, demo_file: Path, tmp_path: Path, set
     assert [d["name"] for d in client.get("/api/datasets").json()] == ["up"]
     uploads = settings.data_dir / "uploads"  # type: ignore[attr-defined]
     assert not any(uploads.iterdir())  # nothing half-written is left behind
+
+
+def test_queue_exclude_done_and_my_labels(client: TestClient, demo_file: Path) -> None:
+    ds = _register(client, demo_file)
+    (i1, h1), (_i2, h2) = add_user(client, "q1"), add_user(client, "q2")
+    camp = _campaign(client, ds["id"], [i1], fraction=1 / 12)
+    q = {"campaign_id": camp["id"]}
+    first = client.get("/api/queue/next", params=q, headers=h1).json()
+    assert (first["done"], first["remaining"]) == (0, 10)
+    # exclude passes a segment over (skip, look-ahead) but it still counts as remaining
+    ahead = client.get(
+        "/api/queue/next", params={**q, "exclude": [first["segment"]["id"]]}, headers=h1
+    ).json()
+    assert ahead["segment"]["id"] != first["segment"]["id"] and ahead["remaining"] == 10
+    assert client.get("/api/queue/next", params={**q, "exclude": [0]}, headers=h1).status_code == 422
+    for item, value in ((first, 10.0), (ahead, 20.0)):
+        body = {"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": value}
+        assert client.post("/api/labels/progress", json=body, headers=h1).status_code == 201
+    mine = client.get("/api/labels/progress", params=q, headers=h1).json()
+    assert [m["value"] for m in mine] == [20.0, 10.0]  # newest first
+    nxt = client.get("/api/queue/next", params=q, headers=h1).json()
+    assert (nxt["done"], nxt["remaining"]) == (2, 8)
+    client.delete(f"/api/labels/progress/{mine[0]['id']}", headers=h1)
+    assert [m["value"] for m in client.get("/api/labels/progress", params=q, headers=h1).json()] == [10.0]
+    assert client.get("/api/labels/progress", params=q, headers=h2).status_code == 403  # not a member

@@ -5,7 +5,8 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Response, status
-from sqlalchemy import select
+from pydantic import Field
+from sqlalchemy import func, select
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.routes.datasets import segment_out
@@ -146,11 +147,17 @@ def agreement(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict
 
 @router.get("/queue/next", response_model=QueueItem, responses={204: {"description": "Nothing left for you"}})
 def queue_next(
-    campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)], session: SessionDep, who: CurrentAnnotator
+    campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)],
+    session: SessionDep,
+    who: CurrentAnnotator,
+    exclude: Annotated[list[Annotated[int, Field(ge=1, le=INT_MAX)]], Query(max_length=1000)] = [],  # noqa: B006
 ) -> QueueItem | Response:
-    """The caller's next segment in a progress campaign (204 when nothing is left for them)."""
+    """The caller's next segment in a progress campaign (204 when nothing is left for them).
+
+    ``exclude`` segment ids are passed over (skipped ones; the app looks one ahead with it).
+    """
     campaign = labelling_campaign(session, campaign_id, who, Mode.progress)
-    segment, remaining = next_segment(session, campaign, who)
+    segment, remaining = next_segment(session, campaign, who, exclude)
     if segment is None:
         return Response(status_code=status.HTTP_204_NO_CONTENT)
     others = None
@@ -171,6 +178,14 @@ def queue_next(
         demo=DemoOut.model_validate(demo),
         others=others,
         remaining=remaining,
+        done=session.scalar(
+            select(func.count()).where(
+                ProgressLabel.campaign_id == campaign.id,
+                ProgressLabel.annotator_id == who.id,
+                ProgressLabel.deleted_at.is_(None),
+            )
+        )
+        or 0,
     )
 
 

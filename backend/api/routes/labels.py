@@ -10,6 +10,7 @@ from sqlalchemy import select
 
 from backend.api.deps import Bearer, CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.idempotency import scoped_key
+from backend.api.routes.campaigns import labelling_campaign
 from backend.api.schemas import (
     INT_MAX,
     ImportOut,
@@ -22,6 +23,7 @@ from backend.api.schemas import (
 from backend.db.models import (
     Annotator,
     Dataset,
+    Mode,
     ProgressLabel,
     Role,
 )
@@ -95,6 +97,24 @@ async def submit_progress(
         )
     )
     return JSONResponse(outcome.body, status_code=outcome.status_code, headers=outcome.headers or None)
+
+
+@router.get("/labels/progress", response_model=list[ProgressOut])
+def my_progress_labels(
+    campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)], session: SessionDep, who: CurrentAnnotator
+) -> list[ProgressOut]:
+    """The caller's live labels in a campaign, newest first (what the app's undo walks back)."""
+    labelling_campaign(session, campaign_id, who, Mode.progress)
+    rows = session.scalars(
+        select(ProgressLabel)
+        .where(
+            ProgressLabel.campaign_id == campaign_id,
+            ProgressLabel.annotator_id == who.id,
+            ProgressLabel.deleted_at.is_(None),
+        )
+        .order_by(ProgressLabel.id.desc())
+    )
+    return [label_out(label) for label in rows]
 
 
 def _own_label(session: SessionDep, label_id: int, who: Annotator, write: bool) -> ProgressLabel:

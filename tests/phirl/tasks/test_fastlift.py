@@ -130,3 +130,19 @@ def test_shaped_reward_matches_robosuite_formula() -> None:
     s = env.get_state()
     d = np.linalg.norm(s[0:3] - s[4:7])
     assert r == pytest.approx((1 - np.tanh(10 * d)) / 2.25)
+
+
+def test_render_state_draws_cube_and_fingers() -> None:
+    env = fl.FastLiftEnv(horizon=200)
+    env.reset(seed=3)
+    start = env.render_frame(size=128)
+    assert start.shape == (128, 128, 3) and start.dtype == np.uint8
+    red = (start[..., 0] > 180) & (start[..., 1] < 80)
+    assert red.sum() > 50  # the cube, red while on the table
+    grasp_and_lift(env)
+    held = env.get_state()
+    held[2], held[6] = 0.10, 0.10  # held 10 cm up (the helper lifts to the workspace's top)
+    lifted = fl.render_state(held, 128)
+    green = (lifted[..., 1] > 150) & (lifted[..., 0] < 100)
+    assert green.sum() > 50 and ((lifted[..., 0] > 180) & (lifted[..., 1] < 80)).sum() == 0
+    assert not np.array_equal(start, lifted)

@@ -1,0 +1,53 @@
+// The REST API as the app uses it: bearer token, JSON, errors as exceptions with the server's message.
+
+const TOKEN_KEY = "phirl.token";
+
+export function getToken() {
+  return localStorage.getItem(TOKEN_KEY);
+}
+
+export function setToken(token) {
+  if (token) localStorage.setItem(TOKEN_KEY, token);
+  else localStorage.removeItem(TOKEN_KEY);
+}
+
+export class ApiError extends Error {
+  constructor(status, message) {
+    super(message);
+    this.status = status;
+  }
+}
+
+export async function api(path, { method = "GET", body, headers = {} } = {}) {
+  const init = { method, headers: { Authorization: `Bearer ${getToken()}`, ...headers } };
+  if (body !== undefined) {
+    init.headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(body);
+  }
+  const r = await fetch(`/api${path}`, init);
+  if (r.status === 204) return null;
+  const data = r.headers.get("content-type")?.includes("json") ? await r.json() : await r.text();
+  if (!r.ok) {
+    const detail = typeof data === "object" && data ? data.detail : data;
+    throw new ApiError(r.status, typeof detail === "string" ? detail : JSON.stringify(detail));
+  }
+  return data;
+}
+
+// Media need the token too, so they are fetched into object URLs (which also preloads them).
+const mediaCache = new Map();
+
+export function media(segmentId, kind) {
+  const key = `${kind}:${segmentId}`;
+  if (!mediaCache.has(key)) {
+    const url = fetch(`/api/segments/${segmentId}/${kind}`, {
+      headers: { Authorization: `Bearer ${getToken()}` },
+    }).then(async (r) => {
+      if (!r.ok) throw new ApiError(r.status, `no ${kind} for segment ${segmentId}`);
+      return URL.createObjectURL(await r.blob());
+    });
+    url.catch(() => mediaCache.delete(key));
+    mediaCache.set(key, url);
+  }
+  return mediaCache.get(key);
+}

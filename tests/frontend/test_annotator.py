@@ -1,0 +1,144 @@
+"""The annotator's progress mode in headless Chromium against a live server."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from tests.frontend.conftest import LiveServer
+
+pytestmark = pytest.mark.browser
+
+#: Screenshots for the README: written there with PHIRL_UPDATE_SCREENSHOTS=1, else to a temp dir.
+SHOTS = Path(__file__).resolve().parents[2] / "docs" / "img"
+
+
+def labels(server: LiveServer) -> list[tuple[int, float]]:
+    """The annotator's live labels as (segment id, value), oldest first, from the API."""
+    with server.as_annotator() as c:
+        got = c.get("/api/labels/progress", params={"campaign_id": server.campaign_id}).raise_for_status()
+    return sorted((x["segment_id"], x["value"]) for x in got.json())
+
+
+def open_app(page, server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    page.goto(f"{server.url}/?token={server.annotator_token}")
+    page.locator("#campaign-name", has_text="Lift progress").wait_for()
+
+
+def count(page) -> str:  # type: ignore[no-untyped-def]
+    return page.locator("#queue-count").inner_text()
+
+
+def wait_count(page, text: str) -> None:  # type: ignore[no-untyped-def]
+    page.wait_for_function(f"document.getElementById('queue-count').textContent === {json.dumps(text)}")
+
+
+def test_label_with_mouse_and_keys_reload_and_undo(page, live_server: LiveServer, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    with live_server.as_annotator() as c:
+        offered = c.get("/api/queue/next", params={"campaign_id": live_server.campaign_id}).json()
+    open_app(page, live_server)
+    wait_count(page, "0 / 10")
+    # the token left the address bar; the clip plays; the end frame and the demo strip show
+    assert "token=" not in page.url
+    page.wait_for_function("document.getElementById('clip').readyState >= 2")
+    assert page.locator("#strip li").count() == 10
+    assert page.locator("#strip li.current").count() == 1
+
+    # 1. mouse: click the slider near three quarters, then the Submit button
+    slider = page.get_by_label("Progress", exact=True)
+    box = slider.bounding_box()
+    page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + box["height"] / 2)
+    first = int(page.get_by_label("Progress value").input_value())
+    assert 60 <= first <= 90
+    page.get_by_role("button", name="Submit").click()
+    wait_count(page, "1 / 10")
+
+    # 2. keyboard only: 7 -> 70, Right -> 71, Shift+Left -> 61, Enter
+    page.keyboard.press("7")
+    page.keyboard.press("ArrowRight")
+    page.keyboard.press("Shift+ArrowLeft")
+    assert page.get_by_label("Progress value").input_value() == "61"
+    page.keyboard.press("Enter")
+    wait_count(page, "2 / 10")
+
+    # 3. the number box, then Enter
+    page.get_by_label("Progress value").fill("42")
+    page.get_by_label("Progress value").press("Enter")
+    wait_count(page, "3 / 10")
+    values = [v for _, v in labels(live_server)]
+    assert sorted(values) == sorted([float(first), 61.0, 42.0])
+
+    # reload: nothing lost, nothing doubled; U undoes the last label (42)
+    page.reload()
+    wait_count(page, "3 / 10")
+    page.keyboard.press("u")
+    wait_count(page, "2 / 10")
+    got = labels(live_server)
+    assert sorted(v for _, v in got) == sorted([float(first), 61.0])
+    assert len({s for s, _ in got}) == 2  # two different segments
+    assert offered["segment"]["id"] in {s for s, _ in got}  # the first one offered was labelled
+    shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path
+    shots.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(shots / "annotator.png"))
+    assert (shots / "annotator.png").stat().st_size > 10_000
+
+
+def test_a_dropped_answer_is_resent_without_doubling(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    open_app(page, live_server)
+    wait_count(page, "0 / 10")
+
+    # The server stores the label, but the answer never reaches the browser.
+    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
+        route.fetch()
+        route.abort("connectionreset")
+
+    page.route("**/api/labels/progress", drop_answer)
+    page.keyboard.press("5")
+    page.keyboard.press("Enter")
+    page.locator("#status.error").wait_for()
+    assert count(page) == "0 / 10"  # not acknowledged on screen ...
+    assert [v for _, v in labels(live_server)] == [50.0]  # ... but stored once
+    page.unroute("**/api/labels/progress")
+    page.reload()  # the pending label is re-sent with its Idempotency-Key
+    wait_count(page, "1 / 10")
+    assert [v for _, v in labels(live_server)] == [50.0]
+    assert page.evaluate("localStorage.getItem('phirl.pending')") is None
+
+
+def test_skip_passes_a_segment_over_and_keys_reach_every_control(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    open_app(page, live_server)
+    wait_count(page, "0 / 10")
+    first_poster = page.locator("#poster").get_attribute("src")
+    page.keyboard.press("s")
+    page.wait_for_function(
+        f"document.getElementById('poster').getAttribute('src') !== {json.dumps(first_poster)}"
+    )
+    assert count(page) == "0 / 10" and labels(live_server) == []
+    # Tab walks through every control from the top, each with a visible focus ring
+    page.locator(".brand").click()  # the sequential-focus starting point: the top of the page
+    names = []
+    for _ in range(12):
+        page.keyboard.press("Tab")
+        focused = page.evaluate(
+            "(e => e === document.body ? null : [e.getAttribute('aria-label') || e.textContent.trim(),"
+            " getComputedStyle(e).outlineStyle])(document.activeElement)"
+        )
+        if focused is None:
+            break
+        names.append(focused[0])
+        assert focused[1] != "none", focused
+    for wanted in (
+        "Sign out",
+        "Play or pause",
+        "Previous frame",
+        "Next frame",
+        "1x",
+        "Progress",
+        "Submit",
+        "Undo",
+        "Skip",
+    ):
+        assert wanted in names, names
