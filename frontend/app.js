@@ -1,4 +1,5 @@
-// The annotator's progress mode: watch a segment, judge its end frame 0-100, submit.
+// The annotator's screen. Progress mode: watch a segment, judge its end frame 0-100, submit.
+// Preference mode: two segments side by side, in sync; which makes more progress?
 //
 // Nothing acknowledged is ever lost and nothing is ever doubled: a label waiting for the server is
 // kept in localStorage with its Idempotency-Key and re-sent with the same key after a reload or a
@@ -24,7 +25,7 @@ function say(message, isError = false) {
 }
 
 function show(section) {
-  for (const id of ["sign-in", "annotate", "done"]) $(id).hidden = id !== section;
+  for (const id of ["sign-in", "annotate", "prefer", "done"]) $(id).hidden = id !== section;
   $("sign-out").hidden = section === "sign-in";
 }
 
@@ -51,6 +52,7 @@ async function nextItem(extraExclude = []) {
 }
 
 async function load() {
+  if (state.campaign.mode === "preference") return loadPair();
   let item = await nextItem();
   if (item === null && state.skipped.length) {
     // Only skipped segments are left: offer them again.
@@ -62,12 +64,18 @@ async function load() {
   if (item === null) {
     $("queue-count").textContent = "";
     show("done");
+    $("undo-done").hidden = false;
     return;
   }
   show("annotate");
   const total = item.done + item.remaining;
   $("queue-count").textContent = `${item.done} / ${total}`;
   setValue(0);
+  // The media load in the background: keys and buttons already act on this item.
+  showItem(item).catch((err) => say(err.message, true));
+}
+
+async function showItem(item) {
   const seg = item.segment;
   const [clip, poster] = await Promise.all([media(seg.id, "clip"), media(seg.id, "poster")]);
   if (state.item !== item) return; // a newer item replaced this one meanwhile
@@ -116,6 +124,59 @@ async function preloadNext(item) {
   }
 }
 
+// -- preference mode ---------------------------------------------------------------------------
+async function loadPair() {
+  const pair = await api(`/queue/next-pair?campaign_id=${state.campaign.id}`);
+  state.item = pair;
+  if (pair === null) {
+    $("queue-count").textContent = "";
+    show("done");
+    $("undo-done").hidden = true;
+    return;
+  }
+  show("prefer");
+  $("queue-count").textContent = `${pair.done} / ${pair.done + pair.remaining}`;
+  showPair(pair).catch((err) => say(err.message, true));
+}
+
+async function showPair(pair) {
+  const [left, right] = await Promise.all([media(pair.left.id, "clip"), media(pair.right.id, "clip")]);
+  if (state.item !== pair) return;
+  const lv = $("left-clip");
+  const rv = $("right-clip");
+  lv.src = left;
+  rv.src = right;
+  await Promise.all([lv, rv].map((v) => new Promise((ok) => v.addEventListener("canplay", ok, { once: true }))));
+  if (state.item !== pair) return;
+  lv.currentTime = 0;
+  rv.currentTime = 0;
+  await Promise.all([lv.play(), rv.play()]).catch(() => {});
+  performance.mark("phirl:clip-shown");
+  $("prefer").querySelector("[data-choice=left]").focus();
+}
+
+function keepInSync() {
+  // The left clip leads; the right one follows it whenever they drift apart (both loop).
+  const lv = $("left-clip");
+  const rv = $("right-clip");
+  lv.addEventListener("timeupdate", () => {
+    if (rv.duration && Math.abs(rv.currentTime - Math.min(lv.currentTime, rv.duration)) > 0.15) {
+      rv.currentTime = Math.min(lv.currentTime, rv.duration);
+    }
+  });
+}
+
+function answer(choice) {
+  return guarded(async () => {
+    const pair = state.item;
+    if (!pair || state.campaign.mode !== "preference") return;
+    performance.mark("phirl:submit");
+    await send({ key: newKey(), path: "/labels/preference", body: { pair_id: pair.pair_id, choice } });
+    say(`Answered ${choice} for pair ${pair.pair_id}.`);
+    await load();
+  });
+}
+
 // -- submit, undo, skip -------------------------------------------------------------------------
 function newKey() {
   return crypto.randomUUID ? crypto.randomUUID() : `${Date.now()}-${Math.random()}`;
@@ -124,7 +185,7 @@ function newKey() {
 async function send(pending) {
   // The label stays in localStorage until the server has answered; a retry reuses its key.
   localStorage.setItem(PENDING_KEY, JSON.stringify(pending));
-  const label = await api("/labels/progress", {
+  const label = await api(pending.path ?? "/labels/progress", {
     method: "POST",
     body: pending.body,
     headers: { "Idempotency-Key": pending.key },
@@ -228,7 +289,16 @@ function togglePlay() {
 
 // -- keys --------------------------------------------------------------------------------------
 function onKey(event) {
-  if ($("annotate").hidden || event.ctrlKey || event.metaKey || event.altKey) return;
+  if (event.ctrlKey || event.metaKey || event.altKey) return;
+  if (!$("prefer").hidden) {
+    const choice = { 1: "left", 2: "right", 3: "equal", 0: "skip" }[event.key];
+    if (choice) {
+      event.preventDefault();
+      answer(choice);
+    }
+    return;
+  }
+  if ($("annotate").hidden) return;
   const inNumber = event.target === $("progress-number");
   const typing = event.target instanceof HTMLInputElement && event.target.type !== "range";
   const step = event.shiftKey ? 10 : 1;
@@ -256,8 +326,8 @@ function onKey(event) {
 
 // -- start -------------------------------------------------------------------------------------
 async function chooseCampaign() {
-  const campaigns = (await api("/campaigns")).filter((c) => c.mode === "progress");
-  if (!campaigns.length) throw new ApiError(404, "You are not in any progress campaign yet.");
+  const campaigns = await api("/campaigns");
+  if (!campaigns.length) throw new ApiError(404, "You are not in any campaign yet.");
   const wanted = Number(new URLSearchParams(location.search).get("campaign"));
   const select = $("campaign-select");
   select.replaceChildren(
@@ -330,6 +400,10 @@ function wire() {
     b.addEventListener("click", () => setSpeed(Number(b.dataset.speed)));
   }
   $("clip").addEventListener("playing", () => performance.mark("phirl:clip-playing"));
+  for (const b of document.querySelectorAll("[data-choice]")) {
+    b.addEventListener("click", () => answer(b.dataset.choice));
+  }
+  keepInSync();
   document.addEventListener("keydown", onKey);
 }
 

@@ -198,6 +198,8 @@ class PairItem(BaseModel):
     left: SegmentOut
     right: SegmentOut
     remaining: int
+    #: The caller's live answers in the campaign so far.
+    done: int = 0
 
 
 class PreferenceCreate(BaseModel):

@@ -44,7 +44,9 @@ def test_label_with_mouse_and_keys_reload_and_undo(page, live_server: LiveServer
     # the token left the address bar; the clip plays; the end frame and the demo strip show
     assert "token=" not in page.url
     page.wait_for_function("document.getElementById('clip').readyState >= 2")
-    assert page.locator("#strip li").count() == 10
+    page.wait_for_function(
+        "[...document.querySelectorAll('#strip img')].filter(i => i.complete && i.naturalWidth).length === 10"
+    )
     assert page.locator("#strip li.current").count() == 1
 
     # 1. mouse: click the slider near three quarters, then the Submit button
@@ -142,3 +144,31 @@ def test_skip_passes_a_segment_over_and_keys_reach_every_control(page, live_serv
         "Skip",
     ):
         assert wanted in names, names
+
+
+def test_preference_campaign_answered_with_keys(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    admin = live_server.admin
+    ds = admin.get("/api/datasets").json()[0]
+    body = {
+        "name": "Which is better",
+        "dataset_id": ds["id"],
+        "mode": "preference",
+        "demo_names": ["demo_0", "demo_1"],
+        "members": [live_server.annotator_id],
+        "pairs": 3,
+    }
+    camp = admin.post("/api/campaigns", json=body).raise_for_status().json()
+    page.goto(f"{live_server.url}/?token={live_server.annotator_token}&campaign={camp['id']}")
+    page.locator("#campaign-name", has_text="Which is better").wait_for()
+    wait_count(page, "0 / 3")
+    for v in ("left-clip", "right-clip"):
+        page.wait_for_function(f"document.getElementById('{v}').readyState >= 2")
+    assert page.get_by_role("button", name="Left").is_visible()
+    for key, done in (("1", "1 / 3"), ("2", "2 / 3"), ("3", "")):
+        page.keyboard.press(key)
+        if done:
+            wait_count(page, done)
+    page.get_by_text("All done").wait_for()
+    answers = admin.get(f"/api/campaigns/{camp['id']}/preferences").raise_for_status().json()
+    assert sorted(p["label"] for p in answers["pairs"]) == ["equal", "left", "right"]
+    assert {p["annotator"] for p in answers["pairs"]} == {"ann"}

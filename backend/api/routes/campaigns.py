@@ -19,7 +19,18 @@ from backend.api.schemas import (
     PairItem,
     QueueItem,
 )
-from backend.db.models import Annotator, Campaign, Dataset, Demo, Mode, ProgressLabel, Role, Segment
+from backend.db.models import (
+    Annotator,
+    Campaign,
+    Dataset,
+    Demo,
+    Mode,
+    PreferenceLabel,
+    PreferencePair,
+    ProgressLabel,
+    Role,
+    Segment,
+)
 from backend.services.agreement import campaign_agreement
 from backend.services.campaigns import choose_demos, is_member, make_pairs, next_pair, next_segment
 
@@ -207,4 +218,15 @@ def queue_next_pair(
         left=segment_out(left),
         right=segment_out(right),
         remaining=remaining,
+        done=session.scalar(
+            select(func.count())
+            .select_from(PreferenceLabel)
+            .join(PreferencePair, PreferencePair.id == PreferenceLabel.pair_id)
+            .where(
+                PreferencePair.campaign_id == campaign.id,
+                PreferenceLabel.annotator_id == who.id,
+                PreferenceLabel.deleted_at.is_(None),
+            )
+        )
+        or 0,
     )
