@@ -16,6 +16,7 @@ const state = {
   item: null, // QueueItem on screen
   skipped: [], // segment ids skipped this session, per campaign
   busy: false,
+  awaitingPlay: false, // a new clip was set and has not started playing yet
 };
 
 function say(message, isError = false) {
@@ -80,6 +81,7 @@ async function showItem(item) {
   const [clip, poster] = await Promise.all([media(seg.id, "clip"), media(seg.id, "poster")]);
   if (state.item !== item) return; // a newer item replaced this one meanwhile
   const video = $("clip");
+  state.awaitingPlay = true;
   video.src = clip;
   video.playbackRate = currentSpeed();
   video.play().catch(() => {});
@@ -210,7 +212,10 @@ async function resendPending() {
 }
 
 async function guarded(fn) {
-  if (state.busy) return;
+  if (state.busy) {
+    say("Still saving the last answer; try again in a moment.");
+    return;
+  }
   state.busy = true;
   try {
     await fn();
@@ -399,7 +404,11 @@ function wire() {
   for (const b of document.querySelectorAll(".speed button")) {
     b.addEventListener("click", () => setSpeed(Number(b.dataset.speed)));
   }
-  $("clip").addEventListener("playing", () => performance.mark("phirl:clip-playing"));
+  $("clip").addEventListener("playing", () => {
+    // once per new clip (a looping or stalled video fires "playing" again)
+    if (state.awaitingPlay) performance.mark("phirl:clip-playing");
+    state.awaitingPlay = false;
+  });
   for (const b of document.querySelectorAll("[data-choice]")) {
     b.addEventListener("click", () => answer(b.dataset.choice));
   }

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.frontend.conftest import LiveServer
+from tests.frontend.live import LiveServer
 
 pytestmark = pytest.mark.browser
 
