@@ -359,6 +359,7 @@ async function start() {
   try {
     const me = await api("/me");
     $("sign-out").title = `Signed in as ${me.name}`;
+    $("to-dashboard").hidden = me.role === "annotator";
     await chooseCampaign();
     await resendPending();
     await load();

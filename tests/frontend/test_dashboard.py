@@ -1,0 +1,56 @@
+"""The researcher dashboard in headless Chromium: create a campaign, watch its coverage move."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from tests.frontend.live import ADMIN, LiveServer
+
+pytestmark = pytest.mark.browser
+
+SHOTS = Path(__file__).resolve().parents[2] / "docs" / "img"
+
+
+def test_researcher_creates_a_campaign_and_sees_coverage_move(
+    page, live_server: LiveServer, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
+    page.goto(f"{live_server.url}/dashboard.html?token={ADMIN}")
+    page.get_by_role("heading", name="Campaigns").wait_for()
+    assert "token=" not in page.url
+    page.locator("#datasets tbody tr", has_text="fl2").wait_for()
+
+    form = page.locator("#new-campaign")
+    form.get_by_label("Name").fill("Half the demos")
+    form.get_by_label("Share of demos (%)").fill("50")
+    form.get_by_label("Members (annotator ids, comma separated)").fill(str(live_server.annotator_id))
+    form.get_by_role("button", name="Create campaign").click()
+    row = page.locator("#campaigns tbody tr", has_text="Half the demos")
+    row.wait_for()
+    assert "0.0%" in row.inner_text()
+    created = [c for c in live_server.admin.get("/api/campaigns").json() if c["name"] == "Half the demos"]
+    assert len(created) == 1 and len(created[0]["demo_ids"]) == 1
+    assert created[0]["member_ids"] == [live_server.annotator_id] and created[0]["blind"] is True
+
+    # the annotator labels two of its ten segments; the dashboard's coverage follows (5 s refresh)
+    with live_server.as_annotator() as c:
+        for value in (30.0, 60.0):
+            item = c.get("/api/queue/next", params={"campaign_id": created[0]["id"]}).json()
+            body = {"segment_id": item["segment"]["id"], "campaign_id": created[0]["id"], "value": value}
+            assert c.post("/api/labels/progress", json=body).status_code == 201
+    page.wait_for_function(
+        "[...document.querySelectorAll('#campaigns tbody tr')].some("
+        "r => r.textContent.includes('Half the demos') && r.textContent.includes('20.0%'))",
+        timeout=15_000,
+    )
+    # a bad form is refused with the server's message, and nothing is created
+    form.get_by_label("Name").fill("Nobody's")
+    form.get_by_label("Members (annotator ids, comma separated)").fill("999999")
+    form.get_by_role("button", name="Create campaign").click()
+    page.locator("#status.error").wait_for()
+    assert not [c for c in live_server.admin.get("/api/campaigns").json() if c["name"] == "Nobody's"]
+    shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path
+    shots.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(shots / "dashboard.png"), full_page=True)
