@@ -56,14 +56,128 @@ async function refresh() {
         coverage = coverageBar(agreement.coverage.fraction);
       }
       const ds = datasets.find((d) => d.id === c.dataset_id);
+      let more = "";
+      if (c.mode === "progress") {
+        more = Object.assign(document.createElement("button"), { type: "button", textContent: "Agreement" });
+        more.setAttribute("aria-label", `Agreement of ${c.name}`);
+        more.addEventListener("click", () => showAgreement(c).catch((err) => say(err.message, true)));
+      }
       const tr = cells(document.createElement("tr"), [
-        c.name, c.mode, ds ? ds.name : c.dataset_id, c.demo_ids.length, c.k, c.member_ids.length, coverage,
+        c.name, c.mode, ds ? ds.name : c.dataset_id, c.demo_ids.length, c.k, c.member_ids.length, coverage, more,
       ]);
       tr.dataset.campaignId = c.id;
       return tr;
     }),
   );
   $("campaigns").querySelector("tbody").replaceChildren(...rows);
+}
+
+const fmt = (x, digits = 2) => (x === null || x === undefined ? "-" : Number(x).toFixed(digits));
+
+async function showAgreement(campaign) {
+  const a = await api(`/campaigns/${campaign.id}/agreement`);
+  $("agreement").hidden = false;
+  $("agreement-title").textContent = `Agreement: ${campaign.name}`;
+  $("alpha").textContent =
+    a.alpha === null
+      ? "Krippendorff's alpha needs labels from at least two annotators."
+      : `Krippendorff's alpha (interval): ${fmt(a.alpha, 3)}`;
+  $("fits").querySelector("tbody").replaceChildren(
+    ...a.annotators.map((f) =>
+      cells(document.createElement("tr"), [f.name, f.labels, fmt(f.offset, 1), fmt(f.scale)]),
+    ),
+  );
+  // The heatmap: one row per demo, one column per segment index.
+  const demos = [...new Set(a.cells.map((c) => c.demo))];
+  const width = Math.max(10, ...a.cells.map((c) => (c.index ?? 0) + 1));
+  const maxSpread = Math.max(1, ...a.cells.map((c) => c.spread));
+  const table = $("heatmap");
+  const head = cells(document.createElement("tr"), ["demo", ...Array.from({ length: width }, (_, i) => i + 1)]);
+  const rows = demos.map((demo) => {
+    const tr = document.createElement("tr");
+    const name = Object.assign(document.createElement("button"), { type: "button", textContent: demo });
+    name.addEventListener("click", () => showDemo(campaign, demo).catch((err) => say(err.message, true)));
+    cells(tr, [name]);
+    for (let i = 0; i < width; i++) {
+      const cell = a.cells.find((c) => c.demo === demo && c.index === i);
+      const td = document.createElement("td");
+      if (cell) {
+        const shade = Math.round(255 - 200 * (cell.spread / maxSpread));
+        td.style.background = `rgb(255, ${shade}, ${shade})`;
+        td.textContent = String(cell.n);
+        td.title = `mean ${fmt(cell.mean, 1)}, spread ${fmt(cell.spread, 1)}, ${cell.n} labels`;
+      }
+      tr.append(td);
+    }
+    return tr;
+  });
+  table.replaceChildren(head, ...rows);
+}
+
+const COLOURS = ["#2457c5", "#c52457", "#1f9d55", "#b7791f", "#6b46c1", "#2c7a7b"];
+
+async function showDemo(campaign, demoName) {
+  const demos = await api(`/datasets/${campaign.dataset_id}/demos`);
+  const demo = demos.find((d) => d.name === demoName);
+  if (!demo) throw new ApiError(404, `demo ${demoName} not found`);
+  const [segments, labels] = await Promise.all([
+    api(`/demos/${demo.id}/segments`),
+    api(`/campaigns/${campaign.id}/labels`),
+  ]);
+  $("demo-view").hidden = false;
+  $("demo-title").textContent = `${demoName} (${demo.length} steps): progress labels under the timeline`;
+  const video = $("demo-clip");
+  try {
+    const r = await fetch(`/api/demos/${demo.id}/clip`, { headers: { Authorization: `Bearer ${getToken()}` } });
+    if (r.ok) video.src = URL.createObjectURL(await r.blob());
+  } catch {
+    // no rendered clip: the timeline still shows the labels
+  }
+  const ends = new Map(segments.map((s) => [s.id, s.end_frame]));
+  const mine = labels.filter((l) => ends.has(l.segment_id));
+  const annotators = [...new Set(mine.map((l) => l.annotator_id))];
+  const canvas = $("timeline");
+  const draw = () => {
+    const ctx = canvas.getContext("2d");
+    const w = canvas.width;
+    const h = canvas.height;
+    const x = (frame) => 30 + ((w - 40) * frame) / Math.max(1, demo.length);
+    const y = (v) => h - 20 - ((h - 30) * v) / 100;
+    ctx.clearRect(0, 0, w, h);
+    ctx.strokeStyle = "#ccc";
+    ctx.fillStyle = "#5d6370";
+    ctx.font = "11px system-ui";
+    for (const v of [0, 50, 100]) {
+      ctx.beginPath();
+      ctx.moveTo(30, y(v));
+      ctx.lineTo(w - 10, y(v));
+      ctx.stroke();
+      ctx.fillText(String(v), 4, y(v) + 4);
+    }
+    for (const s of segments) {
+      ctx.beginPath();
+      ctx.moveTo(x(s.end_frame), h - 20);
+      ctx.lineTo(x(s.end_frame), h - 14);
+      ctx.stroke();
+    }
+    for (const l of mine) {
+      ctx.fillStyle = COLOURS[annotators.indexOf(l.annotator_id) % COLOURS.length];
+      ctx.beginPath();
+      ctx.arc(x(ends.get(l.segment_id)), y(l.value), 4, 0, 2 * Math.PI);
+      ctx.fill();
+    }
+    if (video.duration) {
+      const frame = (video.currentTime / video.duration) * demo.length;
+      ctx.strokeStyle = "#1d1f23";
+      ctx.beginPath();
+      ctx.moveTo(x(frame), 6);
+      ctx.lineTo(x(frame), h - 14);
+      ctx.stroke();
+    }
+  };
+  canvas.dataset.labels = String(mine.length);
+  draw();
+  video.ontimeupdate = draw;
 }
 
 async function createCampaign(event) {

@@ -12,7 +12,8 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.db.models import Annotator, Campaign, CampaignDemo, ProgressLabel, Segment
+from backend.db.models import Annotator, Campaign, CampaignDemo, Demo, ProgressLabel, Segment
+from phirl.demos.hdf5 import demo_sort_key
 
 
 @dataclass
@@ -79,11 +80,34 @@ def campaign_agreement(session: Session, campaign: Campaign) -> dict:
         or 0
     )
     wanted = int(wanted_segments) * campaign.k
+    where = session.execute(
+        select(Segment.id, Segment.index, Demo.name)
+        .join(Demo, Demo.id == Segment.demo_id)
+        .where(Segment.id.in_(segments))
+    ).all()
+    cells = []
+    for seg_id, index, demo in where:
+        values = matrix[:, s_index[seg_id]]
+        values = values[~np.isnan(values)]
+        cells.append(
+            {
+                "demo": demo,
+                "index": index,
+                "segment_id": seg_id,
+                "n": len(values),
+                "mean": float(values.mean()),
+                "spread": float(values.std()),  # 0 with one label
+            }
+        )
+    cells.sort(key=lambda c: (demo_sort_key(c["demo"]), c["index"] if c["index"] is not None else -1))
     labelled = int(sum(min(campaign.k, int(np.sum(~np.isnan(matrix[:, j])))) for j in range(len(segments))))
     return {
         "campaign_id": campaign.id,
         "alpha": interval_alpha(matrix) if len(annotators) >= 2 else None,
         "annotators": [fit.__dict__ for fit in fits],
+        #: Per labelled segment: the demo, the segment index, how many labels, their mean and std
+        #: (the dashboard's heatmap of disagreement).
+        "cells": cells,
         "coverage": {
             "labelled": labelled,
             "wanted": wanted,

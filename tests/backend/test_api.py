@@ -214,6 +214,11 @@ def test_agreement_alpha_fits_and_coverage(client: TestClient, demo_file: Path) 
     assert fits["g2"]["scale"] == pytest.approx(2.0) and fits["g2"]["offset"] == pytest.approx(0.0)
     assert fits["g1"]["scale"] == pytest.approx(0.5) and fits["g1"]["labels"] == 3
     assert r["coverage"] == {"labelled": 6, "wanted": 20, "fraction": 0.3}
+    # the heatmap's cells: segments 0, 1, 2 of the campaign's demo, two labels each
+    cells = r["cells"]
+    assert [c["index"] for c in cells] == [0, 1, 2] and {c["n"] for c in cells} == {2}
+    assert [c["mean"] for c in cells] == [0.0, 15.0, 30.0]
+    assert [c["spread"] for c in cells] == [0.0, 5.0, 10.0]  # population std of (10, 20), (20, 40)
     _, ann = add_user(client, "g3")
     assert client.get(f"/api/campaigns/{camp['id']}/agreement", headers=ann).status_code == 403
 

@@ -50,3 +50,33 @@ def test_clips_are_served_by_id_with_ranges(client: TestClient, demo_file: Path,
     r = client.post(f"/api/datasets/{ds['id']}/clips", json={"dir": str(out)})
     assert r.status_code == 400 and "missing file" in r.json()["detail"]
     assert client.post(f"/api/datasets/{ds['id']}/clips", json={"dir": str(tmp_path)}).status_code == 400
+
+
+def test_demo_clip_and_campaign_labels_are_for_researchers(client: TestClient, tmp_path: Path) -> None:
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+    from phirl.render.clips import RenderSpec, render_dataset
+
+    demos = tmp_path / "fl1.hdf5"
+    write_dataset(demos, generate_fastlift("better", 1, seed=0))
+    render_dataset(demos, tmp_path / "clips", RenderSpec(size=32))
+    ds = client.post("/api/datasets", json={"path": str(demos), "name": "one"}).json()
+    demo = client.get(f"/api/datasets/{ds['id']}/demos").json()[0]
+    assert client.get(f"/api/demos/{demo['id']}/clip").status_code == 404  # not linked yet
+    client.post(f"/api/datasets/{ds['id']}/clips", json={"dir": str(tmp_path / "clips")}).raise_for_status()
+    r = client.get(f"/api/demos/{demo['id']}/clip", headers={"Range": "bytes=0-99"})
+    assert r.status_code == 206 and len(r.content) == 100 and r.headers["content-type"] == "video/mp4"
+    assert client.get("/api/demos/999999/clip").status_code == 404
+    who = client.post("/api/annotators", json={"name": "a", "role": "annotator"}).json()
+    ann = {"Authorization": f"Bearer {who['token']}"}
+    assert client.get(f"/api/demos/{demo['id']}/clip", headers=ann).status_code == 403
+    camp = client.post(
+        "/api/campaigns",
+        json={"name": "c", "dataset_id": ds["id"], "fraction": 1.0, "members": [who["id"]]},
+    ).json()
+    seg = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=ann).json()["segment"]
+    body = {"segment_id": seg["id"], "campaign_id": camp["id"], "value": 55}
+    assert client.post("/api/labels/progress", json=body, headers=ann).status_code == 201
+    got = client.get(f"/api/campaigns/{camp['id']}/labels").json()
+    assert [(x["segment_id"], x["value"]) for x in got] == [(seg["id"], 55.0)]
+    assert client.get(f"/api/campaigns/{camp['id']}/labels", headers=ann).status_code == 403

@@ -172,3 +172,23 @@ def test_preference_campaign_answered_with_keys(page, live_server: LiveServer) -
     answers = admin.get(f"/api/campaigns/{camp['id']}/preferences").raise_for_status().json()
     assert sorted(p["label"] for p in answers["pairs"]) == ["equal", "left", "right"]
     assert {p["annotator"] for p in answers["pairs"]} == {"ann"}
+
+
+def test_usable_at_tablet_width(browser, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    context = browser.new_context(viewport={"width": 768, "height": 1024}, has_touch=True)
+    page = context.new_page()
+    try:
+        open_app(page, live_server)
+        wait_count(page, "0 / 10")
+        assert page.evaluate("document.scrollingElement.scrollWidth <= window.innerWidth")
+        for name in ("Submit", "Undo", "Skip"):
+            page.get_by_role("button", name=name).wait_for()
+        page.get_by_label("Progress value").fill("35")
+        page.get_by_role("button", name="Submit").tap()
+        wait_count(page, "1 / 10")
+        assert [v for _, v in labels(live_server)] == [35.0]
+        page.goto(f"{live_server.url}/dashboard.html")  # the same token, stored: an annotator's
+        page.locator("#status.error").wait_for()  # the dashboard says it is for researchers
+        assert page.evaluate("document.scrollingElement.scrollWidth <= window.innerWidth")
+    finally:
+        context.close()

@@ -45,6 +45,18 @@ def test_researcher_creates_a_campaign_and_sees_coverage_move(
         "r => r.textContent.includes('Half the demos') && r.textContent.includes('20.0%'))",
         timeout=15_000,
     )
+    # agreement: the heatmap has the campaign's demo with two labelled cells; the fits table one row
+    page.get_by_role("button", name="Agreement of Half the demos").click()
+    page.locator("#agreement-title", has_text="Half the demos").wait_for()
+    assert "at least two annotators" in page.locator("#alpha").inner_text()
+    heat = page.locator("#heatmap tr").nth(1)
+    assert [t for t in heat.locator("td").all_inner_texts()[1:] if t] == ["1", "1"]
+    assert page.locator("#fits tbody tr").count() == 1
+    # the demo view: its clip, and both labels drawn under the timeline
+    heat.get_by_role("button").click()
+    page.locator("#demo-view:not([hidden])").wait_for()
+    page.wait_for_function("document.getElementById('timeline').dataset.labels === '2'")
+    page.wait_for_function("document.getElementById('demo-clip').readyState >= 2")
     # a bad form is refused with the server's message, and nothing is created
     form.get_by_label("Name").fill("Nobody's")
     form.get_by_label("Members (annotator ids, comma separated)").fill("999999")

@@ -10,7 +10,7 @@ from sqlalchemy import select
 
 from backend.api.deps import Bearer, CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.idempotency import scoped_key
-from backend.api.routes.campaigns import labelling_campaign
+from backend.api.routes.campaigns import get_campaign, labelling_campaign
 from backend.api.schemas import (
     INT_MAX,
     ImportOut,
@@ -113,6 +113,18 @@ def my_progress_labels(
             ProgressLabel.deleted_at.is_(None),
         )
         .order_by(ProgressLabel.id.desc())
+    )
+    return [label_out(label) for label in rows]
+
+
+@router.get("/campaigns/{campaign_id}/labels", response_model=list[ProgressOut])
+def campaign_progress_labels(campaign_id: PathId, session: SessionDep, who: Researcher) -> list[ProgressOut]:
+    """Every live progress label of a campaign (researchers; the dashboard's demo view)."""
+    get_campaign(session, campaign_id, who)
+    rows = session.scalars(
+        select(ProgressLabel)
+        .where(ProgressLabel.campaign_id == campaign_id, ProgressLabel.deleted_at.is_(None))
+        .order_by(ProgressLabel.id)
     )
     return [label_out(label) for label in rows]
 

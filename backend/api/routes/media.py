@@ -10,7 +10,7 @@ from pydantic import BaseModel
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.schemas import ServerPath
-from backend.db.models import Dataset, Segment
+from backend.db.models import Dataset, Demo, Segment
 from backend.services.clips import ClipsError, link_clips
 
 router = APIRouter(tags=["media"])
@@ -71,3 +71,18 @@ def segment_poster(segment_id: PathId, session: SessionDep, _who: CurrentAnnotat
     return FileResponse(
         _file(session, segment_id, "poster"), media_type="image/jpeg", headers={"Cache-Control": CACHE}
     )
+
+
+@router.get("/demos/{demo_id}/clip", response_class=FileResponse)
+def demo_clip(demo_id: PathId, session: SessionDep, _who: Researcher) -> FileResponse:
+    """The whole demo's MP4 (``full.mp4`` of the render; researchers' demo view)."""
+    demo = session.get(Demo, demo_id)
+    if demo is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"demo {demo_id} not found")
+    root = demo.dataset.clips_dir
+    if root is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"demo {demo_id} has no clip yet (not rendered)")
+    path = (Path(root) / demo.name / "full.mp4").resolve()
+    if not path.is_relative_to(Path(root).resolve()) or not path.is_file():
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"the clip of demo {demo_id} is missing on disk")
+    return FileResponse(path, media_type="video/mp4", headers={"Cache-Control": CACHE})
