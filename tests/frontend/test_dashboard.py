@@ -63,6 +63,21 @@ def test_researcher_creates_a_campaign_and_sees_coverage_move(
     form.get_by_role("button", name="Create campaign").click()
     page.locator("#status.error").wait_for()
     assert not [c for c in live_server.admin.get("/api/campaigns").json() if c["name"] == "Nobody's"]
+    # every control is reachable with Tab and shows where the focus is
+    page.locator(".brand").click()
+    reached = set()
+    for _ in range(40):
+        page.keyboard.press("Tab")
+        focused = page.evaluate(
+            "(e => e === document.body ? null : [e.tagName, e.getAttribute('aria-label') || e.name || "
+            "e.textContent.trim().slice(0, 30), getComputedStyle(e).outlineStyle])(document.activeElement)"
+        )
+        if focused is None:
+            break
+        assert focused[2] != "none", focused
+        reached.add(focused[1])
+    for wanted in ("Agreement of Half the demos", "name", "dataset_id", "members", "Create campaign"):
+        assert wanted in reached, reached
     shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path
     shots.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(shots / "dashboard.png"), full_page=True)
