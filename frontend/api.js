@@ -51,3 +51,25 @@ export function media(segmentId, kind) {
   }
   return mediaCache.get(key);
 }
+
+// Sign-in shared by both pages: a "?token=" link is stored and dropped from the address bar (so it
+// stays out of the history and of screenshots); the form and the sign-out button.
+export function takeTokenFromUrl() {
+  const params = new URLSearchParams(location.search);
+  if (!params.has("token")) return;
+  setToken(params.get("token"));
+  params.delete("token");
+  history.replaceState(null, "", `${location.pathname}${params.size ? `?${params}` : ""}`);
+}
+
+export function wireSignIn(start) {
+  document.getElementById("sign-in").addEventListener("submit", (e) => {
+    e.preventDefault();
+    setToken(document.getElementById("token").value.trim());
+    start();
+  });
+  document.getElementById("sign-out").addEventListener("click", () => {
+    setToken(null);
+    location.reload();
+  });
+}

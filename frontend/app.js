@@ -5,7 +5,7 @@
 // kept in localStorage with its Idempotency-Key and re-sent with the same key after a reload or a
 // dropped connection, so the server answers with the first result instead of storing a second.
 
-import { api, ApiError, getToken, media, setToken } from "./api.js";
+import { api, ApiError, getToken, media, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 
 const FPS = 20;
 const $ = (id) => document.getElementById(id);
@@ -346,12 +346,7 @@ async function chooseCampaign() {
 }
 
 async function start() {
-  const params = new URLSearchParams(location.search);
-  if (params.has("token")) {
-    setToken(params.get("token"));
-    params.delete("token"); // keep the token out of the history and of screenshots
-    history.replaceState(null, "", `${location.pathname}${params.size ? `?${params}` : ""}`);
-  }
+  takeTokenFromUrl();
   if (!getToken()) {
     show("sign-in");
     return;
@@ -375,15 +370,7 @@ async function start() {
 }
 
 function wire() {
-  $("sign-in").addEventListener("submit", (e) => {
-    e.preventDefault();
-    setToken($("token").value.trim());
-    start();
-  });
-  $("sign-out").addEventListener("click", () => {
-    setToken(null);
-    location.reload();
-  });
+  wireSignIn(start);
   $("campaign-select").addEventListener("change", async (e) => {
     const q = new URLSearchParams(location.search);
     q.set("campaign", e.target.value);

@@ -1,6 +1,6 @@
 // The researcher dashboard: datasets, campaigns with live coverage, a form to create a campaign.
 
-import { api, ApiError, getToken, setToken } from "./api.js";
+import { api, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 
 const $ = (id) => document.getElementById(id);
 
@@ -208,11 +208,7 @@ async function createCampaign(event) {
 }
 
 async function start() {
-  const params = new URLSearchParams(location.search);
-  if (params.has("token")) {
-    setToken(params.get("token"));
-    history.replaceState(null, "", location.pathname);
-  }
+  takeTokenFromUrl();
   if (!getToken()) {
     $("sign-in").hidden = false;
     return;
@@ -244,14 +240,6 @@ async function start() {
   }
 }
 
-$("sign-in").addEventListener("submit", (e) => {
-  e.preventDefault();
-  setToken($("token").value.trim());
-  start();
-});
-$("sign-out").addEventListener("click", () => {
-  setToken(null);
-  location.reload();
-});
+wireSignIn(start);
 $("new-campaign").addEventListener("submit", createCampaign);
 start();

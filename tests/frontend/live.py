@@ -97,3 +97,22 @@ def live_server(root: Path, demos: Path, clips: Path, campaign_demos: list[str])
         admin.close()
         server.should_exit = True
         thread.join(timeout=10)
+
+
+def tab_through(page: object, limit: int = 40) -> list[tuple[str, str]]:
+    """Press Tab from the top of the page until focus leaves it: (name, outline style) per stop.
+
+    The name is the focused element's aria-label, form name or text.
+    """
+    page.locator(".brand").click()  # type: ignore[attr-defined]  # the sequential-focus start
+    stops = []
+    for _ in range(limit):
+        page.keyboard.press("Tab")  # type: ignore[attr-defined]
+        focused = page.evaluate(  # type: ignore[attr-defined]
+            "(e => e === document.body ? null : [e.getAttribute('aria-label') || e.name || "
+            "e.textContent.trim().slice(0, 30), getComputedStyle(e).outlineStyle])(document.activeElement)"
+        )
+        if focused is None:
+            break
+        stops.append((focused[0], focused[1]))
+    return stops

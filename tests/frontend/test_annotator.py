@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.frontend.live import LiveServer
+from tests.frontend.live import LiveServer, tab_through
 
 pytestmark = pytest.mark.browser
 
@@ -120,18 +120,9 @@ def test_skip_passes_a_segment_over_and_keys_reach_every_control(page, live_serv
     )
     assert count(page) == "0 / 10" and labels(live_server) == []
     # Tab walks through every control from the top, each with a visible focus ring
-    page.locator(".brand").click()  # the sequential-focus starting point: the top of the page
-    names = []
-    for _ in range(12):
-        page.keyboard.press("Tab")
-        focused = page.evaluate(
-            "(e => e === document.body ? null : [e.getAttribute('aria-label') || e.textContent.trim(),"
-            " getComputedStyle(e).outlineStyle])(document.activeElement)"
-        )
-        if focused is None:
-            break
-        names.append(focused[0])
-        assert focused[1] != "none", focused
+    stops = tab_through(page, limit=14)
+    assert all(outline != "none" for _, outline in stops), stops
+    names = [name for name, _ in stops]
     for wanted in (
         "Sign out",
         "Play or pause",

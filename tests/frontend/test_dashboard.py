@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.frontend.live import ADMIN, LiveServer
+from tests.frontend.live import ADMIN, LiveServer, tab_through
 
 pytestmark = pytest.mark.browser
 
@@ -64,18 +64,9 @@ def test_researcher_creates_a_campaign_and_sees_coverage_move(
     page.locator("#status.error").wait_for()
     assert not [c for c in live_server.admin.get("/api/campaigns").json() if c["name"] == "Nobody's"]
     # every control is reachable with Tab and shows where the focus is
-    page.locator(".brand").click()
-    reached = set()
-    for _ in range(40):
-        page.keyboard.press("Tab")
-        focused = page.evaluate(
-            "(e => e === document.body ? null : [e.tagName, e.getAttribute('aria-label') || e.name || "
-            "e.textContent.trim().slice(0, 30), getComputedStyle(e).outlineStyle])(document.activeElement)"
-        )
-        if focused is None:
-            break
-        assert focused[2] != "none", focused
-        reached.add(focused[1])
+    stops = tab_through(page)
+    assert all(outline != "none" for _, outline in stops), stops
+    reached = {name for name, _ in stops}
     for wanted in ("Agreement of Half the demos", "name", "dataset_id", "members", "Create campaign"):
         assert wanted in reached, reached
     shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path

@@ -34,7 +34,10 @@ def test_time_limit_is_truncation_not_termination() -> None:
 
 
 def grasp_and_lift(env: fl.FastLiftEnv) -> list[dict]:
-    """Drive straight to the cube with privileged state, close, lift."""
+    """Drive straight to the cube with privileged state, close, lift (until terminated, if ever).
+
+    Each step's info also carries ``terminated``.
+    """
     infos = []
     for _ in range(60):
         s = env.get_state()
@@ -45,7 +48,10 @@ def grasp_and_lift(env: fl.FastLiftEnv) -> list[dict]:
             a = np.array([0, 0, 0, 1.0])
         else:
             a = np.array([0, 0, 1.0, 1.0])
-        infos.append(env.step(a.astype(np.float32))[4])
+        _, _, terminated, _, info = env.step(a.astype(np.float32))
+        infos.append({**info, "terminated": terminated})
+        if terminated:
+            break
     return infos
 
 
@@ -72,19 +78,8 @@ def test_terminate_on_success_ends_on_the_first_successful_step() -> None:
 
     env = fl.FastLiftEnv(horizon=200, terminate_on_success=True)
     env.reset(seed=3)
-    flags = []
-    for _ in range(60):
-        s = env.get_state()
-        delta = s[4:7] - s[0:3]
-        if s[8] < 0.5 and np.linalg.norm(delta) > 0.004:
-            a = np.r_[np.clip(delta / fl.MAX_STEP, -1, 1), -1.0]
-        else:
-            a = np.array([0, 0, 1.0 if s[8] > 0.5 else 0.0, 1.0])
-        _, _, terminated, _trunc, info = env.step(a.astype(np.float32))
-        flags.append((terminated, info["is_success"]))
-        if terminated:
-            break
-    assert flags[-1] == (True, True)
+    flags = [(i["terminated"], i["is_success"]) for i in grasp_and_lift(env)]
+    assert flags[-1] == (True, True) and len(flags) < 60
     assert all(not t and not ok for t, ok in flags[:-1])
 
 
