@@ -26,7 +26,7 @@ install: $(STAMP)
 # when its issue lands.
 up: install
 	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl db upgrade
-	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl seed
+	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl seed --url http://127.0.0.1:$(PORT)
 	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl api --host 127.0.0.1 --port $(PORT)
 
 # The core library's demo without the service: fast-task demos, simulated labels, PHIRL, evaluation.

@@ -146,7 +146,10 @@ def api(
         made = bootstrap_admin(session, settings.admin_token)
     if made is not None and not settings.admin_token:
         console.print(f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]")
-    console.print(f"phirl API on http://{host}:{port}/api (docs: http://{host}:{port}/docs)")
+    console.print(
+        f"phirl on http://{host}:{port}/ (annotate), http://{host}:{port}/dashboard.html (researchers), "
+        f"API http://{host}:{port}/api (docs: /docs)"
+    )
     uvicorn.run(
         "backend.main:create_app",
         factory=True,
