@@ -22,12 +22,12 @@ install: $(STAMP)
 
 # `make up`: migrate the SQLite database under $(DATA_DIR), seed a small demo dataset with clips,
 # a campaign and an annotator (printing the first admin's token and the annotator's sign-in link
-# once), then serve the API and the browser app (URL printed). The embedded training worker joins
-# when its issue lands.
+# once), then serve the API and the browser app (URL printed) with one embedded worker for jobs
+# (`phirl up`; the broker is a SQLite file under $(DATA_DIR)).
 up: install
 	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl db upgrade
 	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl seed --url http://127.0.0.1:$(PORT)
-	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl api --host 127.0.0.1 --port $(PORT)
+	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl up --host 127.0.0.1 --port $(PORT)
 
 # The core library's demo without the service: fast-task demos, simulated labels, PHIRL, evaluation.
 demo: install

@@ -125,6 +125,47 @@ def seed(
             console.print("demo dataset already seeded")
 
 
+@app.command("worker")
+def worker_cmd(
+    concurrency: Annotated[int, typer.Option(help="Jobs at a time (worker processes).")] = 1,
+) -> None:
+    """Run a Celery worker for the jobs (same settings as the API: PHIRL_DATABASE_URL, PHIRL_BROKER_URL)."""
+    from worker.tasks import app as celery_app
+
+    pool = "solo" if concurrency == 1 else "prefork"
+    celery_app.worker_main(
+        [
+            "worker",
+            f"--pool={pool}",
+            f"--concurrency={concurrency}",
+            "--loglevel=INFO",
+            "--without-gossip",
+            "--without-mingle",
+        ]
+    )
+
+
+@app.command("up")
+def up(
+    host: Annotated[str, typer.Option(help="Interface to bind.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="Port.")] = 8000,
+) -> None:
+    """The API and one embedded worker in one command (what `make up` runs); Ctrl-C stops both."""
+    import subprocess
+    import sys
+
+    worker = subprocess.Popen([sys.executable, "-m", "backend.cli", "worker"])
+    console.print(f"worker started (pid {worker.pid})")
+    try:
+        api(host=host, port=port, workers=1, access_log=True)
+    finally:
+        worker.terminate()
+        try:
+            worker.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            worker.kill()
+
+
 @app.command("api")
 def api(
     host: Annotated[str, typer.Option(help="Interface to bind.")] = "127.0.0.1",

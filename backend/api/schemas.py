@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -243,3 +243,116 @@ class ImportOut(BaseModel):
     demos: int
     labels: int
     annotator_id: int
+
+
+# -- jobs ------------------------------------------------------------------------------------------
+class _Strict(BaseModel):
+    """Unknown fields are refused (422 naming them), so a typo never silently falls back."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class PPOParams(_Strict):
+    """The generator's PPO settings (stable-baselines3 names); see ``phirl.train.PPOConfig``."""
+
+    n_steps: int = Field(default=256, ge=8, le=65_536)
+    batch_size: int = Field(default=256, ge=8, le=65_536)
+    n_epochs: int = Field(default=10, ge=1, le=100)
+    learning_rate: float = Field(default=3e-4, gt=0.0, le=1.0)
+    gae_lambda: float = Field(default=0.95, ge=0.0, le=1.0)
+    clip_range: float = Field(default=0.2, gt=0.0, le=1.0)
+    ent_coef: float = Field(default=0.0, ge=0.0, le=1.0)
+    log_std_init: float = Field(default=-0.5, ge=-5.0, le=2.0)
+
+
+class AIRLParams(_Strict):
+    """The discriminator's settings; see ``phirl.algos.airl.AIRLConfig``."""
+
+    disc_lr: float = Field(default=3e-4, gt=0.0, le=1.0)
+    disc_updates_per_round: int = Field(default=4, ge=1, le=1000)
+    disc_batch_size: int = Field(default=512, ge=2, le=65_536)
+    entropy_in_reward: bool = False
+    disc_policy_term: bool = True
+    grad_penalty: float = Field(default=0.0, ge=0.0, le=1e4)
+
+
+class AlignParams(_Strict):
+    """PHIRL's alignment terms; see ``phirl.algos.phirl.AlignmentConfig``."""
+
+    margin: float = Field(default=0.1, ge=0.0, le=100.0)
+    lambda_delta: float = Field(default=1.0, ge=0.0, le=1e4)
+    lambda_magnitude: float = Field(default=1.0, ge=0.0, le=1e4)
+    lambda_potential: float = Field(default=1.0, ge=0.0, le=1e4)
+    lambda_completion: float | None = Field(default=None, ge=0.0, le=1e4)
+    fail_threshold: float = Field(default=90.0, ge=0.0, le=100.0)
+    align_steps: int = Field(default=4, ge=0, le=1000)
+    align_lr: float = Field(default=3e-4, gt=0.0, le=1.0)
+
+
+class TrainJob(_Strict):
+    """Train a reward (and a PPO policy on it) on a dataset, with labels from the database."""
+
+    kind: Literal["train"] = "train"
+    algo: Literal["phirl", "airl"]
+    dataset_id: Id
+    #: Progress labels come from this campaign (required for phirl).
+    campaign_id: Id | None = None
+    #: Only these annotators' labels (default: everyone's).
+    annotators: list[Id] | None = Field(default=None, max_length=1000)
+    #: Label sources used.
+    sources: list[Source] = Field(default_factory=lambda: [Source.human, Source.simulated], min_length=1)
+    annotated_fraction: float = Field(default=0.2, gt=0.0, le=1.0)
+    seed: int = Field(default=0, ge=0, le=INT_MAX)
+    steps: int = Field(default=200_000, ge=1, le=100_000_000)
+    eval_episodes: int = Field(default=100, ge=1, le=10_000)
+    n_envs: int = Field(default=8, ge=1, le=256)
+    bc_epochs: int = Field(default=0, ge=0, le=10_000)
+    ppo: PPOParams = Field(default_factory=PPOParams)
+    airl: AIRLParams = Field(default_factory=AIRLParams)
+    align: AlignParams = Field(default_factory=AlignParams)
+
+    @model_validator(mode="after")
+    def _labels_for_phirl(self) -> TrainJob:
+        if self.algo == "phirl" and self.campaign_id is None:
+            raise ValueError("phirl needs progress labels: give campaign_id")
+        return self
+
+
+class RenderJob(_Strict):
+    """Render a dataset's clips and link them to its segments."""
+
+    kind: Literal["render"]
+    dataset_id: Id
+    size: int = Field(default=256, ge=16, le=1024, multiple_of=2)
+    camera: str = Field(default="agentview", min_length=1, max_length=100)
+
+
+JobSpec = Annotated[TrainJob | RenderJob, Field(discriminator="kind")]
+
+
+class JobOut(ORM):
+    """A job: its spec, where it is, and what it produced."""
+
+    id: int
+    kind: str
+    status: str
+    spec: dict[str, Any]
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    progress: float
+    eta_s: float | None
+    error: str | None
+    cancel_requested: bool
+    worker: str | None
+    attempts: int
+    label_hash: str | None
+    code_version: str | None
+    result: dict[str, Any] | None
+
+
+class JobAccepted(BaseModel):
+    """The answer to a submitted job."""
+
+    id: int
+    status: str

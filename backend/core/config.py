@@ -23,6 +23,9 @@ class Settings(BaseSettings):
     admin_token: str | None = None
     #: Largest accepted upload, in megabytes.
     max_upload_mb: int = Field(default=512, ge=1)
+    #: Celery broker; default a SQLite file under the data dir (kombu's SQLAlchemy transport, the
+    #: embedded set-up). ``redis://host:6379/0`` or ``amqp://...`` for a real broker.
+    broker_url: str | None = None
 
     @property
     def resolved_database_url(self) -> str:
@@ -30,6 +33,13 @@ class Settings(BaseSettings):
         if self.database_url:
             return self.database_url
         return f"sqlite:///{(self.data_dir / 'phirl.db').resolve()}"
+
+    @property
+    def resolved_broker_url(self) -> str:
+        """The broker URL, defaulting to ``sqla+sqlite:///DATA_DIR/broker.db``."""
+        if self.broker_url:
+            return self.broker_url
+        return f"sqla+sqlite:///{(self.data_dir / 'broker.db').resolve()}"
 
 
 @lru_cache

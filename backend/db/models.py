@@ -57,6 +57,24 @@ class Mode(str, enum.Enum):
     preference = "preference"
 
 
+class JobKind(str, enum.Enum):
+    """What a job does."""
+
+    train = "train"
+    render = "render"
+    evaluate = "evaluate"
+
+
+class JobStatus(str, enum.Enum):
+    """Where a job is; the last three are final."""
+
+    queued = "queued"
+    running = "running"
+    succeeded = "succeeded"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
 class Source(str, enum.Enum):
     """Where a label came from."""
 
@@ -264,3 +282,36 @@ class IdempotencyRecord(Base):
     status_code: Mapped[int] = mapped_column(Integer)
     response: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Job(Base):
+    """A unit of work for the workers: training, rendering or evaluation (see ``worker/``).
+
+    Its state lives here, not in Celery's result backend: the API reads it, the worker writes it.
+    """
+
+    __tablename__ = "jobs"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    kind: Mapped[JobKind] = mapped_column(_enum(JobKind))
+    status: Mapped[JobStatus] = mapped_column(_enum(JobStatus), default=JobStatus.queued, index=True)
+    #: The validated request (``backend.api.schemas`` job specs), exactly as submitted.
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_by: Mapped[int | None] = mapped_column(ForeignKey("annotators.id"), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    #: 0..1 and the estimated seconds left, updated by the worker as it goes.
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    eta_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+    worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    #: Where the run writes (metrics.jsonl, checkpoints, artefacts), under the data dir.
+    out_dir: Mapped[str | None] = mapped_column(Text, nullable=True)
+    #: What a training job trained on: label ids and their hash; the code version; the summary.
+    label_ids: Mapped[list[int] | None] = mapped_column(JSON, nullable=True)
+    label_hash: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    code_version: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -171,3 +171,44 @@ def export_csv(session: Session, dataset: Dataset, annotator_id: int | None = No
             ]
         )
     return buf.getvalue()
+
+
+def training_labels(
+    session: Session,
+    campaign_id: int,
+    sources: Sequence[Source],
+    annotators: Sequence[int] | None = None,
+) -> tuple[dict[str, DemoProgress], list[int]]:
+    """A campaign's live progress labels as one reference-format label set, and the label ids.
+
+    Only labels from ``sources`` (and ``annotators``, when given). Where several annotators labelled
+    a segment, its value is their mean; a segment's start is the previous segment's end (0 first).
+    """
+    query = (
+        select(Demo.name, Segment.start_frame, Segment.end_frame, ProgressLabel.id, ProgressLabel.value)
+        .join(Segment, Segment.demo_id == Demo.id)
+        .join(ProgressLabel, ProgressLabel.segment_id == Segment.id)
+        .where(
+            ProgressLabel.campaign_id == campaign_id,
+            ProgressLabel.deleted_at.is_(None),
+            ProgressLabel.source.in_(list(sources)),
+        )
+        .order_by(Demo.id, Segment.start_frame, Segment.end_frame, ProgressLabel.id)
+    )
+    if annotators is not None:
+        query = query.where(ProgressLabel.annotator_id.in_(list(annotators)))
+    values: dict[str, dict[tuple[int, int], list[float]]] = {}
+    ids: list[int] = []
+    for demo, start, end, label_id, value in session.execute(query):
+        values.setdefault(demo, {}).setdefault((start, end), []).append(float(value))
+        ids.append(int(label_id))
+    out: dict[str, DemoProgress] = {}
+    for demo, segments in values.items():
+        progress = DemoProgress(demo=demo, segments=[])
+        previous = 0.0
+        for (start, end), vals in sorted(segments.items()):
+            mean = sum(vals) / len(vals)
+            progress.segments.append(LabelSegment(start, end, previous, mean))
+            previous = mean
+        out[demo] = progress
+    return dict(sorted(out.items(), key=lambda kv: demo_sort_key(kv[0]))), sorted(ids)

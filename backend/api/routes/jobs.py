@@ -1,0 +1,136 @@
+"""Jobs over REST: submit (202), list, read, metrics as they are written, cancel, artefacts."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+from fastapi import APIRouter, Body, HTTPException, Query, status
+from fastapi.responses import FileResponse
+from sqlalchemy import select
+
+from backend.api.deps import PathId, Researcher, SessionDep, SettingsDep
+from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec
+from backend.db.models import Campaign, Dataset, Job, JobKind, JobStatus, Mode, utcnow
+from backend.services.jobs import create_job, enqueue, request_cancel
+
+router = APIRouter(tags=["jobs"])
+
+#: Files a job may expose, and their types.
+ARTIFACTS = {
+    "reward_net.pt": "application/octet-stream",
+    "policy.zip": "application/zip",
+    "summary.json": "application/json",
+    "config.json": "application/json",
+    "metrics.jsonl": "application/x-ndjson",
+}
+
+
+def _job(session: SessionDep, job_id: int) -> Job:
+    job = session.get(Job, job_id)
+    if job is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"job {job_id} not found")
+    return job
+
+
+@router.post(
+    "/jobs",
+    response_model=JobAccepted,
+    status_code=status.HTTP_202_ACCEPTED,
+    responses={503: {"description": "the broker could not be reached; nothing was queued"}},
+)
+def submit_job(
+    body: Annotated[JobSpec, Body(discriminator="kind")],
+    session: SessionDep,
+    settings: SettingsDep,
+    who: Researcher,
+) -> JobAccepted:
+    """Queue a training or rendering job for the workers; 202 with its id."""
+    if session.get(Dataset, body.dataset_id) is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {body.dataset_id} not found")
+    if body.kind == "train" and body.campaign_id is not None:
+        campaign = session.get(Campaign, body.campaign_id)
+        if campaign is None:
+            raise HTTPException(status.HTTP_404_NOT_FOUND, f"campaign {body.campaign_id} not found")
+        if campaign.dataset_id != body.dataset_id or campaign.mode != Mode.progress:
+            raise HTTPException(
+                status.HTTP_422_UNPROCESSABLE_CONTENT,
+                f"campaign {campaign.id} is not a progress campaign of dataset {body.dataset_id}",
+            )
+    job = create_job(session, JobKind(body.kind), body.model_dump(mode="json"), who)
+    session.commit()  # the worker must find the row when the message arrives
+    try:
+        enqueue(settings.resolved_broker_url, job.id)
+    except Exception as exc:  # broker down: the job must not look queued
+        job.status = JobStatus.failed
+        job.error = f"could not queue the job: {exc}"
+        job.finished_at = utcnow()
+        session.commit()
+        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, job.error) from exc
+    return JobAccepted(id=job.id, status=job.status.value)
+
+
+@router.get("/jobs", response_model=list[JobOut])
+def list_jobs(
+    session: SessionDep,
+    _who: Researcher,
+    status_: Annotated[JobStatus | None, Query(alias="status")] = None,
+) -> list[Job]:
+    """Every job, newest first (optionally of one status)."""
+    query = select(Job).order_by(Job.id.desc())
+    if status_ is not None:
+        query = query.where(Job.status == status_)
+    return list(session.scalars(query))
+
+
+@router.get("/jobs/{job_id}", response_model=JobOut)
+def read_job(job_id: PathId, session: SessionDep, _who: Researcher) -> Job:
+    """One job: status, progress, ETA, the error when it failed, the result when done."""
+    return _job(session, job_id)
+
+
+@router.get("/jobs/{job_id}/metrics")
+def job_metrics(
+    job_id: PathId,
+    session: SessionDep,
+    _who: Researcher,
+    after: Annotated[int, Query(ge=-1, le=INT_MAX, description="Only rounds after this one.")] = -1,
+) -> list[dict]:
+    """The learning curve so far, one entry per round (``metrics.jsonl`` as the run writes it)."""
+    job = _job(session, job_id)
+    path = Path(job.out_dir) / "metrics.jsonl" if job.out_dir else None
+    if path is None or not path.is_file():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:  # a line being written right now
+            continue
+        if int(row.get("round", 0)) > after:
+            rows.append(row)
+    return rows
+
+
+@router.post("/jobs/{job_id}/cancel", response_model=JobOut)
+def cancel_job(job_id: PathId, session: SessionDep, _who: Researcher) -> Job:
+    """Stop a job: a queued one at once, a running one at the end of its current round."""
+    job = _job(session, job_id)
+    request_cancel(job)
+    session.flush()
+    return job
+
+
+@router.get("/jobs/{job_id}/artifacts/{name}", response_class=FileResponse)
+def job_artifact(job_id: PathId, name: str, session: SessionDep, _who: Researcher) -> FileResponse:
+    """A file the job wrote: reward_net.pt, policy.zip, summary.json, config.json, metrics.jsonl."""
+    if name not in ARTIFACTS:
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"no artefact {name!r}: use one of {sorted(ARTIFACTS)}"
+        )
+    job = _job(session, job_id)
+    path = Path(job.out_dir) / name if job.out_dir else None
+    if path is None or not path.is_file():
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"job {job_id} has no {name} (yet)")
+    return FileResponse(path, media_type=ARTIFACTS[name], filename=f"job{job_id}_{name}")

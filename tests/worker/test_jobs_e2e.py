@@ -1,0 +1,160 @@
+"""Jobs end to end: REST -> the embedded broker (SQLite) -> a real `phirl worker` process -> the database."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from backend.core.config import Settings
+from backend.db.migrate import upgrade
+from backend.main import create_app
+from phirl.demos.generate import generate_fastlift
+from phirl.demos.hdf5 import write_dataset
+
+pytestmark = pytest.mark.slow
+
+ADMIN = "phirl_jobs-admin"
+TINY = {
+    "steps": 512,
+    "n_envs": 2,
+    "eval_episodes": 2,
+    "ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1},
+    "airl": {"disc_batch_size": 64},
+}
+
+
+@pytest.fixture
+def service(tmp_path: Path) -> Iterator[tuple[TestClient, subprocess.Popen]]:
+    url = f"sqlite:///{tmp_path / 'phirl.db'}"
+    upgrade(url)
+    env = {
+        **os.environ,
+        "PHIRL_DATA_DIR": str(tmp_path / "data"),
+        "PHIRL_DATABASE_URL": url,
+        "PHIRL_BROKER_URL": f"sqla+sqlite:///{tmp_path / 'broker.db'}",
+    }
+    settings = Settings(
+        data_dir=tmp_path / "data", database_url=url, admin_token=ADMIN, broker_url=env["PHIRL_BROKER_URL"]
+    )
+    worker = subprocess.Popen(
+        [sys.executable, "-m", "backend.cli", "worker"],
+        env=env,
+        stdout=open(tmp_path / "worker.log", "w"),  # noqa: SIM115
+        stderr=subprocess.STDOUT,
+    )
+    app = create_app(settings)
+    try:
+        with TestClient(app) as client:
+            client.headers["Authorization"] = f"Bearer {ADMIN}"
+            yield client, worker
+    finally:
+        worker.terminate()
+        try:
+            worker.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            worker.kill()
+
+
+def wait_for(client: TestClient, job_id: int, statuses: set[str], timeout: float = 180.0) -> dict:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        job = client.get(f"/api/jobs/{job_id}").json()
+        if job["status"] in statuses:
+            return job
+        time.sleep(0.3)
+    raise AssertionError(f"job {job_id} still {job['status']} after {timeout} s")
+
+
+def seed(client: TestClient, tmp_path: Path) -> tuple[int, int]:
+    """A 12-demo dataset and a progress campaign with one demo fully labelled."""
+    demos = tmp_path / "fl12.hdf5"
+    write_dataset(demos, generate_fastlift("mh", 12, seed=0))
+    ds = client.post("/api/datasets", json={"path": str(demos), "name": "fl12"}).raise_for_status().json()
+    who = client.post("/api/annotators", json={"name": "a", "role": "annotator"}).json()
+    body = {"name": "c", "dataset_id": ds["id"], "demo_names": ["demo_0"], "members": [who["id"]]}
+    camp = client.post("/api/campaigns", json=body).raise_for_status().json()
+    head = {"Authorization": f"Bearer {who['token']}"}
+    for value in range(0, 100, 10):
+        item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=head).json()
+        label = {"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": float(value)}
+        assert client.post("/api/labels/progress", json=label, headers=head).status_code == 201
+    return ds["id"], camp["id"]
+
+
+def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    client, worker = service
+    dataset_id, campaign_id = seed(client, tmp_path)
+
+    # bad specs: 422 naming the field, and nothing queued
+    bad = [
+        {"kind": "train", "algo": "phirl", "dataset_id": dataset_id, "campaign_id": campaign_id, "stepz": 5},
+        {"kind": "train", "algo": "phirl", "dataset_id": dataset_id, "campaign_id": campaign_id, "steps": 0},
+        {"kind": "train", "algo": "phirl", "dataset_id": dataset_id},
+        {"kind": "train", "algo": "airl", "dataset_id": dataset_id, "ppo": {"n_step": 128}},
+        {"kind": "train", "algo": "ppo2", "dataset_id": dataset_id},
+        {"kind": "fly", "dataset_id": dataset_id},
+    ]
+    for spec in bad:
+        r = client.post("/api/jobs", json=spec)
+        assert r.status_code == 422, (spec, r.text)
+    assert "stepz" in client.post("/api/jobs", json=bad[0]).text
+    assert "n_step" in client.post("/api/jobs", json=bad[3]).text
+    assert (
+        client.post("/api/jobs", json={"kind": "train", "algo": "airl", "dataset_id": 999}).status_code == 404
+    )
+    assert client.get("/api/jobs").json() == []
+
+    # a tiny PHIRL job runs to the end on the worker
+    spec = {"kind": "train", "algo": "phirl", "dataset_id": dataset_id, "campaign_id": campaign_id, **TINY}
+    spec["annotated_fraction"] = 1 / 12
+    r = client.post("/api/jobs", json=spec)
+    assert r.status_code == 202 and r.json()["status"] == "queued"
+    job_id = r.json()["id"]
+    job = wait_for(client, job_id, {"succeeded", "failed"})
+    assert job["status"] == "succeeded", (job["error"], (tmp_path / "worker.log").read_text()[-3000:])
+    assert job["progress"] == 1.0 and job["attempts"] == 1 and job["code_version"]
+    assert job["result"]["steps"] >= 512 and "eval_return" in job["result"]
+    assert len(job["label_hash"]) == 64
+    metrics = client.get(f"/api/jobs/{job_id}/metrics").json()
+    assert [m["round"] for m in metrics] == list(range(1, len(metrics) + 1)) and "align_delta" in metrics[0]
+    assert client.get(f"/api/jobs/{job_id}/metrics", params={"after": 1}).json() == metrics[1:]
+    net = client.get(f"/api/jobs/{job_id}/artifacts/reward_net.pt")
+    assert net.status_code == 200 and len(net.content) > 1000
+    assert client.get(f"/api/jobs/{job_id}/artifacts/summary.json").json()["label_hash"] == job["label_hash"]
+    assert client.get(f"/api/jobs/{job_id}/artifacts/secrets.txt").status_code == 404
+
+    # a long job is cancelled within a round
+    long = {**spec, "steps": 10_000_000}
+    long_id = client.post("/api/jobs", json=long).json()["id"]
+    wait_for(client, long_id, {"running"}, timeout=60)
+    wait_for_rounds = time.monotonic() + 60
+    while not client.get(f"/api/jobs/{long_id}/metrics").json() and time.monotonic() < wait_for_rounds:
+        time.sleep(0.2)
+    assert client.post(f"/api/jobs/{long_id}/cancel").json()["cancel_requested"] is True
+    cancelled = wait_for(client, long_id, {"cancelled", "failed", "succeeded"}, timeout=60)
+    assert cancelled["status"] == "cancelled" and cancelled["progress"] < 0.01
+    assert worker.poll() is None  # the worker goes on after a cancelled job
+
+    # a render job draws the dataset's clips and links them to its segments
+    render_id = client.post(
+        "/api/jobs", json={"kind": "render", "dataset_id": dataset_id, "size": 32}
+    ).json()["id"]
+    rendered = wait_for(client, render_id, {"succeeded", "failed"}, timeout=120)
+    assert rendered["status"] == "succeeded" and rendered["result"]["linked"] == 120, rendered["error"]
+    seg = client.get(f"/api/datasets/{dataset_id}/demos").json()[0]
+    first = client.get(f"/api/demos/{seg['id']}/segments").json()[0]
+    assert client.get(f"/api/segments/{first['id']}/clip").status_code == 200
+
+    listed = client.get("/api/jobs").json()
+    assert [j["id"] for j in listed] == [render_id, long_id, job_id]
+    assert [j["id"] for j in client.get("/api/jobs", params={"status": "succeeded"}).json()] == [
+        render_id,
+        job_id,
+    ]

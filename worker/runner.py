@@ -1,0 +1,173 @@
+"""Running one job: read it from the database, do the work with the core library, write back.
+
+Celery-free, so it can be tested and called directly; ``worker.tasks`` wraps it in a task. Job state
+is ours (the ``jobs`` table): ``running`` with a heartbeat and progress while it works, then
+``succeeded`` (with the run's summary), ``failed`` (with the error) or ``cancelled``.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from backend.core.config import Settings
+from backend.db.models import Dataset, Job, JobKind, JobStatus, utcnow
+from backend.db.session import make_engine, make_session_factory, session_scope
+from backend.services.clips import link_clips
+from backend.services.labels import training_labels
+from phirl.labels.reference_json import write_labels
+from phirl.train import TrainConfig, Trainer, code_version, label_set_hash
+
+#: robosuite env names in dataset files -> phirl task aliases.
+ROBOSUITE_TASKS = {"Lift": "lift", "PickPlaceCan": "can"}
+
+
+class JobCancelled(Exception):  # noqa: N818  (a signal, not an error)
+    """Raised inside a run when its job was asked to stop."""
+
+
+class JobRunner:
+    """Runs jobs against one database and data dir."""
+
+    def __init__(self, settings: Settings, heartbeat_s: float = 5.0) -> None:
+        self.settings = settings
+        self.factory: sessionmaker[Session] = make_session_factory(
+            make_engine(settings.resolved_database_url)
+        )
+        self.heartbeat_s = heartbeat_s
+        self.worker = f"{socket.gethostname()}"
+
+    # -- state ----------------------------------------------------------------------------------
+    def _update(self, job_id: int, **fields: Any) -> Job:
+        with session_scope(self.factory) as session:
+            job = session.get(Job, job_id)
+            if job is None:
+                raise LookupError(f"job {job_id} not found")
+            for key, value in fields.items():
+                setattr(job, key, value)
+            session.flush()
+            session.expunge(job)
+            return job
+
+    def run(self, job_id: int) -> JobStatus:
+        """Run ``job_id`` to its end; returns its final status (never raises for the job's errors)."""
+        with session_scope(self.factory) as session:
+            job = session.get(Job, job_id)
+            if job is None:
+                raise LookupError(f"job {job_id} not found")
+            if job.status in (JobStatus.succeeded, JobStatus.failed, JobStatus.cancelled):
+                return job.status  # a redelivered message for a finished job
+            job.status = JobStatus.running
+            job.started_at = job.started_at or utcnow()
+            job.attempts += 1
+            job.worker = self.worker
+            job.heartbeat_at = utcnow()
+            job.out_dir = str((self.settings.data_dir / "jobs" / str(job.id)).resolve())
+            job.code_version = code_version()
+            kind, spec, out = job.kind, dict(job.spec), Path(job.out_dir)
+        try:
+            if kind == JobKind.train:
+                result = self._train(job_id, spec, out)
+            elif kind == JobKind.render:
+                result = self._render(job_id, spec, out)
+            else:
+                raise ValueError(f"jobs of kind {kind.value!r} are not supported yet")
+        except JobCancelled:
+            self._update(job_id, status=JobStatus.cancelled, finished_at=utcnow())
+            return JobStatus.cancelled
+        except Exception as exc:  # the job failed; the worker goes on
+            message = f"{type(exc).__name__}: {exc}"
+            (out / "error.txt").parent.mkdir(parents=True, exist_ok=True)
+            (out / "error.txt").write_text(traceback.format_exc())
+            self._update(job_id, status=JobStatus.failed, error=message, finished_at=utcnow())
+            return JobStatus.failed
+        self._update(
+            job_id, status=JobStatus.succeeded, progress=1.0, eta_s=0.0, result=result, finished_at=utcnow()
+        )
+        return JobStatus.succeeded
+
+    # -- kinds ----------------------------------------------------------------------------------
+    def _dataset(self, dataset_id: int) -> tuple[str, str, int]:
+        with session_scope(self.factory) as session:
+            ds = session.get(Dataset, dataset_id)
+            if ds is None:
+                raise LookupError(f"dataset {dataset_id} not found")
+            return ds.path, ds.env_name, ds.env_type
+
+    def _train(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
+        path, env_name, _env_type = self._dataset(spec["dataset_id"])
+        out.mkdir(parents=True, exist_ok=True)
+        labels_dir: str | None = None
+        if spec.get("campaign_id") is not None:
+            with session_scope(self.factory) as session:
+                labels, ids = training_labels(
+                    session, spec["campaign_id"], spec["sources"], spec.get("annotators")
+                )
+            if not labels and spec["algo"] == "phirl":
+                raise ValueError(f"campaign {spec['campaign_id']} has no labels from {spec['sources']}")
+            labels_dir = str(out / "labels")
+            write_labels(labels_dir, list(labels.values()))
+            self._update(job_id, label_ids=ids, label_hash=label_set_hash(labels))
+        config = TrainConfig.from_dict(
+            {
+                "algo": spec["algo"],
+                "task": ROBOSUITE_TASKS.get(env_name, env_name),
+                "demos": path,
+                "labels": labels_dir if spec["algo"] == "phirl" else None,
+                "annotated_fraction": spec["annotated_fraction"],
+                "total_steps": spec["steps"],
+                "seed": spec["seed"],
+                "n_envs": spec["n_envs"],
+                "eval_episodes": spec["eval_episodes"],
+                "bc_epochs": spec["bc_epochs"],
+                "checkpoint_every": 1,
+                "eval_every": 0,
+                "ppo": spec["ppo"],
+                "airl": spec["airl"],
+                "align": spec["align"],
+            }
+        )
+        trainer = Trainer(config, out)
+        started = time.monotonic()
+
+        def on_round(line: dict[str, Any]) -> None:
+            # Every round: progress, ETA and the heartbeat; and whether to stop.
+            done = min(1.0, line["steps"] / config.total_steps)
+            fields: dict[str, Any] = {"progress": done, "heartbeat_at": utcnow()}
+            if done > 0:
+                fields["eta_s"] = (time.monotonic() - started) / done * (1.0 - done)
+            if self._update(job_id, **fields).cancel_requested:
+                raise JobCancelled
+
+        summary = trainer.run(resume=(out / "checkpoint").exists(), on_round=on_round)
+        return {k: v for k, v in summary.items() if k != "eval_returns"}
+
+    def _render(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
+        from phirl.render.clips import RenderSpec, render_dataset
+
+        path, _env_name, _env_type = self._dataset(spec["dataset_id"])
+        clips = self.settings.data_dir / "clips" / f"dataset_{spec['dataset_id']}"
+        with session_scope(self.factory) as session:
+            num = len(session.get(Dataset, spec["dataset_id"]).demos)  # type: ignore[union-attr]
+        done = [0]
+
+        def on_demo(_name: str) -> None:
+            done[0] += 1
+            job = self._update(job_id, progress=done[0] / max(1, num), heartbeat_at=utcnow())
+            if job.cancel_requested:
+                raise JobCancelled
+
+        manifest = render_dataset(
+            path, clips, RenderSpec(camera=spec["camera"], size=spec["size"]), on_demo=on_demo
+        )
+        with session_scope(self.factory) as session:
+            linked = link_clips(session, session.get(Dataset, spec["dataset_id"]), clips)  # type: ignore[arg-type]
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps({"clips": str(clips), "linked": linked}, indent=2))
+        return {"clips": str(clips), "linked": linked, "demos": len(manifest["demos"])}
