@@ -48,6 +48,7 @@ async function refresh() {
   if (chosen) select.value = chosen;
 
   const campaigns = await api("/campaigns");
+  await refreshJobs(campaigns);
   const rows = await Promise.all(
     campaigns.map(async (c) => {
       let coverage = "";
@@ -180,6 +181,124 @@ async function showDemo(campaign, demoName) {
   video.ontimeupdate = draw;
 }
 
+function fillSelect(select, options, keepFirst = false) {
+  const chosen = select.value;
+  const first = keepFirst ? [select.options[0]] : [];
+  select.replaceChildren(
+    ...first,
+    ...options.map(([value, text]) => Object.assign(document.createElement("option"), { value, textContent: text })),
+  );
+  if ([...select.options].some((o) => o.value === chosen)) select.value = chosen;
+}
+
+async function refreshJobs(campaigns) {
+  const form = $("new-job");
+  fillSelect(form.querySelector("[name=dataset_id]"), datasets.map((d) => [d.id, d.name]));
+  fillSelect(
+    form.querySelector("[name=campaign_id]"),
+    campaigns.filter((c) => c.mode === "progress").map((c) => [c.id, c.name]),
+    true,
+  );
+  const jobs = await api("/jobs");
+  const rows = jobs.map((j) => {
+    const ds = datasets.find((d) => d.id === j.spec.dataset_id);
+    const result = j.error
+      ? j.error
+      : j.result && j.result.eval_return !== undefined
+        ? `return ${fmt(j.result.eval_return, 1)}, success ${fmt(100 * j.result.eval_success, 0)}%`
+        : j.result
+          ? JSON.stringify(j.result).slice(0, 60)
+          : "";
+    const actions = document.createElement("span");
+    if (j.kind === "train") {
+      const curve = Object.assign(document.createElement("button"), { type: "button", textContent: "Curve" });
+      curve.setAttribute("aria-label", `Learning curve of job ${j.id}`);
+      curve.addEventListener("click", () => showCurve(j).catch((err) => say(err.message, true)));
+      actions.append(curve);
+    }
+    if (j.status === "queued" || j.status === "running") {
+      const stop = Object.assign(document.createElement("button"), { type: "button", textContent: "Cancel" });
+      stop.setAttribute("aria-label", `Cancel job ${j.id}`);
+      stop.addEventListener("click", async () => {
+        await api(`/jobs/${j.id}/cancel`, { method: "POST" });
+        await refreshJobs(campaigns);
+      });
+      actions.append(" ", stop);
+    }
+    const tr = cells(document.createElement("tr"), [
+      j.id,
+      j.kind,
+      j.spec.algo ?? "",
+      ds ? ds.name : j.spec.dataset_id,
+      j.status,
+      coverageBar(j.progress),
+      j.eta_s === null || j.status !== "running" ? "" : `${Math.round(j.eta_s)} s`,
+      result,
+      actions,
+    ]);
+    tr.dataset.jobId = j.id;
+    tr.dataset.status = j.status;
+    return tr;
+  });
+  $("jobs").querySelector("tbody").replaceChildren(...rows);
+}
+
+async function submitJob(event) {
+  event.preventDefault();
+  const f = new FormData(event.target);
+  const body = {
+    kind: "train",
+    algo: f.get("algo"),
+    dataset_id: Number(f.get("dataset_id")),
+    steps: Number(f.get("steps")),
+    seed: Number(f.get("seed")),
+    annotated_fraction: Number(f.get("percent")) / 100,
+  };
+  if (f.get("campaign_id")) body.campaign_id = Number(f.get("campaign_id"));
+  try {
+    const job = await api("/jobs", { method: "POST", body });
+    say(`Job ${job.id} queued.`);
+    await refresh();
+  } catch (err) {
+    say(err instanceof ApiError ? err.message : String(err), true);
+  }
+}
+
+async function showCurve(job) {
+  const rows = await api(`/jobs/${job.id}/metrics`);
+  $("curve-box").hidden = false;
+  $("curve-title").textContent = `Learning curve: job ${job.id} (${job.spec.algo}, ${rows.length} rounds)`;
+  const canvas = $("curve");
+  canvas.dataset.rounds = String(rows.length);
+  const ctx = canvas.getContext("2d");
+  const w = canvas.width;
+  const h = canvas.height;
+  ctx.clearRect(0, 0, w, h);
+  if (!rows.length) return;
+  const maxSteps = Math.max(...rows.map((r) => r.steps), 1);
+  const evals = rows.filter((r) => r.eval_return !== undefined && r.eval_return !== null);
+  const lo = Math.min(0, ...evals.map((r) => r.eval_return));
+  const hi = Math.max(1, ...evals.map((r) => r.eval_return));
+  const x = (steps) => 40 + ((w - 80) * steps) / maxSteps;
+  const yRet = (v) => h - 20 - ((h - 40) * (v - lo)) / (hi - lo || 1);
+  const yAcc = (v) => h - 20 - (h - 40) * v;
+  ctx.strokeStyle = "#ccc";
+  ctx.strokeRect(40, 20, w - 80, h - 40);
+  ctx.fillStyle = "#5d6370";
+  ctx.font = "11px system-ui";
+  ctx.fillText(fmt(hi, 0), 4, 24);
+  ctx.fillText(fmt(lo, 0), 4, h - 20);
+  ctx.fillText(`${maxSteps} steps`, w - 110, h - 4);
+  const line = (points, colour) => {
+    ctx.strokeStyle = colour;
+    ctx.beginPath();
+    points.forEach(([px, py], i) => (i ? ctx.lineTo(px, py) : ctx.moveTo(px, py)));
+    ctx.stroke();
+  };
+  line(evals.map((r) => [x(r.steps), yRet(r.eval_return)]), "#2457c5");
+  line(rows.filter((r) => r.disc_acc !== undefined).map((r) => [x(r.steps), yAcc(r.disc_acc)]), "#c52457");
+}
+
 async function createCampaign(event) {
   event.preventDefault();
   const f = new FormData(event.target);
@@ -242,4 +361,5 @@ async function start() {
 
 wireSignIn(start);
 $("new-campaign").addEventListener("submit", createCampaign);
+$("new-job").addEventListener("submit", submitJob);
 start();

@@ -1,0 +1,72 @@
+"""The dashboard's jobs view with a real worker: a job's progress and learning curve; cancel."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.frontend.live import ADMIN, LiveServer
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+def wait_status(page, job_id: int, status: str, timeout: int) -> None:  # type: ignore[no-untyped-def]
+    """Wait until the jobs table shows ``status`` for ``job_id`` (it refreshes every 5 s)."""
+    page.wait_for_function(
+        "([id, s]) => document.querySelector(`#jobs tr[data-job-id='${id}']`)?.dataset.status === s",
+        arg=[job_id, status],
+        timeout=timeout,
+    )
+
+
+def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    env = {
+        **os.environ,
+        "PHIRL_DATA_DIR": str(tmp_path / "data"),
+        "PHIRL_DATABASE_URL": f"sqlite:///{tmp_path / 'phirl.db'}",
+    }
+    log = open(tmp_path / "worker.log", "w")  # noqa: SIM115
+    cmd = [sys.executable, "-m", "backend.cli", "worker"]
+    worker = subprocess.Popen(cmd, env=env, stdout=log, stderr=log)
+    try:
+        admin = live_server.admin
+        ds = admin.get("/api/datasets").json()[0]
+        tiny = {
+            "kind": "train",
+            "algo": "airl",
+            "dataset_id": ds["id"],
+            "steps": 512,
+            "n_envs": 2,
+            "eval_episodes": 2,
+            "ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1},
+        }
+        job_id = admin.post("/api/jobs", json=tiny).raise_for_status().json()["id"]
+        page.goto(f"{live_server.url}/dashboard.html?token={ADMIN}")
+        row = page.locator(f"#jobs tbody tr[data-job-id='{job_id}']")
+        row.wait_for()
+        wait_status(page, job_id, "succeeded", 90_000)
+        assert "return" in row.inner_text() and "100.0%" in row.inner_text()
+        page.get_by_role("button", name=f"Learning curve of job {job_id}").click()
+        page.wait_for_function("Number(document.getElementById('curve').dataset.rounds) >= 2")
+
+        # submit through the form, then cancel it from the list
+        form = page.locator("#new-job")
+        form.get_by_label("Algorithm").select_option("airl")
+        form.get_by_label("Steps").fill("10000000")
+        form.get_by_role("button", name="Submit job").click()
+        page.get_by_text("queued.").wait_for()
+        jobs = admin.get("/api/jobs").json()
+        new_id = jobs[0]["id"]
+        assert new_id != job_id and jobs[0]["spec"]["steps"] == 10_000_000
+        wait_status(page, new_id, "running", 60_000)
+        page.get_by_role("button", name=f"Cancel job {new_id}").click()
+        wait_status(page, new_id, "cancelled", 60_000)
+        assert admin.get(f"/api/jobs/{new_id}").json()["status"] == "cancelled"
+    finally:
+        worker.terminate()
+        worker.wait(timeout=20)
+        log.close()
