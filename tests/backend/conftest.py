@@ -25,7 +25,8 @@ POSTGRES = os.environ.get("PHIRL_TEST_POSTGRES", "postgresql+psycopg://postgres@
 ADMIN_TOKEN = "phirl_test-admin-token"
 
 
-def _postgres_schema_url() -> Iterator[str]:
+def postgres_schema_url() -> Iterator[str]:
+    """A fresh schema on the machine's Postgres (dropped afterwards); skips locally without one."""
     schema = f"t_{uuid.uuid4().hex[:12]}"
     engine = create_engine(POSTGRES)
     try:
@@ -50,7 +51,7 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'phirl.db'}"
     else:
-        yield from _postgres_schema_url()
+        yield from postgres_schema_url()
 
 
 @pytest.fixture

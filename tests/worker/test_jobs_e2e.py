@@ -1,4 +1,8 @@
-"""Jobs end to end: REST -> the embedded broker (SQLite) -> a real `phirl worker` process -> the database."""
+"""Jobs end to end: REST -> broker -> a real `phirl worker` process -> the database.
+
+Twice: SQLite with the embedded broker (kombu's SQLAlchemy transport on a SQLite file), and the
+machine's Postgres with Redis (database 15, flushed first).
+"""
 
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ from backend.db.migrate import upgrade
 from backend.main import create_app
 from phirl.demos.generate import generate_fastlift
 from phirl.demos.hdf5 import write_dataset
+from tests.backend.conftest import postgres_schema_url
 
 pytestmark = pytest.mark.slow
 
@@ -30,15 +35,36 @@ TINY = {
 }
 
 
+REDIS = os.environ.get("PHIRL_TEST_REDIS", "redis://127.0.0.1:6379/15")
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgres-redis", marks=pytest.mark.postgres)])
+def backends(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[tuple[str, str]]:
+    """(database URL, broker URL) of each kind."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'phirl.db'}", f"sqla+sqlite:///{tmp_path / 'broker.db'}"
+        return
+    import redis
+
+    try:
+        redis.Redis.from_url(REDIS).flushdb()
+    except redis.RedisError as exc:
+        if os.environ.get("CI"):
+            raise
+        pytest.skip(f"Redis not reachable at {REDIS}: {exc}")
+    for url in postgres_schema_url():
+        yield url, REDIS
+
+
 @pytest.fixture
-def service(tmp_path: Path) -> Iterator[tuple[TestClient, subprocess.Popen]]:
-    url = f"sqlite:///{tmp_path / 'phirl.db'}"
+def service(tmp_path: Path, backends: tuple[str, str]) -> Iterator[tuple[TestClient, subprocess.Popen]]:
+    url, broker = backends
     upgrade(url)
     env = {
         **os.environ,
         "PHIRL_DATA_DIR": str(tmp_path / "data"),
         "PHIRL_DATABASE_URL": url,
-        "PHIRL_BROKER_URL": f"sqla+sqlite:///{tmp_path / 'broker.db'}",
+        "PHIRL_BROKER_URL": broker,
     }
     settings = Settings(
         data_dir=tmp_path / "data", database_url=url, admin_token=ADMIN, broker_url=env["PHIRL_BROKER_URL"]
