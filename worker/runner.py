@@ -8,9 +8,14 @@ is ours (the ``jobs`` table): ``running`` with a heartbeat and progress while it
 from __future__ import annotations
 
 import json
+import os
 import socket
+import threading
 import time
 import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
@@ -35,13 +40,34 @@ class JobCancelled(Exception):  # noqa: N818  (a signal, not an error)
 class JobRunner:
     """Runs jobs against one database and data dir."""
 
-    def __init__(self, settings: Settings, heartbeat_s: float = 5.0) -> None:
+    def __init__(self, settings: Settings, heartbeat_s: float | None = None) -> None:
         self.settings = settings
         self.factory: sessionmaker[Session] = make_session_factory(
             make_engine(settings.resolved_database_url)
         )
-        self.heartbeat_s = heartbeat_s
-        self.worker = f"{socket.gethostname()}"
+        self.worker = f"{socket.gethostname()}:{os.getpid()}"
+        #: How often a running job's heartbeat is written (well inside the stale limit).
+        self.heartbeat_s = heartbeat_s if heartbeat_s is not None else max(0.5, settings.job_stale_s / 6)
+
+    @contextmanager
+    def _heartbeat(self, job_id: int) -> Iterator[None]:
+        """Write the job's heartbeat from a thread while it runs (rounds can be long)."""
+        stop = threading.Event()
+
+        def beat() -> None:
+            while not stop.wait(self.heartbeat_s):
+                try:
+                    self._update(job_id, heartbeat_at=utcnow())
+                except Exception:  # a missed beat is retried; the job itself reports real errors
+                    continue
+
+        thread = threading.Thread(target=beat, name=f"heartbeat-{job_id}", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join(timeout=5)
 
     # -- state ----------------------------------------------------------------------------------
     def _update(self, job_id: int, **fields: Any) -> Job:
@@ -63,6 +89,12 @@ class JobRunner:
                 raise LookupError(f"job {job_id} not found")
             if job.status in (JobStatus.succeeded, JobStatus.failed, JobStatus.cancelled):
                 return job.status  # a redelivered message for a finished job
+            fresh = utcnow() - timedelta(seconds=self.settings.job_stale_s)
+            beat = job.heartbeat_at
+            if beat is not None and beat.tzinfo is None:
+                fresh = fresh.replace(tzinfo=None)  # SQLite hands datetimes back without a zone
+            if job.status == JobStatus.running and beat is not None and beat > fresh:
+                return job.status  # a duplicate delivery while a live worker has it
             job.status = JobStatus.running
             job.started_at = job.started_at or utcnow()
             job.attempts += 1
@@ -72,12 +104,13 @@ class JobRunner:
             job.code_version = code_version()
             kind, spec, out = job.kind, dict(job.spec), Path(job.out_dir)
         try:
-            if kind == JobKind.train:
-                result = self._train(job_id, spec, out)
-            elif kind == JobKind.render:
-                result = self._render(job_id, spec, out)
-            else:
-                raise ValueError(f"jobs of kind {kind.value!r} are not supported yet")
+            with self._heartbeat(job_id):
+                if kind == JobKind.train:
+                    result = self._train(job_id, spec, out)
+                elif kind == JobKind.render:
+                    result = self._render(job_id, spec, out)
+                else:
+                    raise ValueError(f"jobs of kind {kind.value!r} are not supported yet")
         except JobCancelled:
             self._update(job_id, status=JobStatus.cancelled, finished_at=utcnow())
             return JobStatus.cancelled
@@ -171,3 +204,19 @@ class JobRunner:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps({"clips": str(clips), "linked": linked}, indent=2))
         return {"clips": str(clips), "linked": linked, "demos": len(manifest["demos"])}
+
+
+def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None = None) -> None:
+    """Until ``stop``: take back jobs whose worker died (stale heartbeat) and send them again."""
+    from backend.services.jobs import enqueue, reap_stale
+
+    factory = make_session_factory(make_engine(settings.resolved_database_url))
+    period = every_s if every_s is not None else max(0.5, settings.job_stale_s / 4)
+    while not stop.wait(period):
+        try:
+            with session_scope(factory) as session:
+                ids = reap_stale(session, settings.job_stale_s, settings.job_max_attempts)
+            for job_id in ids:
+                enqueue(settings.resolved_broker_url, job_id)
+        except Exception:  # the database or broker is away for a moment: try again next period
+            continue

@@ -1,17 +1,23 @@
 """The Celery app and its one task, ``phirl.run_job``.
 
-acks_late with reject-on-worker-lost: a message is acknowledged only after the job ends, so a
-worker killed mid-job (SIGKILL) leaves it on the broker for another worker, which resumes the
-run from its last checkpoint. One job per worker process at a time (prefetch 1).
+acks_late with reject-on-worker-lost: a message is acknowledged only after the job ends. Brokers
+differ in when an unacknowledged message comes back, so recovery does not rely on it: a running
+job writes a heartbeat, and every worker's reaper thread queues again any job whose heartbeat is
+older than ``PHIRL_JOB_STALE_S`` (default 60 s); the next worker resumes it from its last
+checkpoint, and after ``PHIRL_JOB_MAX_ATTEMPTS`` it fails with a message. One job per worker
+process at a time (prefetch 1).
 """
 
 from __future__ import annotations
 
+import threading
+
 from celery import Celery
+from celery.signals import worker_ready, worker_shutdown
 
 from backend.core.config import get_settings
 from backend.services.jobs import QUEUE, RUN_JOB
-from worker.runner import JobRunner
+from worker.runner import JobRunner, reaper_loop
 
 settings = get_settings()
 app = Celery("phirl", broker=settings.resolved_broker_url)
@@ -25,6 +31,21 @@ app.conf.update(
 )
 
 _runner: JobRunner | None = None
+_reaper_stop = threading.Event()
+
+
+@worker_ready.connect
+def _start_reaper(**_kwargs: object) -> None:
+    # Every worker watches for jobs whose worker died (no heartbeat) and queues them again, so
+    # no job stays "running" without a live worker for longer than PHIRL_JOB_STALE_S.
+    threading.Thread(
+        target=reaper_loop, args=(settings, _reaper_stop), name="phirl-reaper", daemon=True
+    ).start()
+
+
+@worker_shutdown.connect
+def _stop_reaper(**_kwargs: object) -> None:
+    _reaper_stop.set()
 
 
 @app.task(name=RUN_JOB)

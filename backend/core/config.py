@@ -26,6 +26,11 @@ class Settings(BaseSettings):
     #: Celery broker; default a SQLite file under the data dir (kombu's SQLAlchemy transport, the
     #: embedded set-up). ``redis://host:6379/0`` or ``amqp://...`` for a real broker.
     broker_url: str | None = None
+    #: A running job whose worker has not written a heartbeat for this long is taken back and
+    #: queued again (its run resumes from its last checkpoint).
+    job_stale_s: float = Field(default=60.0, gt=0)
+    #: Attempts before a job whose workers keep dying fails for good.
+    job_max_attempts: int = Field(default=3, ge=1)
 
     @property
     def resolved_database_url(self) -> str:

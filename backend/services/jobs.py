@@ -6,10 +6,12 @@ worker reads everything else from the database.
 
 from __future__ import annotations
 
+from datetime import timedelta
 from functools import lru_cache
 from typing import Any
 
 from celery import Celery
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Annotator, Job, JobKind, JobStatus, utcnow
@@ -46,3 +48,28 @@ def request_cancel(job: Job) -> None:
         job.finished_at = utcnow()
     if job.status == JobStatus.running:
         job.cancel_requested = True
+
+
+def reap_stale(session: Session, stale_s: float, max_attempts: int) -> list[int]:
+    """Take back running jobs whose worker stopped sending heartbeats; returns the ids to re-send.
+
+    Each goes back to ``queued`` (the caller commits, then :func:`enqueue` s them), or, after
+    ``max_attempts`` attempts, to ``failed`` with a message saying so.
+    """
+    cutoff = utcnow() - timedelta(seconds=stale_s)
+    requeue = []
+    stale = session.scalars(
+        select(Job).where(Job.status == JobStatus.running, Job.heartbeat_at < cutoff).with_for_update()
+    )
+    for job in stale:
+        if job.cancel_requested:
+            job.status, job.finished_at = JobStatus.cancelled, utcnow()
+        elif job.attempts >= max_attempts:
+            job.status, job.finished_at = JobStatus.failed, utcnow()
+            job.error = f"its worker was lost {job.attempts} times (no heartbeat for {stale_s:.0f} s)"
+        else:
+            job.status = JobStatus.queued
+            job.worker = None
+            requeue.append(job.id)
+    session.flush()
+    return requeue

@@ -261,3 +261,42 @@ def test_queue_exclude_done_and_my_labels(client: TestClient, demo_file: Path) -
     client.delete(f"/api/labels/progress/{mine[0]['id']}", headers=h1)
     assert [m["value"] for m in client.get("/api/labels/progress", params=q, headers=h1).json()] == [10.0]
     assert client.get("/api/labels/progress", params=q, headers=h2).status_code == 403  # not a member
+
+
+def test_reap_stale_requeues_fails_or_cancels(settings: object) -> None:
+    from datetime import timedelta
+
+    from backend.db.models import Job, JobKind, JobStatus, utcnow
+    from backend.db.session import make_engine, make_session_factory, session_scope
+    from backend.services.jobs import reap_stale
+
+    factory = make_session_factory(make_engine(settings.resolved_database_url))  # type: ignore[attr-defined]
+    old = utcnow() - timedelta(seconds=120)
+    cases = [  # (attempts, heartbeat, cancel requested) -> expected status
+        (1, old, False, JobStatus.queued),
+        (3, old, False, JobStatus.failed),
+        (1, old, True, JobStatus.cancelled),
+        (1, utcnow(), False, JobStatus.running),
+    ]
+    with session_scope(factory) as session:
+        jobs = [
+            Job(
+                kind=JobKind.train,
+                spec={},
+                status=JobStatus.running,
+                attempts=a,
+                heartbeat_at=hb,
+                cancel_requested=c,
+            )
+            for a, hb, c, _ in cases
+        ]
+        session.add_all(jobs)
+        session.flush()
+        ids = [j.id for j in jobs]
+    with session_scope(factory) as session:
+        requeued = reap_stale(session, stale_s=60, max_attempts=3)
+    assert requeued == [ids[0]]
+    with session_scope(factory) as session:
+        got = [session.get(Job, i) for i in ids]
+        assert [j.status for j in got] == [c[3] for c in cases]
+        assert "lost 3 times" in (got[1].error or "")

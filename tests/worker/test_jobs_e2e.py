@@ -184,3 +184,50 @@ def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: i
         render_id,
         job_id,
     ]
+
+
+def start_worker(env: dict[str, str], log: Path) -> subprocess.Popen:
+    out = open(log, "a")  # noqa: SIM115
+    return subprocess.Popen([sys.executable, "-m", "backend.cli", "worker"], env=env, stdout=out, stderr=out)
+
+
+def test_a_killed_worker_s_job_resumes_on_another(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'phirl.db'}"
+    upgrade(url)
+    broker = f"sqla+sqlite:///{tmp_path / 'broker.db'}"
+    env = {
+        **os.environ,
+        "PHIRL_DATA_DIR": str(tmp_path / "data"),
+        "PHIRL_DATABASE_URL": url,
+        "PHIRL_BROKER_URL": broker,
+        "PHIRL_JOB_STALE_S": "3",
+    }
+    settings = Settings(data_dir=tmp_path / "data", database_url=url, admin_token=ADMIN, broker_url=broker)
+    first = start_worker(env, tmp_path / "worker1.log")
+    second = None
+    try:
+        with TestClient(create_app(settings)) as client:
+            client.headers["Authorization"] = f"Bearer {ADMIN}"
+            dataset_id, _campaign = seed(client, tmp_path)
+            spec = {"kind": "train", "algo": "airl", "dataset_id": dataset_id, **TINY, "steps": 40 * 256}
+            job_id = client.post("/api/jobs", json=spec).json()["id"]
+            end = time.monotonic() + 60
+            while len(client.get(f"/api/jobs/{job_id}/metrics").json()) < 3 and time.monotonic() < end:
+                time.sleep(0.1)
+            first.kill()  # SIGKILL: no clean-up, the message is never acknowledged
+            first.wait()
+            killed_at = time.monotonic()
+            rounds_before = len(client.get(f"/api/jobs/{job_id}/metrics").json())
+            assert client.get(f"/api/jobs/{job_id}").json()["status"] == "running"  # for now
+            second = start_worker(env, tmp_path / "worker2.log")
+            job = wait_for(client, job_id, {"succeeded", "failed"}, timeout=120)
+            assert job["status"] == "succeeded", job["error"]
+            assert job["attempts"] == 2 and job["result"]["steps"] >= 40 * 256
+            rounds = [m["round"] for m in client.get(f"/api/jobs/{job_id}/metrics").json()]
+            assert rounds == list(range(1, len(rounds) + 1))  # resumed, not restarted: no round twice
+            assert rounds_before >= 3 and time.monotonic() - killed_at < 60
+    finally:
+        for w in (first, second):
+            if w is not None and w.poll() is None:
+                w.terminate()
+                w.wait(timeout=20)
