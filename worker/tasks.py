@@ -3,7 +3,7 @@
 acks_late with reject-on-worker-lost: a message is acknowledged only after the job ends. Brokers
 differ in when an unacknowledged message comes back, so recovery does not rely on it: a running
 job writes a heartbeat, and every worker's reaper thread queues again any job whose heartbeat is
-older than ``PHIRL_JOB_STALE_S`` (default 60 s); the next worker resumes it from its last
+older than ``PHIRL_JOB_STALE_S`` (default 45 s); the next worker resumes it from its last
 checkpoint, and after ``PHIRL_JOB_MAX_ATTEMPTS`` it fails with a message. One job per worker
 process at a time (prefetch 1).
 """

@@ -27,8 +27,9 @@ class Settings(BaseSettings):
     #: embedded set-up). ``redis://host:6379/0`` or ``amqp://...`` for a real broker.
     broker_url: str | None = None
     #: A running job whose worker has not written a heartbeat for this long is taken back and
-    #: queued again (its run resumes from its last checkpoint).
-    job_stale_s: float = Field(default=60.0, gt=0)
+    #: queued again (its run resumes from its last checkpoint). The reapers look every quarter of
+    #: it, so a dead worker's job is running at most 1.25x this long (default: under a minute).
+    job_stale_s: float = Field(default=45.0, gt=0)
     #: Attempts before a job whose workers keep dying fails for good.
     job_max_attempts: int = Field(default=3, ge=1)
 
