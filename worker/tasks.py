@@ -30,6 +30,14 @@ app.conf.update(
     worker_hijack_root_logger=False,
 )
 
+if app.conf.broker_url.startswith("sqla+"):
+    # kombu's SQLAlchemy transport polls its table (default every 1 s, a second added to every job's
+    # start). Its ``polling_interval`` transport option would also be handed to create_engine, which
+    # refuses it, so the transport's class default is lowered instead.
+    from kombu.transport.sqlalchemy import Transport as _SqlaTransport
+
+    _SqlaTransport.polling_interval = 0.1
+
 _runner: JobRunner | None = None
 _reaper_stop = threading.Event()
 
