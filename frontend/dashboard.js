@@ -134,6 +134,19 @@ async function showDemo(campaign, demoName) {
   } catch {
     // no rendered clip: the timeline still shows the labels
   }
+  // Each finished training job on this dataset: its learned reward g over the demo's frames.
+  const jobs = (await api("/jobs?status=succeeded")).filter(
+    (j) => j.kind === "train" && j.spec.dataset_id === campaign.dataset_id,
+  );
+  const curves = [];
+  for (const j of jobs.slice(0, 4)) {
+    try {
+      const got = await api(`/jobs/${j.id}/artifacts/reward_curves.json`);
+      if (got.demos[demoName]) curves.push({ job: j, values: got.demos[demoName] });
+    } catch {
+      // a job from before reward curves were written: nothing to draw
+    }
+  }
   const ends = new Map(segments.map((s) => [s.id, s.end_frame]));
   const mine = labels.filter((l) => ends.has(l.segment_id));
   const annotators = [...new Set(mine.map((l) => l.annotator_id))];
@@ -167,6 +180,24 @@ async function showDemo(campaign, demoName) {
       ctx.arc(x(ends.get(l.segment_id)), y(l.value), 4, 0, 2 * Math.PI);
       ctx.fill();
     }
+    curves.forEach((c, k) => {
+      // min-max scaled to the label axis: the shape over the demo is what compares with progress
+      const lo = Math.min(...c.values);
+      const span = Math.max(...c.values) - lo || 1;
+      ctx.strokeStyle = COLOURS[(k + 3) % COLOURS.length];
+      ctx.setLineDash([4, 3]);
+      ctx.beginPath();
+      c.values.forEach((v, f) => {
+        const px = x(f);
+        const py = y((100 * (v - lo)) / span);
+        if (f) ctx.lineTo(px, py);
+        else ctx.moveTo(px, py);
+      });
+      ctx.stroke();
+      ctx.setLineDash([]);
+      ctx.fillStyle = ctx.strokeStyle;
+      ctx.fillText(`job ${c.job.id} (${c.job.spec.algo}) reward`, w - 170, 14 + 12 * k);
+    });
     if (video.duration) {
       const frame = (video.currentTime / video.duration) * demo.length;
       ctx.strokeStyle = "#1d1f23";
@@ -177,6 +208,7 @@ async function showDemo(campaign, demoName) {
     }
   };
   canvas.dataset.labels = String(mine.length);
+  canvas.dataset.curves = String(curves.length);
   draw();
   video.ontimeupdate = draw;
 }

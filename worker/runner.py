@@ -179,6 +179,7 @@ class JobRunner:
                 raise JobCancelled
 
         summary = trainer.run(resume=(out / "checkpoint").exists(), on_round=on_round)
+        write_reward_curves(trainer, out / "reward_curves.json")
         return {k: v for k, v in summary.items() if k != "eval_returns"}
 
     def _render(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
@@ -204,6 +205,18 @@ class JobRunner:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps({"clips": str(clips), "linked": linked}, indent=2))
         return {"clips": str(clips), "linked": linked, "demos": len(manifest["demos"])}
+
+
+def write_reward_curves(trainer: Trainer, path: Path) -> None:
+    """The learned reward ``g`` at every frame of every demo, for the dashboard's demo view."""
+    import torch
+
+    curves = {}
+    with torch.no_grad():
+        for demo in trainer.dataset.demos:
+            frames = torch.as_tensor(demo.flat_obs(trainer.obs_keys))
+            curves[demo.name] = [round(float(v), 5) for v in trainer.reward_net.g(frames)]
+    path.write_text(json.dumps({"reward": "g", "demos": curves}))
 
 
 def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None = None) -> None:

@@ -53,6 +53,17 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         page.get_by_role("button", name=f"Learning curve of job {job_id}").click()
         page.wait_for_function("Number(document.getElementById('curve').dataset.rounds) >= 2")
 
+        # the demo view draws the job's learned reward under the labels
+        with live_server.as_annotator() as c:
+            item = c.get("/api/queue/next", params={"campaign_id": live_server.campaign_id}).json()
+            body = {"segment_id": item["segment"]["id"], "campaign_id": live_server.campaign_id, "value": 40}
+            assert c.post("/api/labels/progress", json=body).status_code == 201
+        page.reload()
+        page.get_by_role("button", name="Agreement of Lift progress").click()
+        page.locator("#heatmap tr").nth(1).get_by_role("button").click()
+        page.wait_for_function("document.getElementById('timeline').dataset.curves === '1'")
+        assert page.evaluate("document.getElementById('timeline').dataset.labels") == "1"
+
         # submit through the form, then cancel it from the list
         form = page.locator("#new-job")
         form.get_by_label("Algorithm").select_option("airl")

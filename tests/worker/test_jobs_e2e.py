@@ -155,6 +155,9 @@ def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: i
     assert net.status_code == 200 and len(net.content) > 1000
     assert client.get(f"/api/jobs/{job_id}/artifacts/summary.json").json()["label_hash"] == job["label_hash"]
     assert client.get(f"/api/jobs/{job_id}/artifacts/secrets.txt").status_code == 404
+    curves = client.get(f"/api/jobs/{job_id}/artifacts/reward_curves.json").json()
+    lengths = {d["name"]: d["length"] for d in client.get(f"/api/datasets/{dataset_id}/demos").json()}
+    assert {k: len(v) - 1 for k, v in curves["demos"].items()} == lengths  # frames 0..N per demo
 
     # a long job is cancelled within a round
     long = {**spec, "steps": 10_000_000}

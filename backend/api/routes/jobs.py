@@ -24,6 +24,7 @@ ARTIFACTS = {
     "summary.json": "application/json",
     "config.json": "application/json",
     "metrics.jsonl": "application/x-ndjson",
+    "reward_curves.json": "application/json",
 }
 
 
@@ -124,7 +125,10 @@ def cancel_job(job_id: PathId, session: SessionDep, _who: Researcher) -> Job:
 
 @router.get("/jobs/{job_id}/artifacts/{name}", response_class=FileResponse)
 def job_artifact(job_id: PathId, name: str, session: SessionDep, _who: Researcher) -> FileResponse:
-    """A file the job wrote: reward_net.pt, policy.zip, summary.json, config.json, metrics.jsonl."""
+    """A file the job wrote (see ``ARTIFACTS``).
+
+    ``reward_curves.json`` holds the learned reward g at every frame of every demo.
+    """
     if name not in ARTIFACTS:
         raise HTTPException(
             status.HTTP_404_NOT_FOUND, f"no artefact {name!r}: use one of {sorted(ARTIFACTS)}"
