@@ -352,6 +352,15 @@ class Trainer:
         finally:
             env.close()
 
+    def reward_curves(self) -> dict[str, list[float]]:
+        """The learned reward ``g`` at frames ``0..N`` of every demo (to plot beside progress)."""
+        curves = {}
+        with torch.no_grad():
+            for demo in self.dataset.demos:
+                frames = torch.as_tensor(demo.flat_obs(self.obs_keys))
+                curves[demo.name] = [round(float(v), 5) for v in self.reward_net.g(frames)]
+        return curves
+
     # -- checkpoints ----------------------------------------------------------------------------
     def save_checkpoint(self) -> None:
         """Write the checkpoint atomically (a temp folder renamed over the old one)."""

@@ -127,14 +127,15 @@ class JobRunner:
 
     # -- kinds ----------------------------------------------------------------------------------
     def _dataset(self, dataset_id: int) -> tuple[str, str, int]:
+        """The dataset's file, env name and number of demos."""
         with session_scope(self.factory) as session:
             ds = session.get(Dataset, dataset_id)
             if ds is None:
                 raise LookupError(f"dataset {dataset_id} not found")
-            return ds.path, ds.env_name, ds.env_type
+            return ds.path, ds.env_name, ds.num_demos
 
     def _train(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
-        path, env_name, _env_type = self._dataset(spec["dataset_id"])
+        path, env_name, _num = self._dataset(spec["dataset_id"])
         out.mkdir(parents=True, exist_ok=True)
         labels_dir: str | None = None
         if spec.get("campaign_id") is not None:
@@ -179,16 +180,14 @@ class JobRunner:
                 raise JobCancelled
 
         summary = trainer.run(resume=(out / "checkpoint").exists(), on_round=on_round)
-        write_reward_curves(trainer, out / "reward_curves.json")
+        (out / "reward_curves.json").write_text(json.dumps({"reward": "g", "demos": trainer.reward_curves()}))
         return {k: v for k, v in summary.items() if k != "eval_returns"}
 
     def _render(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
         from phirl.render.clips import RenderSpec, render_dataset
 
-        path, _env_name, _env_type = self._dataset(spec["dataset_id"])
+        path, _env_name, num = self._dataset(spec["dataset_id"])
         clips = self.settings.data_dir / "clips" / f"dataset_{spec['dataset_id']}"
-        with session_scope(self.factory) as session:
-            num = len(session.get(Dataset, spec["dataset_id"]).demos)  # type: ignore[union-attr]
         done = [0]
 
         def on_demo(_name: str) -> None:
@@ -205,18 +204,6 @@ class JobRunner:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps({"clips": str(clips), "linked": linked}, indent=2))
         return {"clips": str(clips), "linked": linked, "demos": len(manifest["demos"])}
-
-
-def write_reward_curves(trainer: Trainer, path: Path) -> None:
-    """The learned reward ``g`` at every frame of every demo, for the dashboard's demo view."""
-    import torch
-
-    curves = {}
-    with torch.no_grad():
-        for demo in trainer.dataset.demos:
-            frames = torch.as_tensor(demo.flat_obs(trainer.obs_keys))
-            curves[demo.name] = [round(float(v), 5) for v in trainer.reward_net.g(frames)]
-    path.write_text(json.dumps({"reward": "g", "demos": curves}))
 
 
 def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None = None) -> None:

@@ -159,15 +159,15 @@ def writer_engine(url: str) -> Engine:
         args = {"prepare_threshold": None} if parsed.get_driver_name() == "psycopg" else {}
         return create_engine(url, pool_size=1, max_overflow=0, connect_args=args)
     engine = make_engine(url)
-    if engine.dialect.name == "sqlite":
-        # pysqlite opens transactions itself (and never as IMMEDIATE); take that over.
-        @event.listens_for(engine, "connect")
-        def _no_implicit_begin(dbapi_conn: Any, _record: Any) -> None:
-            dbapi_conn.isolation_level = None
 
-        @event.listens_for(engine, "begin")
-        def _begin_immediate(conn: Connection) -> None:
-            conn.exec_driver_sql("BEGIN IMMEDIATE")
+    # pysqlite opens transactions itself (and never as IMMEDIATE); take that over.
+    @event.listens_for(engine, "connect")
+    def _no_implicit_begin(dbapi_conn: Any, _record: Any) -> None:
+        dbapi_conn.isolation_level = None
+
+    @event.listens_for(engine, "begin")
+    def _begin_immediate(conn: Connection) -> None:
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
 
     return engine
 
@@ -280,7 +280,10 @@ class ProgressWriter:
         to_store: list[tuple[int, int]] = []
         first_of_key: dict[tuple[int, str], int] = {}
         first_of_item: dict[tuple[int, int, int], int] = {}
-        later: dict[int, int] = {}  # a repeat of an earlier submission in this batch -> that one
+        # Repeats of an earlier submission in this batch -> that one's index: the same key (gets
+        # the same answer), or the same segment without one (labelled already, by this batch).
+        same_key: dict[int, int] = {}
+        same_item: dict[int, int] = {}
         for i, (sub, who) in enumerate(zip(subs, callers, strict=True)):
             if who is None:
                 outcomes[i] = _refusal(401, "invalid or revoked token", _UNAUTHORIZED)
@@ -291,12 +294,12 @@ class ProgressWriter:
                     outcomes[i] = state.replays[(who, key)]
                     continue
                 if (who, key) in first_of_key:
-                    later[i] = first_of_key[(who, key)]
+                    same_key[i] = first_of_key[(who, key)]
                     continue
             refused = state.check(sub, who)
             item = (who, sub.campaign_id, sub.segment_id)
             if refused is None and item in first_of_item:
-                later[i] = -1 - first_of_item[item]  # labelled already, by this very batch
+                same_item[i] = first_of_item[item]
                 continue
             if refused is not None:
                 outcomes[i] = refused
@@ -309,18 +312,17 @@ class ProgressWriter:
         stored = self._store(conn, subs, to_store)
         for i, outcome in stored.items():
             outcomes[i] = outcome
-        for i, j in later.items():
-            if j >= 0:
-                outcomes[i] = outcomes[j]
+        for i, j in same_key.items():
+            outcomes[i] = outcomes[j]
+        for i, j in same_item.items():
+            first = outcomes[j]
+            label = first.body.get("id") if first is not None and first.status_code == 201 else None
+            if label is None:  # the earlier one was a replay of another answer: this gets the same
+                outcomes[i] = first
             else:
-                first = outcomes[-1 - j]
-                label = first.body.get("id") if first is not None and first.status_code == 201 else None
-                if label is None:  # the earlier one was a replay or failed: judge this one alone
-                    outcomes[i] = first
-                else:
-                    outcomes[i] = _refusal(
-                        409, f"you labelled segment {subs[i].segment_id} already (label {label})"
-                    )
+                outcomes[i] = _refusal(
+                    409, f"you labelled segment {subs[i].segment_id} already (label {label})"
+                )
         return [o if o is not None else _refusal(500, "internal error") for o in outcomes]
 
     def _store(

@@ -69,12 +69,7 @@ def service(tmp_path: Path, backends: tuple[str, str]) -> Iterator[tuple[TestCli
     settings = Settings(
         data_dir=tmp_path / "data", database_url=url, admin_token=ADMIN, broker_url=env["PHIRL_BROKER_URL"]
     )
-    worker = subprocess.Popen(
-        [sys.executable, "-m", "backend.cli", "worker"],
-        env=env,
-        stdout=open(tmp_path / "worker.log", "w"),  # noqa: SIM115
-        stderr=subprocess.STDOUT,
-    )
+    worker = start_worker(env, tmp_path / "worker.log")
     app = create_app(settings)
     try:
         with TestClient(app) as client:

@@ -11,6 +11,7 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from backend.api.deps import PathId, Researcher, SessionDep, SettingsDep
+from backend.api.routes.datasets import get_or_404
 from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec
 from backend.db.models import Campaign, Dataset, Job, JobKind, JobStatus, Mode, utcnow
 from backend.services.jobs import create_job, enqueue, request_cancel
@@ -29,10 +30,7 @@ ARTIFACTS = {
 
 
 def _job(session: SessionDep, job_id: int) -> Job:
-    job = session.get(Job, job_id)
-    if job is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"job {job_id} not found")
-    return job
+    return get_or_404(session, Job, job_id, "job")  # type: ignore[return-value]
 
 
 @router.post(
@@ -48,12 +46,9 @@ def submit_job(
     who: Researcher,
 ) -> JobAccepted:
     """Queue a training or rendering job for the workers; 202 with its id."""
-    if session.get(Dataset, body.dataset_id) is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {body.dataset_id} not found")
+    get_or_404(session, Dataset, body.dataset_id, "dataset")
     if body.kind == "train" and body.campaign_id is not None:
-        campaign = session.get(Campaign, body.campaign_id)
-        if campaign is None:
-            raise HTTPException(status.HTTP_404_NOT_FOUND, f"campaign {body.campaign_id} not found")
+        campaign: Campaign = get_or_404(session, Campaign, body.campaign_id, "campaign")  # type: ignore[assignment]
         if campaign.dataset_id != body.dataset_id or campaign.mode != Mode.progress:
             raise HTTPException(
                 status.HTTP_422_UNPROCESSABLE_CONTENT,

@@ -9,6 +9,7 @@ from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.routes.datasets import get_or_404
 from backend.api.schemas import ServerPath
 from backend.db.models import Dataset, Demo, Segment
 from backend.services.clips import ClipsError, link_clips
@@ -76,9 +77,7 @@ def segment_poster(segment_id: PathId, session: SessionDep, _who: CurrentAnnotat
 @router.get("/demos/{demo_id}/clip", response_class=FileResponse)
 def demo_clip(demo_id: PathId, session: SessionDep, _who: Researcher) -> FileResponse:
     """The whole demo's MP4 (``full.mp4`` of the render; researchers' demo view)."""
-    demo = session.get(Demo, demo_id)
-    if demo is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"demo {demo_id} not found")
+    demo: Demo = get_or_404(session, Demo, demo_id, "demo")  # type: ignore[assignment]
     root = demo.dataset.clips_dir
     if root is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"demo {demo_id} has no clip yet (not rendered)")
