@@ -1,13 +1,18 @@
 """AIRL vs PHIRL on the fast lift task: mixed-skill demos, 20% annotated, several seeds.
 
-    python bench/airl_vs_phirl.py [--seeds 5] [--steps 300000] [--demos 60] [--workers 2]
+    python bench/airl_vs_phirl.py [--seeds 5] [--steps 300000] [--demos 60] [--workers 2] [--source rl]
 
-Generates an MH-style dataset (six operators, two each better / okay / worse), labels every demo
+Generates an MH-style dataset, labels every demo
 with a simulated annotator (noise 3, multiples of 5), trains both methods on the same data and
 seeds, evaluates each final policy on env seeds 1..100, and reports mean +- std across seeds of
 the eval return and success, Welch's t-test on the per-seed returns, and the wall-time ratio
 PHIRL / AIRL at an equal step budget. Writes ``bench/out/airl_vs_phirl.json`` and a PNG of the
 learning curves.
+
+``--source scripted`` (default): six scripted operators, two each better / okay / worse.
+``--source rl``: three PPO experts trained on the shaped reward for 250k / 170k / 130k steps
+("better" / "okay" / "worse", a third of the demos each, sampled actions, full horizon); AIRL only
+learns this task from demos of its own kind (docs/BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300_000)
     ap.add_argument("--demos", type=int, default=60)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--source", choices=("scripted", "rl"), default="scripted")
     args = ap.parse_args()
     from phirl.demos.generate import generate_fastlift
     from phirl.demos.hdf5 import write_dataset
@@ -61,12 +67,12 @@ def main() -> None:
     from phirl.tasks.fastlift import progress_from_state
 
     OUT.mkdir(exist_ok=True)
-    ds = generate_fastlift("mh", args.demos, seed=0)
-    demos = OUT / "fastlift_mh.hdf5"
+    ds = generate_fastlift("mh", args.demos, seed=0) if args.source == "scripted" else rl_mh(args.demos)
+    demos = OUT / f"fastlift_mh_{args.source}.hdf5"
     write_dataset(demos, ds)
     rng = np.random.default_rng(0)
     ann = SimulatedAnnotator(noise=3.0, rounding=5.0)
-    labels = OUT / "fastlift_mh_labels"
+    labels = OUT / f"fastlift_mh_{args.source}_labels"
     write_labels(labels, [ann.annotate(d, progress_from_state, rng) for d in ds.demos])
 
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -90,7 +96,7 @@ def main() -> None:
         }
     t, p = welch_t_test(table["phirl"]["per_seed_return"], table["airl"]["per_seed_return"])
     ratio = table["phirl"]["train_time_mean"] / table["airl"]["train_time_mean"]
-    print(f"{args.seeds} seeds x {args.steps} steps, {args.demos} MH demos, 20% annotated")
+    print(f"{args.seeds} seeds x {args.steps} steps, {args.demos} MH demos ({args.source}), 20% annotated")
     for algo, row in table.items():
         print(
             f"{algo:6s} return {row['return_mean']:7.2f} +- {row['return_std']:6.2f}   "
@@ -98,7 +104,7 @@ def main() -> None:
             f"train {row['train_time_mean']:.1f}s"
         )
     print(f"Welch t = {t:.3f}, p = {p:.3g}; wall-time ratio PHIRL/AIRL = {ratio:.3f}")
-    (OUT / "airl_vs_phirl.json").write_text(
+    (OUT / f"airl_vs_phirl_{args.source}.json").write_text(
         json.dumps(
             {
                 "args": vars(args),
@@ -111,10 +117,45 @@ def main() -> None:
             indent=2,
         )
     )
-    plot(results, args.seeds, OUT / "airl_vs_phirl.png")
+    plot(results, args.seeds, OUT / f"airl_vs_phirl_{args.source}.png", args.source)
 
 
-def plot(results: dict, seeds: int, path: Path) -> None:
+def _train_expert(steps: int) -> bytes:
+    import io
+
+    from phirl.demos.rl_expert import RLExpertConfig, train_rl_expert
+
+    buf = io.BytesIO()
+    train_rl_expert(RLExpertConfig(steps=steps, seed=0)).save(buf)
+    return buf.getvalue()
+
+
+def rl_mh(num: int):
+    """MH-style demos from three PPO experts of graded training (see the module docstring)."""
+    import io
+
+    from stable_baselines3 import PPO
+
+    from phirl.demos.generate import build_masks
+    from phirl.demos.rl_expert import record_policy_demos
+
+    skills = {"better": 250_000, "okay": 170_000, "worse": 130_000}
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        blobs = dict(zip(skills, pool.map(_train_expert, skills.values()), strict=True))
+    demos, ops = [], []
+    for k, skill in enumerate(skills):
+        expert = PPO.load(io.BytesIO(blobs[skill]), device="cpu")
+        n = num // 3 + (1 if k < num % 3 else 0)
+        part = record_policy_demos(expert, n, seed=1000 + len(demos))
+        for d in part.demos:
+            d.name, d.operator = f"demo_{len(demos)}", f"{skill}_ppo_expert"
+            demos.append(d)
+        ops.append((f"{skill}_ppo_expert", skill))
+    part.demos, part.masks = demos, build_masks(demos, ops, 0)
+    return part
+
+
+def plot(results: dict, seeds: int, path: Path, source: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -129,7 +170,7 @@ def plot(results: dict, seeds: int, path: Path) -> None:
         ax.fill_between(steps, vals.mean(0) - vals.std(0), vals.mean(0) + vals.std(0), color=color, alpha=0.2)
     ax.set_xlabel("env steps")
     ax.set_ylabel("eval return (10 episodes)")
-    ax.set_title("fast lift, MH demos, 20% annotated")
+    ax.set_title(f"fast lift, MH demos ({source}), 20% annotated")
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)

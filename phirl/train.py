@@ -30,7 +30,8 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.utils import obs_as_tensor, set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import phirl
@@ -130,6 +131,16 @@ class TrainConfig:
     eval_episodes: int = 100
     #: Checkpoint every n rounds (0: never).
     checkpoint_every: int = 10
+    #: Scale the learned reward PPO sees by a running mean and std over every reward given so far
+    #: (imitation's ``RunningNorm`` on the reward net's output). The reward net itself, and what
+    #: is saved and evaluated, are unchanged; PPO's value targets stay at a steady scale while the
+    #: discriminator's ``f`` drifts from about -100 to +10 during training.
+    normalize_reward: bool = True
+    #: Keep the policy of the best in-training evaluation (success rate, then return) as
+    #: ``policy_best.zip`` and its figures as ``summary["best_eval"]``. Adversarial training can
+    #: reach a good policy and lose it again; this keeps what it reached. Selecting by the env's
+    #: own evaluation uses the true reward, so report it as such.
+    keep_best: bool = True
     #: Torch intra-op threads (small MLPs run fastest on one).
     torch_threads: int = 1
 
@@ -250,6 +261,8 @@ class Trainer:
         self.config = config
         self.out = Path(out)
         torch.set_num_threads(max(1, config.torch_threads))
+        # Before anything draws: the reward net's initial weights come from torch's global RNG.
+        set_random_seed(config.seed)
         self.dataset = read_dataset(config.demos)
         self.env_kwargs = {**self.dataset.env_args.get("env_kwargs", {}), **config.env_kwargs}
         probe = make_env(config.task, **self.env_kwargs)
@@ -305,6 +318,8 @@ class Trainer:
         )
         self.round = 0
         self.elapsed = 0.0
+        self.reward_stats = RunningMeanStd(shape=())
+        self.best_eval: dict[str, Any] | None = None
 
     def _make_venv(self) -> Any:
         kind = self.config.vec_env
@@ -334,7 +349,12 @@ class Trainer:
         buf = self.model.rollout_buffer
         bootstrap = buf.rewards - env_rewards
         learned = self.learner.policy_reward(generated, buf.log_probs.reshape(-1)).reshape(buf.rewards.shape)
-        buf.rewards[:] = learned + bootstrap
+        if self.config.normalize_reward:
+            self.reward_stats.update(learned.reshape(-1))
+            scaled = (learned - self.reward_stats.mean) / np.sqrt(self.reward_stats.var + 1e-8)
+        else:
+            scaled = learned
+        buf.rewards[:] = scaled + bootstrap
         with torch.no_grad():
             last_values = self.model.policy.predict_values(obs_as_tensor(self.model._last_obs, "cpu"))
         buf.compute_returns_and_advantage(last_values=last_values, dones=self.model._last_episode_starts)
@@ -374,6 +394,8 @@ class Trainer:
                 "round": self.round,
                 "num_timesteps": self.model.num_timesteps,
                 "elapsed": self.elapsed,
+                "reward_stats": (self.reward_stats.mean, self.reward_stats.var, self.reward_stats.count),
+                "best_eval": self.best_eval,
                 "rng": {
                     "python": random.getstate(),
                     "numpy": np.random.get_state(),
@@ -399,6 +421,9 @@ class Trainer:
         self.round = int(state["round"])
         self.model.num_timesteps = int(state["num_timesteps"])
         self.elapsed = float(state["elapsed"])
+        stats = self.reward_stats
+        stats.mean, stats.var, stats.count = state.get("reward_stats", (stats.mean, stats.var, stats.count))
+        self.best_eval = state.get("best_eval")
         random.setstate(state["rng"]["python"])
         np.random.set_state(state["rng"]["numpy"])
         torch.set_rng_state(state["rng"]["torch"])
@@ -419,6 +444,17 @@ class Trainer:
         line["time_s"] = round(self.elapsed, 3)
         with (self.out / "metrics.jsonl").open("a") as f:
             f.write(json.dumps(line) + "\n")
+
+    def _keep_if_best(self, line: dict[str, Any]) -> None:
+        """Save the policy as ``policy_best.zip`` when this evaluation beats every earlier one."""
+        if not self.config.keep_best:
+            return
+        score = (line["eval_success"], line["eval_return"])
+        best = self.best_eval
+        if best is not None and score <= (best["eval_success"], best["eval_return"]):
+            return
+        self.model.save(self.out / "policy_best.zip")
+        self.best_eval = {k: line[k] for k in ("round", "steps", "eval_success", "eval_return")}
 
     # -- main loop ------------------------------------------------------------------------------
     def run(
@@ -461,6 +497,7 @@ class Trainer:
                 }
                 if cfg.eval_every and self.round % cfg.eval_every == 0:
                     line.update(self.evaluate(cfg.eval_episodes_during).summary())
+                    self._keep_if_best(line)
                 self.elapsed += time.perf_counter() - t0
                 line["time_s"] = round(self.elapsed, 3)
                 line["fps"] = round(rollout / (time.perf_counter() - t0), 1)
@@ -489,6 +526,7 @@ class Trainer:
             "steps_per_s": round(self.model.num_timesteps / train_time, 1) if train_time > 0 else None,
             **result.summary(),
             "eval_returns": result.returns,
+            "best_eval": self.best_eval,
             "num_demos": len(self.dataset.demos),
             "annotated_demos": sorted(self.labels),
             "label_hash": label_set_hash(self.labels) if self.labels else None,

@@ -9,7 +9,7 @@ two each "better", "okay" and "worse", with an equal share of the demos; ``bette
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -34,9 +34,25 @@ def operators_for_profile(profile: str) -> list[tuple[str, str]]:
     raise ValueError(f"unknown profile {profile!r}: use one of {PROFILES}")
 
 
+class FastLiftActor(Protocol):
+    """What records a FastLift demo: a scripted operator or a policy (``phirl.demos.rl_expert``)."""
+
+    @property
+    def done(self) -> bool:
+        """True once the actor considers its demo finished."""
+        ...
+
+    def reset(self) -> None:
+        """Start a new demo."""
+
+    def act(self, state: np.ndarray) -> np.ndarray:
+        """The action for a FastLift state vector."""
+        ...
+
+
 def record_fastlift_demo(
     env: FastLiftEnv,
-    operator: FastLiftOperator,
+    operator: FastLiftActor,
     seed: int,
     name: str,
     operator_id: str,
@@ -52,7 +68,8 @@ def record_fastlift_demo(
     env.reset(seed=seed)
     operator.reset()
     states, actions, rewards = [], [], []
-    for _ in range(env.horizon if full_horizon else operator.skill.max_steps):
+    budget = env.horizon if full_horizon else operator.skill.max_steps  # type: ignore[attr-defined]
+    for _ in range(budget):
         state = env.get_state()
         action = operator.act(state)
         if operator.done and not full_horizon:

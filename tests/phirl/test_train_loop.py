@@ -68,9 +68,9 @@ def test_ppo_trains_on_the_learned_reward(tmp_path: Path, mh_files) -> None:
     def spy(generated, env_rewards):
         out = original(generated, env_rewards)
         seen["buffer"] = trainer.model.rollout_buffer.rewards.copy()
-        seen["expected"] = trainer.learner.policy_reward(
-            generated, trainer.model.rollout_buffer.log_probs.reshape(-1)
-        ).reshape(env_rewards.shape)
+        raw = trainer.learner.policy_reward(generated, trainer.model.rollout_buffer.log_probs.reshape(-1))
+        stats = trainer.reward_stats  # normalize_reward (the default): scaled by running statistics
+        seen["expected"] = ((raw - stats.mean) / np.sqrt(stats.var + 1e-8)).reshape(env_rewards.shape)
         seen["env"] = env_rewards
         return out
 
@@ -156,3 +156,26 @@ def test_expert_terminal_follows_the_env_by_default(tmp_path: Path) -> None:
             expected[ends] = 1.0
         np.testing.assert_array_equal(trainer.expert.terminated, expected)
         assert trainer.venv.envs[0].unwrapped.terminate_on_success is term
+
+
+def test_same_seed_same_run(tmp_path: Path, mh_files) -> None:
+    """Everything random is seeded: the reward net's initial weights too (they once were not)."""
+    runs = []
+    for name in ("a", "b"):
+        Trainer(config(mh_files, total_steps=1024, eval_every=1), tmp_path / name).run()
+        lines = [json.loads(x) for x in (tmp_path / name / "metrics.jsonl").read_text().splitlines()]
+        runs.append([{k: v for k, v in ln.items() if k not in ("time_s", "fps")} for ln in lines])
+    assert runs[0] == runs[1]
+
+
+def test_reward_normalisation_and_best_policy(tmp_path: Path, mh_files) -> None:
+    trainer = Trainer(config(mh_files, algo="airl", labels=None, eval_every=1), tmp_path)
+    summary = trainer.run()
+    stats = trainer.reward_stats
+    assert stats.count > 1024  # every relabelled reward went into the statistics
+    buf = trainer.model.rollout_buffer.rewards
+    assert abs(float(buf.mean())) < 3.0  # what PPO saw last round, on the normalised scale
+    lines = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    best = max(lines, key=lambda ln: (ln["eval_success"], ln["eval_return"]))
+    assert summary["best_eval"] == {k: best[k] for k in ("round", "steps", "eval_success", "eval_return")}
+    assert (tmp_path / "policy_best.zip").exists()
