@@ -118,24 +118,23 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
 def evaluate(
     run_dir: Annotated[Path, typer.Argument(help="A folder written by `phirl train`.")],
     episodes: Annotated[int, typer.Option(help="Episodes (env seeds 1..N).")] = 100,
+    policy: Annotated[
+        str,
+        typer.Option(help="final (policy.zip) or best (policy_best.zip, the best in-training evaluation)."),
+    ] = "final",
 ) -> None:
     """Evaluate a trained policy: mean and std of env return, success rate; writes eval.json."""
-    from stable_baselines3 import PPO
+    from phirl.evaluate import POLICY_FILES, evaluate_run
 
-    from phirl.evaluate import evaluate as run_eval
-    from phirl.tasks import make_env
-    from phirl.train import TrainConfig
-
-    if not (run_dir / "policy.zip").exists() or not (run_dir / "config.json").exists():
-        raise _fail(f"{run_dir} has no policy.zip and config.json (not a finished `phirl train` folder)")
-    cfg = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
-    from phirl.demos.hdf5 import read_dataset
-
-    env_kwargs = {**read_dataset(cfg.demos, load_obs=False).env_args.get("env_kwargs", {}), **cfg.env_kwargs}
-    model = PPO.load(run_dir / "policy.zip", device="cpu")
-    env = make_env(cfg.task, **env_kwargs)
-    result = run_eval(env, lambda o: model.predict(o, deterministic=True)[0], range(1, episodes + 1))
-    (run_dir / "eval.json").write_text(json.dumps(result.to_dict(), indent=2))
+    if policy not in POLICY_FILES:
+        raise _fail(f"--policy must be one of {', '.join(POLICY_FILES)}")
+    try:
+        with tqdm(total=episodes, unit="episode", desc="evaluating") as bar:
+            result = evaluate_run(run_dir, episodes, policy, on_episode=lambda _n: bar.update(1))
+    except FileNotFoundError as exc:
+        raise _fail(str(exc)) from exc
+    name = "eval.json" if policy == "final" else f"eval_{policy}.json"
+    (run_dir / name).write_text(json.dumps(result.to_dict(), indent=2))
     console.print(
         f"return {result.mean_return:.2f} +- {result.std_return:.2f}, success {result.success_rate:.0%} "
         f"over {episodes} episodes"
@@ -178,6 +177,40 @@ def demos_generate(
             horizon=horizon,
             on_demo=lambda _i: bar.update(1),
             terminate_on_success=terminate_on_success,
+        )
+    write_dataset(out, ds)
+    _print_dataset(summarize(ds, with_success=True), title=f"wrote {num} demos to {out}")
+
+
+@demos_app.command("expert")
+def demos_expert(
+    out: Annotated[Path, typer.Option(help="Output HDF5 file.")],
+    num: Annotated[int, typer.Option(help="Number of demos.")] = 50,
+    steps: Annotated[int, typer.Option(help="PPO training steps of the expert.")] = 250_000,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the expert's training; demo i starts at seed 1000 + i.")
+    ] = 0,
+    deterministic: Annotated[
+        bool, typer.Option(help="Record the expert's mean actions instead of sampled ones.")
+    ] = False,
+    save_policy: Annotated[Path | None, typer.Option(help="Also save the expert (SB3 zip).")] = None,
+) -> None:
+    """FastLift demos from an RL expert (PPO on the shaped reward), full-horizon, sampled actions."""
+    from phirl.demos.hdf5 import write_dataset
+    from phirl.demos.rl_expert import RLExpertConfig, record_policy_demos, train_rl_expert
+    from phirl.demos.summary import summarize
+
+    if num < 1:
+        raise _fail("--num must be at least 1")
+    if steps < 1:
+        raise _fail("--steps must be at least 1")
+    with tqdm(total=steps, unit="step", desc="training the PPO expert") as bar:
+        expert = train_rl_expert(RLExpertConfig(steps=steps, seed=seed), on_steps=bar.update)
+    if save_policy is not None:
+        expert.save(save_policy)
+    with tqdm(total=num, unit="demo", desc="recording") as bar:
+        ds = record_policy_demos(
+            expert, num, seed=1000, deterministic=deterministic, on_demo=lambda _i: bar.update(1)
         )
     write_dataset(out, ds)
     _print_dataset(summarize(ds, with_success=True), title=f"wrote {num} demos to {out}")

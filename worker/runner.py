@@ -109,6 +109,8 @@ class JobRunner:
                     result = self._train(job_id, spec, out)
                 elif kind == JobKind.render:
                     result = self._render(job_id, spec, out)
+                elif kind == JobKind.evaluate:
+                    result = self._evaluate(job_id, spec, out)
                 else:
                     raise ValueError(f"jobs of kind {kind.value!r} are not supported yet")
         except JobCancelled:
@@ -160,6 +162,7 @@ class JobRunner:
                 "n_envs": spec["n_envs"],
                 "eval_episodes": spec["eval_episodes"],
                 "bc_epochs": spec["bc_epochs"],
+                "normalize_reward": spec.get("normalize_reward", True),
                 "checkpoint_every": 1,
                 "eval_every": 0,
                 "ppo": spec["ppo"],
@@ -204,6 +207,28 @@ class JobRunner:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps({"clips": str(clips), "linked": linked}, indent=2))
         return {"clips": str(clips), "linked": linked, "demos": len(manifest["demos"])}
+
+    def _evaluate(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
+        from phirl.evaluate import evaluate_run
+
+        with session_scope(self.factory) as session:
+            train = session.get(Job, spec["train_job_id"])
+            if train is None or train.out_dir is None:
+                raise LookupError(f"training job {spec['train_job_id']} has no output folder")
+            run_dir = Path(train.out_dir)
+        episodes = int(spec["episodes"])
+
+        def on_episode(n: int) -> None:
+            job = self._update(job_id, progress=n / episodes, heartbeat_at=utcnow())
+            if job.cancel_requested:
+                raise JobCancelled
+
+        result = evaluate_run(run_dir, episodes, spec["policy"], spec["first_seed"], on_episode=on_episode)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "eval.json").write_text(json.dumps(result.to_dict(), indent=2))
+        summary = {"train_job_id": spec["train_job_id"], "policy": spec["policy"], **result.summary()}
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        return summary
 
 
 def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None = None) -> None:

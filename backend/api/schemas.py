@@ -307,6 +307,8 @@ class TrainJob(_Strict):
     eval_episodes: int = Field(default=100, ge=1, le=10_000)
     n_envs: int = Field(default=8, ge=1, le=256)
     bc_epochs: int = Field(default=0, ge=0, le=10_000)
+    #: Scale PPO's reward by running statistics (see ``phirl.train.TrainConfig.normalize_reward``).
+    normalize_reward: bool = True
     ppo: PPOParams = Field(default_factory=PPOParams)
     airl: AIRLParams = Field(default_factory=AIRLParams)
     align: AlignParams = Field(default_factory=AlignParams)
@@ -327,7 +329,19 @@ class RenderJob(_Strict):
     camera: str = Field(default="agentview", min_length=1, max_length=100)
 
 
-JobSpec = Annotated[TrainJob | RenderJob, Field(discriminator="kind")]
+class EvaluateJob(_Strict):
+    """Evaluate a finished training job's policy on a fresh env (``phirl.evaluate.evaluate_run``)."""
+
+    kind: Literal["evaluate"]
+    train_job_id: Id
+    episodes: int = Field(default=100, ge=1, le=10_000)
+    #: ``final`` (the run's last policy) or ``best`` (its best in-training evaluation, when kept).
+    policy: Literal["final", "best"] = "final"
+    #: Episodes use env seeds ``first_seed .. first_seed + episodes - 1`` (the paper: 1..100).
+    first_seed: int = Field(default=1, ge=0, le=INT_MAX - 10_000)
+
+
+JobSpec = Annotated[TrainJob | RenderJob | EvaluateJob, Field(discriminator="kind")]
 
 
 class JobOut(ORM):

@@ -6,6 +6,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from phirl.cli import app
+from phirl.demos.hdf5 import read_dataset
 
 runner = CliRunner()
 
@@ -86,3 +87,27 @@ def test_terminating_demos_and_bc_warm_start(tmp_path: Path) -> None:
     first = json.loads((run / "metrics.jsonl").read_text().splitlines()[0])
     assert first["round"] == 0 and "bc_loss" in first
     assert json.loads((run / "config.json").read_text())["bc_epochs"] == 2
+
+
+def test_demos_expert_trains_and_records_full_horizon_demos(tmp_path: Path) -> None:
+    out = tmp_path / "expert.hdf5"
+    result = invoke(
+        "demos",
+        "expert",
+        "--steps",
+        "2048",
+        "--num",
+        "2",
+        "--out",
+        str(out),
+        "--save-policy",
+        str(tmp_path / "p"),
+    )
+    assert "wrote 2 demos" in result.output
+    ds = read_dataset(out)
+    assert [len(d) for d in ds.demos] == [100, 100]  # full horizon: the env's 100 steps
+    assert {d.operator for d in ds.demos} == {"ppo_expert"}
+    assert ds.env_args["env_kwargs"] == {"horizon": 100, "cube_range": 0.03}
+    assert (tmp_path / "p.zip").exists()
+    bad = CliRunner().invoke(app, ["demos", "expert", "--num", "0", "--out", str(tmp_path / "x.hdf5")])
+    assert bad.exit_code == 2 and not (tmp_path / "x.hdf5").exists()

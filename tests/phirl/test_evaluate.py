@@ -1,6 +1,7 @@
 """Evaluation: success at any step, statistics."""
 
 import numpy as np
+import pytest
 
 from phirl.evaluate import evaluate, welch_t_test
 from phirl.tasks.fastlift import FastLiftEnv
@@ -25,3 +26,36 @@ def test_evaluate_counts_a_success_reached_at_any_step() -> None:
     assert not env.is_success()  # it ended with the cube back on the table
     t, p = welch_t_test([1.0, 2.0, 3.0], [1.5, 2.5, 3.5])
     assert t < 0 and 0 < p < 1
+
+
+def test_evaluate_run_scores_a_finished_run_as_its_policy_would(tmp_path, mh_files) -> None:
+    from stable_baselines3 import PPO
+
+    from phirl.evaluate import evaluate_run
+    from phirl.train import PPOConfig, TrainConfig, Trainer
+
+    demos, _labels = mh_files
+    cfg = TrainConfig(
+        algo="airl",
+        demos=str(demos),
+        total_steps=512,
+        n_envs=2,
+        eval_every=1,
+        eval_episodes=2,
+        eval_episodes_during=1,
+        checkpoint_every=0,
+        ppo=PPOConfig(n_steps=128, batch_size=64, n_epochs=1),
+    )
+    Trainer(cfg, tmp_path).run()
+    seen = []
+    result = evaluate_run(tmp_path, episodes=3, first_seed=5, on_episode=seen.append)
+    model = PPO.load(tmp_path / "policy.zip", device="cpu")
+    direct = evaluate(FastLiftEnv(), lambda o: model.predict(o, deterministic=True)[0], [5, 6, 7])
+    assert result.returns == direct.returns and seen == [1, 2, 3]
+    assert len(evaluate_run(tmp_path, episodes=2, policy="best").returns) == 2
+
+    (tmp_path / "policy_best.zip").unlink()
+    with pytest.raises(FileNotFoundError, match=r"policy_best\.zip"):
+        evaluate_run(tmp_path, policy="best")
+    with pytest.raises(ValueError, match="policy must be"):
+        evaluate_run(tmp_path, policy="latest")

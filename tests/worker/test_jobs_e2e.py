@@ -176,9 +176,33 @@ def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: i
     first = client.get(f"/api/demos/{seg['id']}/segments").json()[0]
     assert client.get(f"/api/segments/{first['id']}/clip").status_code == 200
 
+    # an evaluate job scores the trained policy on a fresh env; bad ones are refused, nothing queued
+    refused = {
+        999: 404,  # no such job
+        long_id: 409,  # cancelled, no policy
+        render_id: 422,  # not a training job
+    }
+    for train_id, code in refused.items():
+        r = client.post("/api/jobs", json={"kind": "evaluate", "train_job_id": train_id})
+        assert r.status_code == code, (train_id, r.text)
+    r = client.post("/api/jobs", json={"kind": "evaluate", "train_job_id": job_id, "policy": "best"})
+    assert r.status_code == 409 and "policy_best.zip" in r.text  # jobs do not evaluate during training
+    bad_eval = {"kind": "evaluate", "train_job_id": job_id, "episodes": 0}
+    assert client.post("/api/jobs", json=bad_eval).status_code == 422
+    assert len(client.get("/api/jobs").json()) == 3
+    eval_id = client.post(
+        "/api/jobs", json={"kind": "evaluate", "train_job_id": job_id, "episodes": 3}
+    ).json()["id"]
+    evaluated = wait_for(client, eval_id, {"succeeded", "failed"}, timeout=120)
+    assert evaluated["status"] == "succeeded", evaluated["error"]
+    assert evaluated["result"]["eval_episodes"] == 3 and evaluated["result"]["train_job_id"] == job_id
+    report = client.get(f"/api/jobs/{eval_id}/artifacts/eval.json").json()
+    assert len(report["returns"]) == 3 and report["eval_return"] == evaluated["result"]["eval_return"]
+
     listed = client.get("/api/jobs").json()
-    assert [j["id"] for j in listed] == [render_id, long_id, job_id]
+    assert [j["id"] for j in listed] == [eval_id, render_id, long_id, job_id]
     assert [j["id"] for j in client.get("/api/jobs", params={"status": "succeeded"}).json()] == [
+        eval_id,
         render_id,
         job_id,
     ]

@@ -26,11 +26,33 @@ ARTIFACTS = {
     "config.json": "application/json",
     "metrics.jsonl": "application/x-ndjson",
     "reward_curves.json": "application/json",
+    "policy_best.zip": "application/zip",
+    "eval.json": "application/json",
 }
 
 
 def _job(session: SessionDep, job_id: int) -> Job:
     return get_or_404(session, Job, job_id, "job")  # type: ignore[return-value]
+
+
+def _check_evaluable(session: SessionDep, train_job_id: int, policy: str) -> None:
+    """An evaluate job needs a succeeded training job (404 / 409 otherwise, nothing queued)."""
+    from phirl.evaluate import POLICY_FILES
+
+    train = _job(session, train_job_id)
+    if train.kind != JobKind.train:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            f"job {train.id} is a {train.kind.value} job, not a train job",
+        )
+    if train.status != JobStatus.succeeded:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, f"job {train.id} has not succeeded (it is {train.status.value})"
+        )
+    if not (Path(train.out_dir or "") / POLICY_FILES[policy]).is_file():
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, f"job {train.id} left no {POLICY_FILES[policy]} (policy {policy!r})"
+        )
 
 
 @router.post(
@@ -45,8 +67,11 @@ def submit_job(
     settings: SettingsDep,
     who: Researcher,
 ) -> JobAccepted:
-    """Queue a training or rendering job for the workers; 202 with its id."""
-    get_or_404(session, Dataset, body.dataset_id, "dataset")
+    """Queue a training, rendering or evaluation job for the workers; 202 with its id."""
+    if body.kind == "evaluate":
+        _check_evaluable(session, body.train_job_id, body.policy)
+    else:
+        get_or_404(session, Dataset, body.dataset_id, "dataset")
     if body.kind == "train" and body.campaign_id is not None:
         campaign: Campaign = get_or_404(session, Campaign, body.campaign_id, "campaign")  # type: ignore[assignment]
         if campaign.dataset_id != body.dataset_id or campaign.mode != Mode.progress:
