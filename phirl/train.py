@@ -42,10 +42,11 @@ from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlig
 from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
-from phirl.demos.hdf5 import DemoDataset, read_dataset
+from phirl.demos.hdf5 import Demo, DemoDataset, read_dataset, write_dataset
 from phirl.evaluate import EvalResult, evaluate
 from phirl.labels.progress import DemoProgress
-from phirl.labels.reference_json import read_labels, to_payload
+from phirl.labels.progress_model import ProgressModel, ProgressModelAnnotator
+from phirl.labels.reference_json import read_labels, to_payload, write_labels
 from phirl.rewards.net import RewardNet
 from phirl.tasks import make_env, resolve_task
 
@@ -78,6 +79,21 @@ class PPOConfig:
     sde_sample_freq: int = -1
     #: Initial log std of the Gaussian policy.
     log_std_init: float = -0.5
+
+
+@dataclass
+class OnlineConfig:
+    """Online PHIRL (Algorithm 1, step 7): label the policy's own trajectories as training goes."""
+
+    #: Every n rounds roll out, label and add trajectories to the alignment set (0: off). PHIRL only.
+    every: int = 0
+    #: Trajectories per time (the current stochastic policy on a fresh env, seeded by run and round).
+    trajectories: int = 4
+    #: Equal segments per trajectory, one label at each end.
+    segments: int = 10
+    #: Annotator plugin. The core has "progress_model" (``phirl.labels.progress_model``, fit on the
+    #: run's annotated demos); the service's worker adds its own through ``Trainer.make_annotator``.
+    annotator: str = "progress_model"
 
 
 @dataclass
@@ -123,6 +139,7 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     airl: AIRLConfig = field(default_factory=AIRLConfig)
     align: AlignmentConfig = field(default_factory=AlignmentConfig)
+    online: OnlineConfig = field(default_factory=OnlineConfig)
     #: Evaluate every n rounds during training (0: only at the end).
     eval_every: int = 10
     #: Episodes per evaluation during training (seeds 1..n).
@@ -152,7 +169,7 @@ class TrainConfig:
     def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
         """Rebuild from :meth:`to_dict`; unknown keys raise ``ValueError`` naming them."""
         data = dict(data)
-        nested = {"ppo": PPOConfig, "airl": AIRLConfig, "align": AlignmentConfig}
+        nested = {"ppo": PPOConfig, "airl": AIRLConfig, "align": AlignmentConfig, "online": OnlineConfig}
         for key, typ in nested.items():
             if key in data and isinstance(data[key], Mapping):
                 data[key] = _build(typ, data[key], key)
@@ -269,6 +286,7 @@ class Trainer:
         self.obs_keys = obs_keys_for(probe, self.dataset)
         probe.close()
         frames = demo_frames(self.dataset, self.obs_keys)
+        self.frames = frames
         terminal_at_end = config.expert_terminal_at_end
         if terminal_at_end is None:
             terminal_at_end = bool(self.env_kwargs.get("terminate_on_success", False))
@@ -283,7 +301,16 @@ class Trainer:
         self.reward_net.fit_normalizer(expert.obs)
 
         self.labels: dict[str, DemoProgress] = {}
+        #: Online PHIRL's labelled trajectories so far (names ``online_r<round>_<i>``).
+        self.online_demos: dict[str, Demo] = {}
+        self.online_labels: dict[str, DemoProgress] = {}
+        #: Called after each online round with its trajectories (a dataset) and their labels; the
+        #: worker stores them in the database here.
+        self.on_online: Callable[[int, DemoDataset, list[DemoProgress]], None] | None = None
+        self._annotator: Any = None
         self.learner: RewardLearner
+        if config.online.every and config.algo != "phirl":
+            raise ValueError("online labelling (online.every > 0) is a PHIRL option")
         if config.algo == "phirl":
             if not config.labels:
                 raise ValueError("phirl needs progress labels (--labels)")
@@ -424,6 +451,8 @@ class Trainer:
         stats = self.reward_stats
         stats.mean, stats.var, stats.count = state.get("reward_stats", (stats.mean, stats.var, stats.count))
         self.best_eval = state.get("best_eval")
+        if self.config.online.every:
+            self._load_online()
         random.setstate(state["rng"]["python"])
         np.random.set_state(state["rng"]["numpy"])
         torch.set_rng_state(state["rng"]["torch"])
@@ -444,6 +473,107 @@ class Trainer:
         line["time_s"] = round(self.elapsed, 3)
         with (self.out / "metrics.jsonl").open("a") as f:
             f.write(json.dumps(line) + "\n")
+
+    # -- online PHIRL ----------------------------------------------------------------------------
+    def make_annotator(self, kind: str) -> Any:
+        """The online annotator plugin for ``kind``: anything with ``annotate(name, frames)``.
+
+        Override (or wrap) to add plugins; the core knows ``progress_model``.
+        """
+        if kind != "progress_model":
+            raise ValueError(f"unknown online annotator {kind!r}: the core library has 'progress_model'")
+        model = ProgressModel(self.expert.obs.shape[1], seed=self.config.seed)
+        model.fit(self.frames, self.labels)
+        return ProgressModelAnnotator(model, self.config.online.segments)
+
+    def rollout_trajectories(self, num: int, seed: int) -> list[Demo]:
+        """``num`` episodes of the current stochastic policy on a fresh env, recorded as demos."""
+        env = make_env(self.config.task, **self.env_kwargs)
+        dims = {k: int(np.prod(self.dataset.demos[0].obs[k].shape[1:])) for k in self.obs_keys}
+        get_state = getattr(env.unwrapped, "get_state", None)
+        demos = []
+        try:
+            for i in range(num):
+                obs, _ = env.reset(seed=seed + i)
+                frames, states, actions, rewards = [obs], [], [], []
+                done = False
+                while not done:
+                    states.append(get_state() if get_state is not None else np.zeros(0))
+                    action, _ = self.model.predict(obs, deterministic=False)
+                    obs, reward, terminated, truncated, _ = env.step(action)
+                    frames.append(obs)
+                    actions.append(action)
+                    rewards.append(reward)
+                    done = terminated or truncated
+                flat = np.asarray(frames, dtype=np.float64).reshape(len(frames), -1)
+                split, start = {}, 0
+                for k in self.obs_keys:
+                    split[k] = flat[:, start : start + dims[k]]
+                    start += dims[k]
+                dones = np.zeros(len(actions), dtype=np.int64)
+                dones[-1] = 1
+                demos.append(
+                    Demo(
+                        name=f"online_r{self.round}_{i}",
+                        states=np.asarray(states, dtype=np.float64),
+                        actions=np.asarray(actions, dtype=np.float64),
+                        rewards=np.asarray(rewards, dtype=np.float64),
+                        dones=dones,
+                        obs={k: v[:-1] for k, v in split.items()},
+                        next_obs={k: v[1:] for k, v in split.items()},
+                        operator="policy",
+                    )
+                )
+        finally:
+            env.close()
+        return demos
+
+    def _online_round(self) -> dict[str, float]:
+        """Roll out, label, add to the alignment set (never to the expert demos), save, report."""
+        cfg = self.config
+        if self._annotator is None:
+            self._annotator = self.make_annotator(cfg.online.annotator)
+        seed = 1_000_000 + cfg.seed * 10_000 + self.round * cfg.online.trajectories
+        demos = self.rollout_trajectories(cfg.online.trajectories, seed)
+        labels = [self._annotator.annotate(d.name, d.flat_obs(self.obs_keys)) for d in demos]
+        self._add_online(demos, labels)
+        dataset = DemoDataset(env_args=self.dataset.env_args, demos=demos)
+        folder = self.out / "online"
+        folder.mkdir(parents=True, exist_ok=True)
+        write_dataset(folder / f"round_{self.round:05d}.hdf5", dataset)
+        write_labels(folder / f"labels_round_{self.round:05d}", labels)
+        if self.on_online is not None:
+            self.on_online(self.round, dataset, labels)
+        return {
+            "online_trajectories": float(len(self.online_demos)),
+            "online_progress": float(np.mean([lab.final_progress for lab in labels])),
+        }
+
+    def _add_online(self, demos: list[Demo], labels: list[DemoProgress]) -> None:
+        """Grow the alignment set by labelled trajectories and rebuild PHIRL's alignment over it."""
+        for demo, lab in zip(demos, labels, strict=True):
+            self.online_demos[demo.name] = demo
+            self.online_labels[demo.name] = lab
+        frames = {**self.frames, **{n: d.flat_obs(self.obs_keys) for n, d in self.online_demos.items()}}
+        align = self.config.align
+        data = AlignmentSet.build(
+            frames, {**self.labels, **self.online_labels}, align.granularity, align.fail_threshold
+        )
+        assert isinstance(self.learner, PHIRL)
+        self.learner.alignment = ProgressAlignment(data, align, num_dataset_demos=len(self.dataset.demos))
+
+    def _load_online(self) -> None:
+        """After a resume: the online rounds up to the checkpoint's, from ``out/online``."""
+        folder = self.out / "online"
+        if not folder.is_dir():
+            return
+        for path in sorted(folder.glob("round_*.hdf5")):
+            rnd = int(path.stem.split("_")[1])
+            if rnd > self.round:
+                continue
+            demos = read_dataset(path).demos
+            labels, _report = read_labels(folder / f"labels_round_{rnd:05d}")
+            self._add_online(demos, [labels[d.name] for d in demos])
 
     def _keep_if_best(self, line: dict[str, Any]) -> None:
         """Save the policy as ``policy_best.zip`` when this evaluation beats every earlier one."""
@@ -486,6 +616,8 @@ class Trainer:
                 model.train()
                 learner_metrics = self.learner.update(generated, self.log_pi)
                 self.round += 1
+                if cfg.online.every and self.round % cfg.online.every == 0:
+                    learner_metrics.update(self._online_round())
                 returns, successes = self.venv.pop_episodes()
                 line: dict[str, Any] = {
                     "round": self.round,

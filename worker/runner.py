@@ -29,6 +29,9 @@ from backend.services.labels import training_labels
 from phirl.labels.reference_json import write_labels
 from phirl.train import TrainConfig, Trainer, code_version, label_set_hash
 
+#: The annotator account online PHIRL's model labels are stored under.
+ONLINE_ANNOTATOR = "progress_model"
+
 #: robosuite env names in dataset files -> phirl task aliases.
 ROBOSUITE_TASKS = {"Lift": "lift", "PickPlaceCan": "can"}
 
@@ -168,9 +171,11 @@ class JobRunner:
                 "ppo": spec["ppo"],
                 "airl": spec["airl"],
                 "align": spec["align"],
+                "online": spec.get("online", {}),
             }
         )
         trainer = Trainer(config, out)
+        trainer.on_online = lambda rnd, dataset, labels: self._store_online(job_id, out, rnd, labels)
         started = time.monotonic()
 
         def on_round(line: dict[str, Any]) -> None:
@@ -185,6 +190,29 @@ class JobRunner:
         summary = trainer.run(resume=(out / "checkpoint").exists(), on_round=on_round)
         (out / "reward_curves.json").write_text(json.dumps({"reward": "g", "demos": trainer.reward_curves()}))
         return {k: v for k, v in summary.items() if k != "eval_returns"}
+
+    def _store_online(self, job_id: int, out: Path, rnd: int, labels: list[Any]) -> None:
+        """An online round's trajectories as a dataset of their own, its labels with source ``model``."""
+        from sqlalchemy import select
+
+        from backend.db.models import Annotator, Role, Source
+        from backend.services.datasets import add_dataset_rows
+        from backend.services.labels import import_reference
+        from phirl.demos.hdf5 import read_dataset
+        from phirl.demos.summary import summarize
+
+        name = f"job{job_id}-online-r{rnd}"
+        path = out / "online" / f"round_{rnd:05d}.hdf5"
+        with session_scope(self.factory) as session:
+            if session.scalar(select(Dataset).where(Dataset.name == name)) is not None:
+                return  # this round was stored before the worker was lost; the resumed run redid it
+            dataset = add_dataset_rows(session, path, name, summarize(read_dataset(path)))
+            owner = session.scalar(select(Annotator).where(Annotator.name == ONLINE_ANNOTATOR))
+            if owner is None:
+                owner = Annotator(name=ONLINE_ANNOTATOR, role=Role.annotator)
+                session.add(owner)
+                session.flush()
+            import_reference(session, dataset, {lab.demo: lab for lab in labels}, owner, source=Source.model)
 
     def _render(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
         from phirl.render.clips import RenderSpec, render_dataset

@@ -289,6 +289,14 @@ class AlignParams(_Strict):
     align_lr: float = Field(default=3e-4, gt=0.0, le=1.0)
 
 
+class OnlineParams(_Strict):
+    """Online PHIRL; see ``phirl.train.OnlineConfig``. Only the ``progress_model`` annotator so far."""
+
+    every: int = Field(default=0, ge=0, le=100_000)
+    trajectories: int = Field(default=4, ge=1, le=1000)
+    annotator: Literal["progress_model"] = "progress_model"
+
+
 class TrainJob(_Strict):
     """Train a reward (and a PPO policy on it) on a dataset, with labels from the database."""
 
@@ -312,11 +320,16 @@ class TrainJob(_Strict):
     ppo: PPOParams = Field(default_factory=PPOParams)
     airl: AIRLParams = Field(default_factory=AIRLParams)
     align: AlignParams = Field(default_factory=AlignParams)
+    #: Label the policy's trajectories every ``online.every`` rounds (PHIRL; 0 = off). The labels are
+    #: stored with source ``model`` on a dataset per online round, ``job<id>-online-r<round>``.
+    online: OnlineParams = Field(default_factory=OnlineParams)
 
     @model_validator(mode="after")
     def _labels_for_phirl(self) -> TrainJob:
         if self.algo == "phirl" and self.campaign_id is None:
             raise ValueError("phirl needs progress labels: give campaign_id")
+        if self.online.every and self.algo != "phirl":
+            raise ValueError("online labelling (online.every > 0) is a phirl option")
         return self
 
 

@@ -179,3 +179,43 @@ def test_reward_normalisation_and_best_policy(tmp_path: Path, mh_files) -> None:
     best = max(lines, key=lambda ln: (ln["eval_success"], ln["eval_return"]))
     assert summary["best_eval"] == {k: best[k] for k in ("round", "steps", "eval_success", "eval_return")}
     assert (tmp_path / "policy_best.zip").exists()
+
+
+def test_online_rounds_label_the_policy_s_trajectories_into_the_alignment_set(
+    tmp_path: Path, mh_files
+) -> None:
+    from phirl.labels.reference_json import read_labels
+    from phirl.train import OnlineConfig
+
+    cfg = config(mh_files, online=OnlineConfig(every=2, trajectories=2))
+    trainer = Trainer(cfg, tmp_path)
+    seen = []
+    trainer.on_online = lambda rnd, ds, labels: seen.append((rnd, [d.name for d in ds.demos], labels))
+    trainer.run()
+    names = ["online_r2_0", "online_r2_1", "online_r4_0", "online_r4_1"]
+    assert [(r, n) for r, n, _ in seen] == [(2, names[:2]), (4, names[2:])]
+    data = trainer.learner.alignment.data
+    assert data.num_demos == 7 + 4 and data.demo_names[-4:] == names  # 7 annotated demos + 4 online
+    assert len(trainer.expert) == sum(len(d) for d in trainer.dataset.demos)  # never the expert demos
+    for _, _, labels in seen:
+        for lab in labels:
+            assert len(lab.segments) == 10 and lab.meta["source"] == "model"
+            assert all(0.0 <= s.end_progress <= 100.0 for s in lab.segments)
+    stored, _ = read_labels(tmp_path / "online" / "labels_round_00004")
+    assert sorted(stored) == names[2:]
+    lines = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [ln.get("online_trajectories") for ln in lines] == [None, 2.0, None, 4.0]
+
+    with pytest.raises(ValueError, match="PHIRL option"):
+        Trainer(config(mh_files, algo="airl", online=OnlineConfig(every=2)), tmp_path / "airl")
+
+
+def test_online_labels_come_back_on_resume(tmp_path: Path, mh_files) -> None:
+    from phirl.train import OnlineConfig
+
+    online = OnlineConfig(every=2, trajectories=1)
+    Trainer(config(mh_files, total_steps=1024, online=online), tmp_path).run()  # rounds 1-2, checkpoint
+    resumed = Trainer(config(mh_files, total_steps=2048, online=online), tmp_path)
+    resumed.run(resume=True)
+    assert sorted(resumed.online_labels) == ["online_r2_0", "online_r4_0"]
+    assert resumed.learner.alignment.data.num_demos == 7 + 2

@@ -208,6 +208,33 @@ def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: i
     ]
 
 
+def test_online_phirl_stores_its_model_labels(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    client, _worker = service
+    dataset_id, campaign_id = seed(client, tmp_path)
+    spec = {"kind": "train", "algo": "phirl", "dataset_id": dataset_id, "campaign_id": campaign_id, **TINY}
+    spec |= {"annotated_fraction": 1 / 12, "online": {"every": 1, "trajectories": 2}}
+    bad = {**spec, "algo": "airl", "campaign_id": None}
+    assert "phirl option" in client.post("/api/jobs", json=bad).text
+    assert (
+        client.post("/api/jobs", json={**spec, "online": {"every": 1, "annotator": "vlm"}}).status_code == 422
+    )
+    job_id = client.post("/api/jobs", json=spec).json()["id"]
+    job = wait_for(client, job_id, {"succeeded", "failed"})
+    assert job["status"] == "succeeded", (job["error"], (tmp_path / "worker.log").read_text()[-3000:])
+    metrics = client.get(f"/api/jobs/{job_id}/metrics").json()
+    assert [m["online_trajectories"] for m in metrics] == [2.0, 4.0]  # 512 steps = 2 rounds
+
+    datasets = {d["name"]: d for d in client.get("/api/datasets").json()}
+    for rnd in (1, 2):
+        online = datasets[f"job{job_id}-online-r{rnd}"]
+        assert online["num_demos"] == 2
+        csv = client.get(f"/api/datasets/{online['id']}/labels/export", params={"format": "csv"}).text
+        rows = [line.split(",") for line in csv.strip().splitlines()[1:]]
+        assert len(rows) == 2 * 10  # two trajectories x ten segments
+        assert {r[5] for r in rows} == {"progress_model"} and {r[6] for r in rows} == {"model"}
+        assert {r[0] for r in rows} == {f"online_r{rnd}_0", f"online_r{rnd}_1"}
+
+
 def start_worker(env: dict[str, str], log: Path) -> subprocess.Popen:
     out = open(log, "a")  # noqa: SIM115
     return subprocess.Popen([sys.executable, "-m", "backend.cli", "worker"], env=env, stdout=out, stderr=out)
