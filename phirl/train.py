@@ -21,6 +21,7 @@ import random
 import shutil
 import subprocess
 import time
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,9 +45,10 @@ from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
 from phirl.demos.hdf5 import Demo, DemoDataset, read_dataset, write_dataset
 from phirl.evaluate import EvalResult, evaluate
-from phirl.labels.progress import DemoProgress
+from phirl.labels.progress import AnnotatorError, DemoProgress
 from phirl.labels.progress_model import ProgressModel, ProgressModelAnnotator
 from phirl.labels.reference_json import read_labels, to_payload, write_labels
+from phirl.labels.vlm import VLMAnnotator, VLMConfig
 from phirl.rewards.net import RewardNet
 from phirl.tasks import make_env, resolve_task
 
@@ -91,8 +93,9 @@ class OnlineConfig:
     trajectories: int = 4
     #: Equal segments per trajectory, one label at each end.
     segments: int = 10
-    #: Annotator plugin. The core has "progress_model" (``phirl.labels.progress_model``, fit on the
-    #: run's annotated demos); the service's worker adds its own through ``Trainer.make_annotator``.
+    #: Annotator plugin: "progress_model" (``phirl.labels.progress_model``, fit on the run's
+    #: annotated demos) or "vlm" (``phirl.labels.vlm``; needs ``Trainer.vlm``, which the service's
+    #: worker sets from ``PHIRL_VLM_*``, so no endpoint or key is written into config.json).
     annotator: str = "progress_model"
 
 
@@ -308,6 +311,8 @@ class Trainer:
         #: worker stores them in the database here.
         self.on_online: Callable[[int, DemoDataset, list[DemoProgress]], None] | None = None
         self._annotator: Any = None
+        #: Where the "vlm" online annotator is served (set by the caller, never saved).
+        self.vlm: VLMConfig | None = None
         self.learner: RewardLearner
         if config.online.every and config.algo != "phirl":
             raise ValueError("online labelling (online.every > 0) is a PHIRL option")
@@ -478,13 +483,26 @@ class Trainer:
     def make_annotator(self, kind: str) -> Any:
         """The online annotator plugin for ``kind``: anything with ``annotate(name, frames)``.
 
-        Override (or wrap) to add plugins; the core knows ``progress_model``.
+        Override (or wrap) to add plugins; the core knows ``progress_model`` and ``vlm``.
         """
+        if kind == "vlm":
+            if self.vlm is None:
+                raise ValueError("the vlm annotator needs Trainer.vlm (a VLMConfig: endpoint URL and model)")
+            return VLMAnnotator(self.vlm, self._render_state, self.config.online.segments)
         if kind != "progress_model":
-            raise ValueError(f"unknown online annotator {kind!r}: the core library has 'progress_model'")
+            raise ValueError(f"unknown online annotator {kind!r}: use 'progress_model' or 'vlm'")
         model = ProgressModel(self.expert.obs.shape[1], seed=self.config.seed)
         model.fit(self.frames, self.labels)
         return ProgressModelAnnotator(model, self.config.online.segments)
+
+    def _render_state(self, state: np.ndarray, size: int) -> np.ndarray:
+        """A simulator state drawn as an image (the task's own renderer), for the VLM."""
+        if getattr(self, "_render_env", None) is None:
+            self._render_env = make_env(self.config.task, **self.env_kwargs)
+            self._render_env.reset(seed=0)
+        env = self._render_env.unwrapped
+        env.set_sim_state(state)
+        return env.render_frame(camera="agentview", size=size)
 
     def rollout_trajectories(self, num: int, seed: int) -> list[Demo]:
         """``num`` episodes of the current stochastic policy on a fresh env, recorded as demos."""
@@ -534,8 +552,18 @@ class Trainer:
         if self._annotator is None:
             self._annotator = self.make_annotator(cfg.online.annotator)
         seed = 1_000_000 + cfg.seed * 10_000 + self.round * cfg.online.trajectories
-        demos = self.rollout_trajectories(cfg.online.trajectories, seed)
-        labels = [self._annotator.annotate(d.name, d.flat_obs(self.obs_keys)) for d in demos]
+        rolled = self.rollout_trajectories(cfg.online.trajectories, seed)
+        demos, labels = [], []
+        for demo in rolled:
+            try:
+                labels.append(self._annotator.annotate(demo, demo.flat_obs(self.obs_keys)))
+            except AnnotatorError as exc:  # an endpoint down for a while must not end the run
+                warnings.warn(f"online round {self.round}: {demo.name} not labelled: {exc}", stacklevel=2)
+                continue
+            demos.append(demo)
+        failed = {"online_failed": float(len(rolled) - len(demos))}
+        if not demos:
+            return failed
         self._add_online(demos, labels)
         dataset = DemoDataset(env_args=self.dataset.env_args, demos=demos)
         folder = self.out / "online"
@@ -547,6 +575,7 @@ class Trainer:
         return {
             "online_trajectories": float(len(self.online_demos)),
             "online_progress": float(np.mean([lab.final_progress for lab in labels])),
+            **failed,
         }
 
     def _add_online(self, demos: list[Demo], labels: list[DemoProgress]) -> None:

@@ -29,8 +29,8 @@ from backend.services.labels import training_labels
 from phirl.labels.reference_json import write_labels
 from phirl.train import TrainConfig, Trainer, code_version, label_set_hash
 
-#: The annotator account online PHIRL's model labels are stored under.
-ONLINE_ANNOTATOR = "progress_model"
+#: Online annotator plugin -> (the account its labels are stored under, their source).
+ONLINE_ANNOTATORS = {"progress_model": ("progress_model", "model"), "vlm": ("vlm", "vlm")}
 
 #: robosuite env names in dataset files -> phirl task aliases.
 ROBOSUITE_TASKS = {"Lift": "lift", "PickPlaceCan": "can"}
@@ -175,6 +175,7 @@ class JobRunner:
             }
         )
         trainer = Trainer(config, out)
+        trainer.vlm = self.settings.vlm_config()
         trainer.on_online = lambda rnd, dataset, labels: self._store_online(job_id, out, rnd, labels)
         started = time.monotonic()
 
@@ -201,18 +202,22 @@ class JobRunner:
         from phirl.demos.hdf5 import read_dataset
         from phirl.demos.summary import summarize
 
+        kind = labels[0].meta.get("annotator", "progress_model") if labels else "progress_model"
+        account, source = ONLINE_ANNOTATORS[kind]
         name = f"job{job_id}-online-r{rnd}"
         path = out / "online" / f"round_{rnd:05d}.hdf5"
         with session_scope(self.factory) as session:
             if session.scalar(select(Dataset).where(Dataset.name == name)) is not None:
                 return  # this round was stored before the worker was lost; the resumed run redid it
             dataset = add_dataset_rows(session, path, name, summarize(read_dataset(path)))
-            owner = session.scalar(select(Annotator).where(Annotator.name == ONLINE_ANNOTATOR))
+            owner = session.scalar(select(Annotator).where(Annotator.name == account))
             if owner is None:
-                owner = Annotator(name=ONLINE_ANNOTATOR, role=Role.annotator)
+                owner = Annotator(name=account, role=Role.annotator)
                 session.add(owner)
                 session.flush()
-            import_reference(session, dataset, {lab.demo: lab for lab in labels}, owner, source=Source.model)
+            import_reference(
+                session, dataset, {lab.demo: lab for lab in labels}, owner, source=Source(source)
+            )
 
     def _render(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
         from phirl.render.clips import RenderSpec, render_dataset

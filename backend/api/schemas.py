@@ -290,11 +290,11 @@ class AlignParams(_Strict):
 
 
 class OnlineParams(_Strict):
-    """Online PHIRL; see ``phirl.train.OnlineConfig``. Only the ``progress_model`` annotator so far."""
+    """Online PHIRL; see ``phirl.train.OnlineConfig``. ``vlm`` needs the server's ``PHIRL_VLM_*``."""
 
     every: int = Field(default=0, ge=0, le=100_000)
     trajectories: int = Field(default=4, ge=1, le=1000)
-    annotator: Literal["progress_model"] = "progress_model"
+    annotator: Literal["progress_model", "vlm"] = "progress_model"
 
 
 class TrainJob(_Strict):

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+if TYPE_CHECKING:
+    from phirl.labels.vlm import VLMConfig
 
 
 class Settings(BaseSettings):
@@ -32,6 +36,31 @@ class Settings(BaseSettings):
     job_stale_s: float = Field(default=45.0, gt=0)
     #: Attempts before a job whose workers keep dying fails for good.
     job_max_attempts: int = Field(default=3, ge=1)
+    #: Online PHIRL's ``vlm`` annotator: an OpenAI-compatible API base URL (``http://host:8001/v1``,
+    #: vLLM or Ollama serving the user's own model); unset means jobs cannot ask for it.
+    vlm_url: str | None = None
+    #: The model name that server knows.
+    vlm_model: str | None = None
+    #: Its bearer token, if it wants one.
+    vlm_api_key: str | None = None
+    #: Prompt template (``{task}``, ``{count}``); default ``phirl.labels.vlm.DEFAULT_PROMPT``.
+    vlm_prompt: str | None = None
+    #: Words for the task in the prompt.
+    vlm_task: str = "grasp the cube and lift it"
+
+    def vlm_config(self) -> VLMConfig | None:
+        """The VLM endpoint as the core's ``VLMConfig``, or None when not configured."""
+        from phirl.labels.vlm import DEFAULT_PROMPT, VLMConfig
+
+        if not self.vlm_url or not self.vlm_model:
+            return None
+        return VLMConfig(
+            url=self.vlm_url,
+            model=self.vlm_model,
+            api_key=self.vlm_api_key,
+            prompt=self.vlm_prompt or DEFAULT_PROMPT,
+            task=self.vlm_task,
+        )
 
     @property
     def resolved_database_url(self) -> str:

@@ -7,6 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+class AnnotatorError(RuntimeError):
+    """An annotator plugin could not label a trajectory (online PHIRL skips it for that round)."""
+
+
 @dataclass(frozen=True)
 class Segment:
     """One annotated segment: frames ``start_step..end_step`` and the progress judged at both ends."""

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from phirl.demos.hdf5 import Demo
 from phirl.labels.progress import DemoProgress, Segment, equal_segments
 
 #: ``source`` of the labels this annotator writes (the service's ``Source.model``).
@@ -112,12 +113,13 @@ class ProgressModelAnnotator:
         self.model = model
         self.num_segments = num_segments
 
-    def annotate(self, name: str, frames: np.ndarray) -> DemoProgress:
-        """Labels for a trajectory of ``len(frames) - 1`` steps (frames ``0..N``, observations).
+    def annotate(self, demo: Demo, frames: np.ndarray) -> DemoProgress:
+        """Labels for a trajectory from its observations at frames ``0..N`` (``demo.flat_obs``).
 
         Boundaries are the service's segments of an ``N``-step demo (``equal_segments(N)``), so the
         labels can be stored against them.
         """
+        name = demo.name
         bounds = equal_segments(len(frames) - 1, self.num_segments)
         values = self.model.predict(frames[bounds])
         segments = [

@@ -300,3 +300,10 @@ def test_reap_stale_requeues_fails_or_cancels(settings: object) -> None:
         got = [session.get(Job, i) for i in ids]
         assert [j.status for j in got] == [c[3] for c in cases]
         assert "lost 3 times" in (got[1].error or "")
+
+
+def test_online_vlm_jobs_need_an_endpoint_on_the_server(client: TestClient) -> None:
+    spec = {"kind": "train", "algo": "phirl", "dataset_id": 1, "campaign_id": 1}
+    r = client.post("/api/jobs", json={**spec, "online": {"every": 2, "annotator": "vlm"}})
+    assert r.status_code == 422 and "PHIRL_VLM_URL" in r.text
+    assert client.get("/api/jobs").json() == []

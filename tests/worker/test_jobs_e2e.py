@@ -22,6 +22,7 @@ from backend.main import create_app
 from phirl.demos.generate import generate_fastlift
 from phirl.demos.hdf5 import write_dataset
 from tests.backend.conftest import postgres_schema_url
+from tests.fake_vlm import FakeVLM, serve
 
 pytestmark = pytest.mark.slow
 
@@ -57,7 +58,15 @@ def backends(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[tuple[s
 
 
 @pytest.fixture
-def service(tmp_path: Path, backends: tuple[str, str]) -> Iterator[tuple[TestClient, subprocess.Popen]]:
+def vlm() -> Iterator[FakeVLM]:
+    with serve(FakeVLM()) as fake:
+        yield fake
+
+
+@pytest.fixture
+def service(
+    tmp_path: Path, backends: tuple[str, str], vlm: FakeVLM
+) -> Iterator[tuple[TestClient, subprocess.Popen]]:
     url, broker = backends
     upgrade(url)
     env = {
@@ -65,9 +74,17 @@ def service(tmp_path: Path, backends: tuple[str, str]) -> Iterator[tuple[TestCli
         "PHIRL_DATA_DIR": str(tmp_path / "data"),
         "PHIRL_DATABASE_URL": url,
         "PHIRL_BROKER_URL": broker,
+        "PHIRL_VLM_URL": vlm.url,
+        "PHIRL_VLM_MODEL": "progress-vlm",
+        "PHIRL_VLM_API_KEY": "sk-test",
     }
     settings = Settings(
-        data_dir=tmp_path / "data", database_url=url, admin_token=ADMIN, broker_url=env["PHIRL_BROKER_URL"]
+        data_dir=tmp_path / "data",
+        database_url=url,
+        admin_token=ADMIN,
+        broker_url=env["PHIRL_BROKER_URL"],
+        vlm_url=vlm.url,
+        vlm_model="progress-vlm",
     )
     worker = start_worker(env, tmp_path / "worker.log")
     app = create_app(settings)
@@ -208,7 +225,7 @@ def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: i
     ]
 
 
-def test_online_phirl_stores_its_model_labels(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_online_phirl_stores_its_labels(service, vlm, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     client, _worker = service
     dataset_id, campaign_id = seed(client, tmp_path)
     spec = {"kind": "train", "algo": "phirl", "dataset_id": dataset_id, "campaign_id": campaign_id, **TINY}
@@ -216,23 +233,31 @@ def test_online_phirl_stores_its_model_labels(service, tmp_path: Path) -> None: 
     bad = {**spec, "algo": "airl", "campaign_id": None}
     assert "phirl option" in client.post("/api/jobs", json=bad).text
     assert (
-        client.post("/api/jobs", json={**spec, "online": {"every": 1, "annotator": "vlm"}}).status_code == 422
+        client.post("/api/jobs", json={**spec, "online": {"every": 1, "annotator": "gpt"}}).status_code == 422
     )
-    job_id = client.post("/api/jobs", json=spec).json()["id"]
-    job = wait_for(client, job_id, {"succeeded", "failed"})
-    assert job["status"] == "succeeded", (job["error"], (tmp_path / "worker.log").read_text()[-3000:])
-    metrics = client.get(f"/api/jobs/{job_id}/metrics").json()
-    assert [m["online_trajectories"] for m in metrics] == [2.0, 4.0]  # 512 steps = 2 rounds
+    ids = {}
+    for annotator in ("progress_model", "vlm"):
+        body = {**spec, "online": {**spec["online"], "annotator": annotator}}
+        ids[annotator] = client.post("/api/jobs", json=body).json()["id"]
+    expected = {"progress_model": ("progress_model", "model"), "vlm": ("vlm", "vlm")}
+    for annotator, job_id in ids.items():
+        job = wait_for(client, job_id, {"succeeded", "failed"})
+        assert job["status"] == "succeeded", (job["error"], (tmp_path / "worker.log").read_text()[-3000:])
+        metrics = client.get(f"/api/jobs/{job_id}/metrics").json()
+        assert [m["online_trajectories"] for m in metrics] == [2.0, 4.0]  # 512 steps = 2 rounds
 
-    datasets = {d["name"]: d for d in client.get("/api/datasets").json()}
-    for rnd in (1, 2):
-        online = datasets[f"job{job_id}-online-r{rnd}"]
-        assert online["num_demos"] == 2
-        csv = client.get(f"/api/datasets/{online['id']}/labels/export", params={"format": "csv"}).text
-        rows = [line.split(",") for line in csv.strip().splitlines()[1:]]
-        assert len(rows) == 2 * 10  # two trajectories x ten segments
-        assert {r[5] for r in rows} == {"progress_model"} and {r[6] for r in rows} == {"model"}
-        assert {r[0] for r in rows} == {f"online_r{rnd}_0", f"online_r{rnd}_1"}
+        datasets = {d["name"]: d for d in client.get("/api/datasets").json()}
+        for rnd in (1, 2):
+            online = datasets[f"job{job_id}-online-r{rnd}"]
+            assert online["num_demos"] == 2
+            csv = client.get(f"/api/datasets/{online['id']}/labels/export", params={"format": "csv"}).text
+            rows = [line.split(",") for line in csv.strip().splitlines()[1:]]
+            assert len(rows) == 2 * 10  # two trajectories x ten segments
+            assert {(r[5], r[6]) for r in rows} == {expected[annotator]}  # annotator, source
+            assert {r[0] for r in rows} == {f"online_r{rnd}_0", f"online_r{rnd}_1"}
+            if annotator == "vlm":  # the fake answers 0, 10, ..., 100 for 11 frames
+                assert sorted({float(r[4]) for r in rows}) == [10.0 * i for i in range(1, 11)]
+    assert len(vlm.requests) == 4 and vlm.requests[0]["body"]["model"] == "progress-vlm"
 
 
 def start_worker(env: dict[str, str], log: Path) -> subprocess.Popen:

@@ -68,6 +68,11 @@ def submit_job(
     who: Researcher,
 ) -> JobAccepted:
     """Queue a training, rendering or evaluation job for the workers; 202 with its id."""
+    if body.kind == "train" and body.online.annotator == "vlm" and settings.vlm_config() is None:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            "online.annotator 'vlm' needs a VLM endpoint on the server (PHIRL_VLM_URL and PHIRL_VLM_MODEL)",
+        )
     if body.kind == "evaluate":
         _check_evaluable(session, body.train_job_id, body.policy)
     else:

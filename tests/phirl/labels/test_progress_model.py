@@ -43,7 +43,7 @@ def test_annotator_labels_the_service_segments_of_a_trajectory(mh_dataset, mh_fi
     model = ProgressModel(11, seed=0)
     model.fit(frames, labels, epochs=20)
     demo = mh_dataset.demos[0]
-    out = ProgressModelAnnotator(model).annotate("traj", frames[demo.name])
+    out = ProgressModelAnnotator(model).annotate(demo, frames[demo.name])
     ends = [s.end_step for s in out.segments]
     assert len(out.segments) == 10 and out.segments[0].start_step == 0 and ends[-1] == len(demo) - 1
     assert ends == [s.end_step for s in labels[demo.name].segments]  # the simulated annotator's too
