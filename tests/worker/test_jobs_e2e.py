@@ -265,10 +265,9 @@ def start_worker(env: dict[str, str], log: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "backend.cli", "worker"], env=env, stdout=out, stderr=out)
 
 
-def test_a_killed_worker_s_job_resumes_on_another(tmp_path: Path) -> None:
-    url = f"sqlite:///{tmp_path / 'phirl.db'}"
+def test_a_killed_worker_s_job_resumes_on_another(tmp_path: Path, backends: tuple[str, str]) -> None:
+    url, broker = backends
     upgrade(url)
-    broker = f"sqla+sqlite:///{tmp_path / 'broker.db'}"
     env = {
         **os.environ,
         "PHIRL_DATA_DIR": str(tmp_path / "data"),
