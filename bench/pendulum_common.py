@@ -63,19 +63,7 @@ def write_demos(policy_path: Path, out: Path, episodes: int = 50, seed: int = 10
             n.append(nxt)
             obs, done = nxt, term or trunc
         returns.append(sum(r))
-        dones = np.zeros(len(a), dtype=np.int64)
-        dones[-1] = 1
-        demos.append(
-            Demo(
-                name=f"demo_{i}",
-                states=np.asarray(o, dtype=np.float64),
-                actions=np.asarray(a, dtype=np.float64),
-                rewards=np.asarray(r, dtype=np.float64),
-                dones=dones,
-                obs={"obs": np.asarray(o, dtype=np.float64)},
-                next_obs={"obs": np.asarray(n, dtype=np.float64)},
-            )
-        )
+        demos.append(Demo.from_episode(f"demo_{i}", o, a, r, {"obs": np.asarray([*o, n[-1]])}))
     path = out / "pendulum_expert.hdf5"
     write_dataset(
         path, DemoDataset({"env_name": "Pendulum-v1", "type": ENV_TYPE_GYM, "env_kwargs": {}}, demos)

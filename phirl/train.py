@@ -528,18 +528,9 @@ class Trainer:
                 for k in self.obs_keys:
                     split[k] = flat[:, start : start + dims[k]]
                     start += dims[k]
-                dones = np.zeros(len(actions), dtype=np.int64)
-                dones[-1] = 1
                 demos.append(
-                    Demo(
-                        name=f"online_r{self.round}_{i}",
-                        states=np.asarray(states, dtype=np.float64),
-                        actions=np.asarray(actions, dtype=np.float64),
-                        rewards=np.asarray(rewards, dtype=np.float64),
-                        dones=dones,
-                        obs={k: v[:-1] for k, v in split.items()},
-                        next_obs={k: v[1:] for k, v in split.items()},
-                        operator="policy",
+                    Demo.from_episode(
+                        f"online_r{self.round}_{i}", states, actions, rewards, split, operator="policy"
                     )
                 )
         finally:

@@ -81,21 +81,9 @@ def record_fastlift_demo(
         if terminated:
             break
     states_arr = np.asarray(states, dtype=np.float64)
-    next_states = np.concatenate([states_arr[1:], env.get_state()[None]], axis=0)
-    obs = np.stack([obs_from_state(s) for s in states_arr])
-    next_obs = np.stack([obs_from_state(s) for s in next_states])
-    dones = np.zeros(len(actions), dtype=np.int64)
-    dones[-1] = 1  # robomimic marks the last step of every demo
-    return Demo(
-        name=name,
-        states=states_arr,
-        actions=np.asarray(actions, dtype=np.float64),
-        rewards=np.asarray(rewards, dtype=np.float64),
-        dones=dones,
-        obs={k: v.astype(np.float64) for k, v in split_obs(obs).items()},
-        next_obs={k: v.astype(np.float64) for k, v in split_obs(next_obs).items()},
-        operator=operator_id,
-    )
+    all_states = np.concatenate([states_arr, env.get_state()[None]], axis=0)
+    frames = split_obs(np.stack([obs_from_state(s) for s in all_states]))
+    return Demo.from_episode(name, states_arr, actions, rewards, frames, operator=operator_id)
 
 
 def generate_fastlift(
@@ -181,19 +169,9 @@ def record_robosuite_demo(env: Any, operator: Any, seed: int, name: str, operato
         actions.append(action)
         rewards.append(reward)
     obs.append(env.obs_dict())
-    keys = sorted(obs[0])
-    dones = np.zeros(len(actions), dtype=np.int64)
-    dones[-1] = 1
-    return Demo(
-        name=name,
-        states=np.asarray(states, dtype=np.float64),
-        actions=np.asarray(actions, dtype=np.float64),
-        rewards=np.asarray(rewards, dtype=np.float64),
-        dones=dones,
-        obs={k: np.stack([o[k] for o in obs[:-1]]) for k in keys},
-        next_obs={k: np.stack([o[k] for o in obs[1:]]) for k in keys},
-        model_file=model_file,
-        operator=operator_id,
+    frames = {k: np.stack([o[k] for o in obs]) for k in sorted(obs[0])}
+    return Demo.from_episode(
+        name, states, actions, rewards, frames, operator=operator_id, model_file=model_file
     )
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,6 +53,37 @@ class Demo:
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
+
+    @classmethod
+    def from_episode(
+        cls,
+        name: str,
+        states: Sequence[np.ndarray] | np.ndarray,
+        actions: Sequence[np.ndarray] | np.ndarray,
+        rewards: Sequence[float] | np.ndarray,
+        frames: Mapping[str, np.ndarray],
+        operator: str | None = None,
+        model_file: str = "",
+    ) -> Demo:
+        """One recorded episode of ``N`` steps as a demo.
+
+        ``frames[key]`` holds that observation key at frames ``0..N`` (``N + 1`` rows): rows
+        ``0..N-1`` become ``obs``, rows ``1..N`` ``next_obs``. The last step is marked done, as
+        robomimic marks the end of every demo.
+        """
+        dones = np.zeros(len(actions), dtype=np.int64)
+        dones[-1] = 1
+        return cls(
+            name=name,
+            states=np.asarray(states, dtype=np.float64),
+            actions=np.asarray(actions, dtype=np.float64),
+            rewards=np.asarray(rewards, dtype=np.float64),
+            dones=dones,
+            obs={k: np.asarray(v[:-1], dtype=np.float64) for k, v in frames.items()},
+            next_obs={k: np.asarray(v[1:], dtype=np.float64) for k, v in frames.items()},
+            model_file=model_file,
+            operator=operator,
+        )
 
     def flat_obs(self, keys: Sequence[str]) -> np.ndarray:
         """Observations at frames ``0..N`` (``obs`` then the last ``next_obs``), keys concatenated.

@@ -32,20 +32,10 @@ def test_evaluate_run_scores_a_finished_run_as_its_policy_would(tmp_path, mh_fil
     from stable_baselines3 import PPO
 
     from phirl.evaluate import evaluate_run
-    from phirl.train import PPOConfig, TrainConfig, Trainer
+    from phirl.train import Trainer
+    from tests.phirl.tiny import tiny_config
 
-    demos, _labels = mh_files
-    cfg = TrainConfig(
-        algo="airl",
-        demos=str(demos),
-        total_steps=512,
-        n_envs=2,
-        eval_every=1,
-        eval_episodes=2,
-        eval_episodes_during=1,
-        checkpoint_every=0,
-        ppo=PPOConfig(n_steps=128, batch_size=64, n_epochs=1),
-    )
+    cfg = tiny_config(mh_files, algo="airl", labels=None, total_steps=512, eval_every=1, checkpoint_every=0)
     Trainer(cfg, tmp_path).run()
     seen = []
     result = evaluate_run(tmp_path, episodes=3, first_seed=5, on_episode=seen.append)

@@ -7,24 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from phirl.algos.airl import AIRLConfig
 from phirl.train import PPOConfig, TrainConfig, Trainer, choose_annotated, label_set_hash
+from tests.phirl.tiny import TINY, tiny_config
 
-TINY = dict(
-    n_envs=2,
-    total_steps=2048,
-    eval_every=2,
-    eval_episodes=3,
-    eval_episodes_during=2,
-    checkpoint_every=2,
-    ppo=PPOConfig(n_steps=256, batch_size=128, n_epochs=2),
-    airl=AIRLConfig(disc_batch_size=128),
-)
-
-
-def config(files, algo: str = "phirl", **kw) -> TrainConfig:
-    demos, labels = files
-    return TrainConfig(**{"algo": algo, "demos": str(demos), "labels": str(labels), **TINY, **kw})
+config = tiny_config
 
 
 def test_phirl_run_writes_every_artefact(tmp_path: Path, mh_files) -> None:

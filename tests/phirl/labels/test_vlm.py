@@ -60,22 +60,11 @@ def test_retries_then_gives_up_with_the_reason(mh_dataset) -> None:
 
 
 def test_online_rounds_with_the_vlm_skip_what_it_cannot_label(tmp_path, mh_files) -> None:
-    from phirl.algos.airl import AIRLConfig
-    from phirl.train import OnlineConfig, PPOConfig, TrainConfig, Trainer
+    from phirl.train import OnlineConfig, Trainer
+    from tests.phirl.tiny import tiny_config
 
-    demos, labels = mh_files
-    cfg = TrainConfig(
-        demos=str(demos),
-        labels=str(labels),
-        total_steps=1024,
-        n_envs=2,
-        eval_every=0,
-        eval_episodes=1,
-        checkpoint_every=0,
-        ppo=PPOConfig(n_steps=256, batch_size=128, n_epochs=1),
-        airl=AIRLConfig(disc_batch_size=128),
-        online=OnlineConfig(every=1, trajectories=2, annotator="vlm"),
-    )
+    online = OnlineConfig(every=1, trajectories=2, annotator="vlm")
+    cfg = tiny_config(mh_files, total_steps=1024, eval_every=0, checkpoint_every=0, online=online)
     trainer = Trainer(cfg, tmp_path)
     with pytest.raises(ValueError, match=r"Trainer\.vlm"):
         trainer.make_annotator("vlm")
