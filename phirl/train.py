@@ -313,6 +313,7 @@ class Trainer:
         self._annotator: Any = None
         #: Where the "vlm" online annotator is served (set by the caller, never saved).
         self.vlm: VLMConfig | None = None
+        self._render_env: Any = None
         self.learner: RewardLearner
         if config.online.every and config.algo != "phirl":
             raise ValueError("online labelling (online.every > 0) is a PHIRL option")
@@ -481,7 +482,7 @@ class Trainer:
 
     # -- online PHIRL ----------------------------------------------------------------------------
     def make_annotator(self, kind: str) -> Any:
-        """The online annotator plugin for ``kind``: anything with ``annotate(name, frames)``.
+        """The online annotator plugin for ``kind``: anything with ``annotate(demo, frames)``.
 
         Override (or wrap) to add plugins; the core knows ``progress_model`` and ``vlm``.
         """
@@ -497,7 +498,7 @@ class Trainer:
 
     def _render_state(self, state: np.ndarray, size: int) -> np.ndarray:
         """A simulator state drawn as an image (the task's own renderer), for the VLM."""
-        if getattr(self, "_render_env", None) is None:
+        if self._render_env is None:
             self._render_env = make_env(self.config.task, **self.env_kwargs)
             self._render_env.reset(seed=0)
         env = self._render_env.unwrapped

@@ -193,7 +193,7 @@ class JobRunner:
         return {k: v for k, v in summary.items() if k != "eval_returns"}
 
     def _store_online(self, job_id: int, out: Path, rnd: int, labels: list[Any]) -> None:
-        """An online round's trajectories as a dataset of their own, its labels with source ``model``."""
+        """An online round's trajectories as a dataset of their own, its labels with their source."""
         from sqlalchemy import select
 
         from backend.db.models import Annotator, Role, Source
