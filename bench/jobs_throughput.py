@@ -45,15 +45,17 @@ def run_batch(client, dataset_id: int, jobs: int, steps: int, verbose: bool = Fa
     t0 = time.perf_counter()
     ids = [client.post("/api/jobs", json=spec(dataset_id, steps)).json()["id"] for _ in range(jobs)]
     while True:
-        states = [client.get(f"/api/jobs/{i}").json()["status"] for i in ids]
-        if all(s in ("succeeded", "failed", "cancelled") for s in states):
-            assert set(states) == {"succeeded"}, states
+        # One list call every 0.25 s: the bench's own polling must not take CPU from the workers
+        # (four GETs every 0.1 s cost them about a tenth of a core on two cores).
+        states = {j["id"]: j for j in client.get("/api/jobs").json() if j["id"] in ids}
+        if all(j["status"] in ("succeeded", "failed", "cancelled") for j in states.values()):
+            assert {j["status"] for j in states.values()} == {"succeeded"}, states
             if verbose:  # which worker ran what, when
                 for i in ids:
-                    j = client.get(f"/api/jobs/{i}").json()
+                    j = states[i]
                     print(i, j["worker"], j["started_at"], j["finished_at"], j["result"]["train_time_s"])
             return time.perf_counter() - t0
-        time.sleep(0.1)
+        time.sleep(0.25)
 
 
 def main() -> None:
@@ -62,6 +64,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20_480)
     ap.add_argument("--latency-runs", type=int, default=5)
     ap.add_argument("--verbose", action="store_true", help="print each job's worker and times")
+    ap.add_argument("--settle", type=float, default=0.0, help="seconds after the second worker is ready")
     args = ap.parse_args()
     from fastapi.testclient import TestClient
 
@@ -113,6 +116,11 @@ def main() -> None:
                         time.sleep(0.05)
                 one = run_batch(client, ds["id"], args.jobs, args.steps, args.verbose)
                 start_worker()
+                log = root / f"worker{len(workers) - 1}.log"
+                end = time.monotonic() + 60
+                while "ready." not in log.read_text() and time.monotonic() < end:
+                    time.sleep(0.05)
+                time.sleep(args.settle)
                 two = run_batch(client, ds["id"], args.jobs, args.steps, args.verbose)
         finally:
             for w in workers:

@@ -264,6 +264,38 @@ class JobRunner:
         return summary
 
 
+def warm_up() -> float:
+    """Train a tiny run once, so that a worker's first real job does not pay for lazy set-up.
+
+    A fresh process's first training costs about 1.5-2 s more than later ones (imports, torch's
+    first kernels, gymnasium registration, HDF5). Returns the seconds it took.
+    """
+    import tempfile
+
+    from phirl.algos.airl import AIRLConfig
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+    from phirl.train import PPOConfig
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="phirl-warmup-") as tmp:
+        demos = Path(tmp) / "warmup.hdf5"
+        write_dataset(demos, generate_fastlift("better", 2, seed=0))
+        config = TrainConfig(
+            algo="airl",
+            demos=str(demos),
+            total_steps=128,
+            n_envs=2,
+            eval_every=0,
+            eval_episodes=1,
+            checkpoint_every=0,
+            ppo=PPOConfig(n_steps=64, batch_size=64, n_epochs=1),
+            airl=AIRLConfig(disc_batch_size=64),
+        )
+        Trainer(config, Path(tmp) / "run").run()
+    return time.perf_counter() - t0
+
+
 def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None = None) -> None:
     """Until ``stop``: take back jobs whose worker died (stale heartbeat) and send them again."""
     from backend.services.jobs import enqueue, reap_stale

@@ -13,11 +13,11 @@ from __future__ import annotations
 import threading
 
 from celery import Celery
-from celery.signals import worker_ready, worker_shutdown
+from celery.signals import worker_init, worker_ready, worker_shutdown
 
 from backend.core.config import get_settings
 from backend.services.jobs import QUEUE, RUN_JOB
-from worker.runner import JobRunner, reaper_loop
+from worker.runner import JobRunner, reaper_loop, warm_up
 
 settings = get_settings()
 app = Celery("phirl", broker=settings.resolved_broker_url)
@@ -40,6 +40,13 @@ if app.conf.broker_url.startswith("sqla+"):
 
 _runner: JobRunner | None = None
 _reaper_stop = threading.Event()
+
+
+@worker_init.connect
+def _warm_up(**_kwargs: object) -> None:
+    # Before the worker takes messages: its first job then starts as fast as later ones.
+    if settings.worker_warmup:
+        print(f"phirl: warmed up in {warm_up():.1f} s", flush=True)
 
 
 @worker_ready.connect

@@ -36,6 +36,9 @@ class Settings(BaseSettings):
     job_stale_s: float = Field(default=45.0, gt=0)
     #: Attempts before a job whose workers keep dying fails for good.
     job_max_attempts: int = Field(default=3, ge=1)
+    #: Workers train a tiny run before taking jobs (about 2 s at start), so that their first job
+    #: does not pay for lazy set-up.
+    worker_warmup: bool = True
     #: Online PHIRL's ``vlm`` annotator: an OpenAI-compatible API base URL (``http://host:8001/v1``,
     #: vLLM or Ollama serving the user's own model); unset means jobs cannot ask for it.
     vlm_url: str | None = None

@@ -182,6 +182,7 @@ def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: i
     cancelled = wait_for(client, long_id, {"cancelled", "failed", "succeeded"}, timeout=60)
     assert cancelled["status"] == "cancelled" and cancelled["progress"] < 0.01
     assert worker.poll() is None  # the worker goes on after a cancelled job
+    assert "phirl: warmed up in" in (tmp_path / "worker.log").read_text()  # before it took jobs
 
     # a render job draws the dataset's clips and links them to its segments
     render_id = client.post(
