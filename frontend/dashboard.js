@@ -248,6 +248,21 @@ async function refreshJobs(campaigns) {
       curve.addEventListener("click", () => showCurve(j).catch((err) => say(err.message, true)));
       actions.append(curve);
     }
+    if (j.kind === "train" && j.status === "succeeded") {
+      const score = Object.assign(document.createElement("button"), { type: "button", textContent: "Evaluate" });
+      score.setAttribute("aria-label", `Evaluate job ${j.id}`);
+      score.title = "Queue an evaluation of its final policy on env seeds 1..100";
+      score.addEventListener("click", async () => {
+        try {
+          const made = await api("/jobs", { method: "POST", body: { kind: "evaluate", train_job_id: j.id, episodes: 100 } });
+          say(`evaluation job ${made.id} queued.`);
+          await refreshJobs(campaigns);
+        } catch (err) {
+          say(err.message, true);
+        }
+      });
+      actions.append(" ", score);
+    }
     if (j.status === "queued" || j.status === "running") {
       const stop = Object.assign(document.createElement("button"), { type: "button", textContent: "Cancel" });
       stop.setAttribute("aria-label", `Cancel job ${j.id}`);
@@ -261,7 +276,7 @@ async function refreshJobs(campaigns) {
       j.id,
       j.kind,
       j.spec.algo ?? "",
-      ds ? ds.name : j.spec.dataset_id,
+      j.kind === "evaluate" ? `job ${j.spec.train_job_id}` : ds ? ds.name : j.spec.dataset_id,
       j.status,
       coverageBar(j.progress),
       j.eta_s === null || j.status !== "running" ? "" : `${Math.round(j.eta_s)} s`,

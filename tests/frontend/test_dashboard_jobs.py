@@ -53,6 +53,16 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         page.get_by_role("button", name=f"Learning curve of job {job_id}").click()
         page.wait_for_function("Number(document.getElementById('curve').dataset.rounds) >= 2")
 
+        # evaluate its policy from the list: a new evaluate job, its score in the row
+        page.get_by_role("button", name=f"Evaluate job {job_id}").click()
+        page.get_by_text("queued.").wait_for()
+        eval_job = admin.get("/api/jobs").json()[0]
+        assert eval_job["kind"] == "evaluate" and eval_job["spec"]["train_job_id"] == job_id
+        wait_status(page, eval_job["id"], "succeeded", 90_000)
+        eval_row = page.locator(f"#jobs tbody tr[data-job-id='{eval_job['id']}']")
+        assert f"job {job_id}" in eval_row.inner_text() and "return" in eval_row.inner_text()
+        assert admin.get(f"/api/jobs/{eval_job['id']}").json()["result"]["eval_episodes"] == 100
+
         # the demo view draws the job's learned reward under the labels
         with live_server.as_annotator() as c:
             item = c.get("/api/queue/next", params={"campaign_id": live_server.campaign_id}).json()
@@ -72,7 +82,7 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         page.get_by_text("queued.").wait_for()
         jobs = admin.get("/api/jobs").json()
         new_id = jobs[0]["id"]
-        assert new_id != job_id and jobs[0]["spec"]["steps"] == 10_000_000
+        assert new_id not in (job_id, eval_job["id"]) and jobs[0]["spec"]["steps"] == 10_000_000
         wait_status(page, new_id, "running", 60_000)
         page.get_by_role("button", name=f"Cancel job {new_id}").click()
         wait_status(page, new_id, "cancelled", 60_000)
