@@ -666,6 +666,9 @@ class Trainer:
         """Final evaluation and artefacts."""
         cfg = self.config
         train_time = self.elapsed
+        if self._render_env is not None:
+            self._render_env.close()
+            self._render_env = None
         result = self.evaluate(cfg.eval_episodes)
         self.reward_net.save(str(self.out / "reward_net.pt"))
         self.model.save(self.out / "policy.zip")

@@ -176,7 +176,10 @@ class JobRunner:
         )
         trainer = Trainer(config, out)
         trainer.vlm = self.settings.vlm_config()
-        trainer.on_online = lambda rnd, dataset, labels: self._store_online(job_id, out, rnd, labels)
+        annotator = config.online.annotator
+        trainer.on_online = lambda rnd, dataset, labels: self._store_online(
+            job_id, out, rnd, dataset, labels, annotator
+        )
         started = time.monotonic()
 
         def on_round(line: dict[str, Any]) -> None:
@@ -192,24 +195,24 @@ class JobRunner:
         (out / "reward_curves.json").write_text(json.dumps({"reward": "g", "demos": trainer.reward_curves()}))
         return {k: v for k, v in summary.items() if k != "eval_returns"}
 
-    def _store_online(self, job_id: int, out: Path, rnd: int, labels: list[Any]) -> None:
+    def _store_online(
+        self, job_id: int, out: Path, rnd: int, trajectories: Any, labels: list[Any], annotator: str
+    ) -> None:
         """An online round's trajectories as a dataset of their own, its labels with their source."""
         from sqlalchemy import select
 
         from backend.db.models import Annotator, Role, Source
         from backend.services.datasets import add_dataset_rows
         from backend.services.labels import import_reference
-        from phirl.demos.hdf5 import read_dataset
         from phirl.demos.summary import summarize
 
-        kind = labels[0].meta.get("annotator", "progress_model") if labels else "progress_model"
-        account, source = ONLINE_ANNOTATORS[kind]
+        account, source = ONLINE_ANNOTATORS[annotator]
         name = f"job{job_id}-online-r{rnd}"
         path = out / "online" / f"round_{rnd:05d}.hdf5"
         with session_scope(self.factory) as session:
             if session.scalar(select(Dataset).where(Dataset.name == name)) is not None:
                 return  # this round was stored before the worker was lost; the resumed run redid it
-            dataset = add_dataset_rows(session, path, name, summarize(read_dataset(path)))
+            dataset = add_dataset_rows(session, path, name, summarize(trajectories))
             owner = session.scalar(select(Annotator).where(Annotator.name == account))
             if owner is None:
                 owner = Annotator(name=account, role=Role.annotator)

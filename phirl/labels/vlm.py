@@ -17,7 +17,6 @@ import io
 import json
 import re
 import time
-import urllib.error
 import urllib.request
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -129,9 +128,7 @@ class VLMAnnotator:
                 with urllib.request.urlopen(req, timeout=cfg.timeout_s) as resp:
                     answer = json.loads(resp.read())
                 return parse_progress(str(answer["choices"][0]["message"]["content"]), len(images))
-            except (urllib.error.URLError, TimeoutError, OSError, KeyError, IndexError, ValueError) as exc:
-                error = exc
-            except VLMError as exc:
+            except (OSError, KeyError, IndexError, ValueError, VLMError) as exc:  # URLError is an OSError
                 error = exc
         raise VLMError(f"{url}: no usable answer after {cfg.retries + 1} attempts: {error}") from error
 
