@@ -1,14 +1,115 @@
-"""Evaluation: a deterministic policy on a separate env, seeds 1..N, env return and success."""
+"""Evaluation: a deterministic policy on a separate env, env return and success, on held-out seeds.
+
+Every scene an episode starts in is fixed by its env seed, so the seeds say what a number measures.
+Three sets of seeds must stay apart:
+
+* the demos' reset seeds (``Demo.reset_seed``: ``phirl demos generate --seed S`` resets demo ``i``
+  with ``S + i``), the scenes the reward was learned from;
+* the selection seeds, ``SELECTION_FIRST_SEED ..``: in-training evaluations, on which
+  ``keep_best`` picks a policy;
+* the final seeds, ``FINAL_FIRST_SEED ..``: the final evaluation, the number a run reports.
+
+:func:`check_seeds` refuses evaluation seeds that overlap either of the others
+(:class:`SeedOverlapError`); training, ``phirl evaluate``, experiments and the service call it
+before anything runs.
+"""
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import gymnasium as gym
 import numpy as np
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+
+#: First env seed of the in-training evaluations (``keep_best`` selects a policy on them).
+SELECTION_FIRST_SEED = 1_000_000_000
+#: First env seed of the final evaluation (``summary.json``, ``phirl evaluate``).
+FINAL_FIRST_SEED = 2_000_000_000
+#: Episodes of each in-training evaluation unless configured (``TrainConfig.eval_episodes_during``).
+SELECTION_EPISODES = 20
+
+
+class SeedOverlapError(ValueError):
+    """Evaluation seeds that overlap the demos' reset seeds, or final seeds that overlap selection ones."""
+
+
+def seed_range(first: int, count: int) -> range:
+    """Env seeds ``first .. first + count - 1``."""
+    return range(int(first), int(first) + max(0, int(count)))
+
+
+def _span(seeds: Sequence[int]) -> str:
+    """``1..100`` for a run of consecutive seeds, else ``lowest..highest (n seeds)``."""
+    values = sorted(set(seeds))
+    if not values:
+        return "(none)"
+    lo, hi = values[0], values[-1]
+    text = str(lo) if lo == hi else f"{lo}..{hi}"
+    return text if hi - lo + 1 == len(values) else f"{text} ({len(values)} seeds)"
+
+
+def _overlap(seeds: Sequence[int], others: Iterable[int]) -> list[int]:
+    """The seeds of ``others`` that are also in ``seeds``, sorted, each once."""
+    if isinstance(seeds, range) and seeds.step == 1:
+        return sorted({int(s) for s in others if int(s) in seeds})
+    inside = {int(s) for s in seeds}
+    return sorted({int(s) for s in others if int(s) in inside})
+
+
+def _some(seeds: list[int], shown: int = 3) -> str:
+    return "(" + ", ".join(map(str, seeds[:shown])) + (", ...)" if len(seeds) > shown else ")")
+
+
+def check_seeds(
+    eval_seeds: Sequence[int],
+    demo_seeds: Iterable[int] | None,
+    selection_seeds: Sequence[int] | None = None,
+) -> None:
+    """Refuse evaluation seeds that would start episodes in the demos' scenes or reuse selection ones.
+
+    ``eval_seeds`` are the final evaluation's env seeds, ``demo_seeds`` the dataset's reset seeds
+    (None: not recorded, e.g. an imported robomimic file; nothing to check them against) and
+    ``selection_seeds`` the in-training evaluations' (``keep_best`` selects on them), checked
+    against the demos and against ``eval_seeds``. Raises :class:`SeedOverlapError` naming the
+    overlap and the defaults to use instead.
+    """
+    demos = None if demo_seeds is None else [int(s) for s in demo_seeds]
+    checks: list[tuple[str, Sequence[int], str, int]] = [
+        ("evaluation", eval_seeds, "evaluation would start in demonstrations' scenes", FINAL_FIRST_SEED)
+    ]
+    if selection_seeds is not None:
+        checks.append(
+            (
+                "selection",
+                selection_seeds,
+                "keep_best would select the policy in demonstrations' scenes",
+                SELECTION_FIRST_SEED,
+            )
+        )
+    if demos:
+        for what, seeds, why, default in checks:
+            common = _overlap(seeds, demos)
+            if common:
+                raise SeedOverlapError(
+                    f"{what} seeds {_span(seeds)} overlap {len(common)} demo reset seeds {_some(common)}: "
+                    f"{why}; choose seeds from {default} (the default)"
+                )
+    if selection_seeds is not None:
+        common = _overlap(eval_seeds, selection_seeds)
+        if common:
+            raise SeedOverlapError(
+                f"evaluation seeds {_span(eval_seeds)} overlap {len(common)} selection seeds "
+                f"{_some(common)}: the final evaluation would reuse the scenes keep_best selects the "
+                f"policy on; choose disjoint seeds (the defaults: selection from {SELECTION_FIRST_SEED}, "
+                f"evaluation from {FINAL_FIRST_SEED})"
+            )
 
 
 @dataclass
@@ -17,6 +118,8 @@ class EvalResult:
 
     returns: list[float]
     successes: list[bool]
+    #: The env seed of each episode, in order (None: not recorded).
+    seeds: list[int] | None = None
 
     @property
     def mean_return(self) -> float:
@@ -25,8 +128,10 @@ class EvalResult:
 
     @property
     def std_return(self) -> float:
-        """Population std of the env return (as numpy's default)."""
-        return float(np.std(self.returns))
+        """Sample standard deviation of the env return (ddof=1); 0.0 with a single episode."""
+        if len(self.returns) < 2:
+            return 0.0
+        return float(np.std(self.returns, ddof=1))
 
     @property
     def success_rate(self) -> float:
@@ -59,8 +164,9 @@ def evaluate(
     convention (it stops a rollout at the first success); the return still runs to the horizon, as
     the paper reports it.
     """
-    returns, successes = [], []
+    returns, successes, used = [], [], []
     for seed in seeds:
+        used.append(int(seed))
         obs, _ = env.reset(seed=int(seed))
         total, done, ever = 0.0, False, False
         while not done:
@@ -72,25 +178,69 @@ def evaluate(
         successes.append(ever)
         if on_episode is not None:
             on_episode(len(returns))
-    return EvalResult(returns, successes)
+    return EvalResult(returns, successes, used)
 
 
 #: The policies a training run leaves: the last one, and the best in-training one (``keep_best``).
 POLICY_FILES = {"final": "policy.zip", "best": "policy_best.zip"}
 
 
+def run_eval_seeds(run_dir: str | Path, episodes: int, first_seed: int | None = None) -> range:
+    """The env seeds :func:`evaluate_run` uses for a run, checked; reads only its config and attributes.
+
+    ``first_seed`` None means the run's own final seeds (its config's ``eval_first_seed``;
+    :data:`FINAL_FIRST_SEED` for configs written before it existed). The seeds are checked against
+    the reset seeds of the run's demos and its in-training (selection) seeds; raises
+    :class:`SeedOverlapError` on any overlap. A dataset that does not record its reset seeds
+    (imported robomimic files) cannot be checked: that is warned about, not refused.
+    """
+    from phirl.demos.hdf5 import read_reset_seeds
+
+    run_dir = Path(run_dir)
+    path = run_dir / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} has no config.json (not a finished training run?)")
+    config = json.loads(path.read_text())
+    if first_seed is None:
+        first_seed = int(config.get("eval_first_seed", FINAL_FIRST_SEED))
+    if first_seed < 0:
+        raise ValueError(f"first_seed must be >= 0, got {first_seed}")
+    seeds = seed_range(first_seed, episodes)
+    # Runs written before selection seeds existed evaluated during training on seeds 1..n.
+    selection = None
+    if config.get("eval_every", 0) or config.get("bc_epochs", 0):
+        selection = seed_range(
+            int(config.get("selection_first_seed", 1)),
+            int(config.get("eval_episodes_during", SELECTION_EPISODES)),
+        )
+    demo_seeds = read_reset_seeds(config["demos"])
+    if demo_seeds is None:
+        warnings.warn(
+            f"{config['demos']} does not record its demos' reset seeds: cannot check that evaluation "
+            f"seeds {_span(seeds)} start in scenes no demo was recorded in",
+            stacklevel=2,
+        )
+    check_seeds(seeds, demo_seeds)
+    # Only against the final seeds: an old run whose selection seeds were demos' is still evaluable.
+    check_seeds(seeds, None, selection)
+    return seeds
+
+
 def evaluate_run(
     run_dir: str | Path,
     episodes: int = 100,
     policy: str = "final",
-    first_seed: int = 1,
+    first_seed: int | None = None,
     on_episode: Callable[[int], None] | None = None,
 ) -> EvalResult:
     """Evaluate a policy of a finished training run (a ``phirl train`` folder) on a fresh env.
 
     The env is the run's task with the dataset's env kwargs under the run's overrides, exactly as
-    in training; episodes use env seeds ``first_seed .. first_seed + episodes - 1``. Raises
-    ``FileNotFoundError`` naming what is missing when the folder is not a finished run.
+    in training; episodes use env seeds ``first_seed .. first_seed + episodes - 1``, by default
+    (None) the run's own final seeds (``eval_first_seed`` of its config), checked by
+    :func:`run_eval_seeds` (:class:`SeedOverlapError` when they overlap the demos' reset seeds or
+    the run's selection seeds). Raises ``FileNotFoundError`` naming what is missing when the folder
+    is not a finished run.
     """
     from stable_baselines3 import PPO
 
@@ -104,17 +254,13 @@ def evaluate_run(
     for needed in (path, run_dir / "config.json"):
         if not needed.is_file():
             raise FileNotFoundError(f"{run_dir} has no {needed.name} (not a finished training run?)")
+    seeds = run_eval_seeds(run_dir, episodes, first_seed)
     config = json.loads((run_dir / "config.json").read_text())
     dataset = read_dataset(config["demos"], load_obs=False)
     env_kwargs = {**dataset.env_args.get("env_kwargs", {}), **config.get("env_kwargs", {})}
     model = PPO.load(path, device="cpu")
     env = make_env(config["task"], **env_kwargs)
     try:
-        return evaluate(
-            env,
-            lambda o: model.predict(o, deterministic=True)[0],
-            range(first_seed, first_seed + episodes),
-            on_episode=on_episode,
-        )
+        return evaluate(env, lambda o: model.predict(o, deterministic=True)[0], seeds, on_episode=on_episode)
     finally:
         env.close()

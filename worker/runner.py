@@ -27,6 +27,7 @@ from backend.db.session import make_engine, make_session_factory, session_scope
 from backend.services.clips import link_clips
 from backend.services.labels import training_labels
 from phirl.common.vec_env import available_cores
+from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
 from phirl.labels.reference_json import write_labels
 from phirl.train import TrainConfig, Trainer, code_version, label_set_hash
 from worker.online import CampaignLabelQueue, store_online_round
@@ -176,6 +177,9 @@ class JobRunner:
                 "n_envs": spec["n_envs"],
                 "vec_processes": self.settings.worker_cores or available_cores(),
                 "eval_episodes": spec["eval_episodes"],
+                # Jobs stored before these fields existed get the defaults, as new ones do.
+                "eval_first_seed": spec.get("eval_first_seed", FINAL_FIRST_SEED),
+                "selection_first_seed": spec.get("selection_first_seed", SELECTION_FIRST_SEED),
                 "bc_epochs": spec["bc_epochs"],
                 "normalize_reward": spec.get("normalize_reward", True),
                 "checkpoint_every": 1,
@@ -277,10 +281,17 @@ class JobRunner:
             if job.cancel_requested:
                 raise JobCancelled
 
-        result = evaluate_run(run_dir, episodes, spec["policy"], spec["first_seed"], on_episode=on_episode)
+        # first_seed None: the run's own final seeds (checked against its demos' reset seeds).
+        first_seed = spec.get("first_seed")
+        result = evaluate_run(run_dir, episodes, spec["policy"], first_seed, on_episode=on_episode)
         out.mkdir(parents=True, exist_ok=True)
         (out / "eval.json").write_text(json.dumps(result.to_dict(), indent=2))
-        summary = {"train_job_id": spec["train_job_id"], "policy": spec["policy"], **result.summary()}
+        summary = {
+            "train_job_id": spec["train_job_id"],
+            "policy": spec["policy"],
+            **result.summary(),
+            "eval_seeds": {"first": (result.seeds or [None])[0], "count": len(result.returns)},
+        }
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
         return summary
 

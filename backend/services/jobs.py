@@ -15,6 +15,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Annotator, Job, JobKind, JobStatus, utcnow
+from phirl.demos.hdf5 import DatasetFormatError, read_reset_seeds
+from phirl.evaluate import SELECTION_EPISODES, check_seeds, seed_range
 
 #: The task every job runs as (defined in ``worker/tasks.py``).
 RUN_JOB = "phirl.run_job"
@@ -34,6 +36,33 @@ def create_job(session: Session, kind: JobKind, spec: dict[str, Any], who: Annot
     session.add(job)
     session.flush()
     return job
+
+
+def dataset_reset_seeds(path: str) -> list[int] | None:
+    """The reset seeds a dataset's file records for its demos (attributes only).
+
+    None when it does not record them (imported robomimic files) or cannot be read now (the
+    worker then reports the file's error).
+    """
+    try:
+        return read_reset_seeds(path)
+    except DatasetFormatError:
+        return None
+
+
+def check_train_seeds(
+    eval_first_seed: int, eval_episodes: int, selection_first_seed: int, demo_seeds: list[int] | None
+) -> None:
+    """A train job's final and selection seeds apart from the demos' and each other.
+
+    Raises ``phirl.evaluate.SeedOverlapError`` naming the overlap. Selection seeds count as many as
+    an in-training evaluation of the worker's runs has (``SELECTION_EPISODES``).
+    """
+    check_seeds(
+        seed_range(eval_first_seed, eval_episodes),
+        demo_seeds,
+        seed_range(selection_first_seed, SELECTION_EPISODES),
+    )
 
 
 def enqueue(broker_url: str, job_id: int) -> None:

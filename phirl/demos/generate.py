@@ -83,7 +83,9 @@ def record_fastlift_demo(
     states_arr = np.asarray(states, dtype=np.float64)
     all_states = np.concatenate([states_arr, env.get_state()[None]], axis=0)
     frames = split_obs(np.stack([obs_from_state(s) for s in all_states]))
-    return Demo.from_episode(name, states_arr, actions, rewards, frames, operator=operator_id)
+    return Demo.from_episode(
+        name, states_arr, actions, rewards, frames, operator=operator_id, reset_seed=seed
+    )
 
 
 def generate_fastlift(
@@ -171,7 +173,7 @@ def record_robosuite_demo(env: Any, operator: Any, seed: int, name: str, operato
     obs.append(env.obs_dict())
     frames = {k: np.stack([o[k] for o in obs]) for k in sorted(obs[0])}
     return Demo.from_episode(
-        name, states, actions, rewards, frames, operator=operator_id, model_file=model_file
+        name, states, actions, rewards, frames, operator=operator_id, model_file=model_file, reset_seed=seed
     )
 
 

@@ -12,7 +12,9 @@ Layout (as robomimic writes it)::
     mask/<name>           array of demo names (bytes): train, valid, better, okay, worse, ...
 
 ``env_args["type"]`` is robomimic's env type: 1 robosuite, 2 gymnasium. We add one optional demo
-attr, ``operator`` (who recorded it); robomimic readers ignore unknown attrs.
+attrs, ``operator`` (who recorded it) and ``reset_seed`` (the env seed the demo's episode was reset
+with, so evaluation can start in other scenes); robomimic readers ignore unknown attrs, and
+imported files may lack both.
 """
 
 from __future__ import annotations
@@ -50,6 +52,8 @@ class Demo:
     next_obs: dict[str, np.ndarray] = field(default_factory=dict)
     model_file: str = ""
     operator: str | None = None
+    #: The env seed this demo's episode was reset with (None: not recorded, e.g. imported files).
+    reset_seed: int | None = None
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
@@ -64,6 +68,7 @@ class Demo:
         frames: Mapping[str, np.ndarray],
         operator: str | None = None,
         model_file: str = "",
+        reset_seed: int | None = None,
     ) -> Demo:
         """One recorded episode of ``N`` steps as a demo.
 
@@ -83,6 +88,7 @@ class Demo:
             next_obs={k: np.asarray(v[1:], dtype=np.float64) for k, v in frames.items()},
             model_file=model_file,
             operator=operator,
+            reset_seed=reset_seed,
         )
 
     def flat_obs(self, keys: Sequence[str]) -> np.ndarray:
@@ -116,6 +122,11 @@ class DemoDataset:
         """Demos keyed by name."""
         return {d.name: d for d in self.demos}
 
+    def reset_seeds(self) -> list[int] | None:
+        """Every demo's reset seed, or None when any demo does not record one."""
+        seeds = [d.reset_seed for d in self.demos]
+        return None if any(s is None for s in seeds) else [int(s) for s in seeds if s is not None]
+
 
 def demo_sort_key(name: str) -> tuple[int, str]:
     """Sort ``demo_2`` before ``demo_10`` (robomimic names demos ``demo_<int>``)."""
@@ -135,6 +146,8 @@ def write_dataset(path: str | os.PathLike[str], dataset: DemoDataset) -> None:
             g.attrs["model_file"] = demo.model_file
             if demo.operator is not None:
                 g.attrs["operator"] = demo.operator
+            if demo.reset_seed is not None:
+                g.attrs["reset_seed"] = int(demo.reset_seed)
             g.create_dataset("states", data=demo.states)
             g.create_dataset("actions", data=demo.actions)
             g.create_dataset("rewards", data=demo.rewards)
@@ -195,6 +208,7 @@ def read_dataset(path: str | os.PathLike[str], *, load_obs: bool = True) -> Demo
                             out[key] = np.asarray(g[group][key])
             model_file = g.attrs.get("model_file", "")
             operator = g.attrs.get("operator")
+            reset_seed = g.attrs.get("reset_seed")
             demos.append(
                 Demo(
                     name=name,
@@ -206,6 +220,7 @@ def read_dataset(path: str | os.PathLike[str], *, load_obs: bool = True) -> Demo
                     next_obs=next_obs,
                     model_file=model_file.decode() if isinstance(model_file, bytes) else str(model_file),
                     operator=None if operator is None else str(operator),
+                    reset_seed=None if reset_seed is None else int(reset_seed),
                 )
             )
         masks: dict[str, list[str]] = {}
@@ -213,3 +228,22 @@ def read_dataset(path: str | os.PathLike[str], *, load_obs: bool = True) -> Demo
             for key in f["mask"]:
                 masks[key] = [n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][key][()]]
     return DemoDataset(env_args=env_args, demos=demos, masks=masks)
+
+
+def read_reset_seeds(path: str | os.PathLike[str]) -> list[int] | None:
+    """The demos' reset seeds from a file's attributes only (no arrays read); None if any lacks one."""
+    try:
+        f = h5py.File(Path(path), "r")
+    except OSError as exc:
+        raise DatasetFormatError(f"{path}: not an HDF5 file ({exc})") from exc
+    with f:
+        data = _require(f, "data", str(path))
+        seeds = []
+        for name in data:
+            g = data[name]
+            if not isinstance(g, h5py.Group):
+                continue
+            if "reset_seed" not in g.attrs:
+                return None
+            seeds.append(int(g.attrs["reset_seed"]))
+    return seeds

@@ -48,8 +48,18 @@ def test_generate_simulate_train_evaluate(tmp_path: Path) -> None:
     )
     summary = json.loads((run / "summary.json").read_text())
     assert summary["steps"] == 512 and summary["algo"] == "phirl"
-    assert "return" in invoke("evaluate", str(run), "--episodes", "2").output
-    assert json.loads((run / "eval.json").read_text())["eval_episodes"] == 2
+    out = " ".join(invoke("evaluate", str(run), "--episodes", "2").output.split())
+    assert "return" in out and "env seeds 2000000000..2000000001" in out  # the run's own final seeds
+    evaluated = json.loads((run / "eval.json").read_text())
+    assert evaluated["eval_episodes"] == 2 and evaluated["seeds"] == [2_000_000_000, 2_000_000_001]
+    assert evaluated["returns"] == summary["eval_returns"]
+    # demo i of `demos generate` (seed 0) was reset with seed i: evaluating from seed 1 is refused
+    refused = runner.invoke(app, ["evaluate", str(run), "--episodes", "20", "--first-seed", "1"])
+    message = " ".join(refused.output.split())
+    assert refused.exit_code == 2, refused.output
+    assert "evaluation seeds 1..20 overlap 11 demo reset seeds (1, 2, 3, ...)" in message
+    assert "choose seeds from 2000000000" in message
+    invoke("evaluate", str(run), "--episodes", "1", "--first-seed", "12")  # past the 12 demos' seeds
 
 
 def test_errors_are_messages_not_tracebacks(tmp_path: Path) -> None:
@@ -65,6 +75,25 @@ def test_errors_are_messages_not_tracebacks(tmp_path: Path) -> None:
     assert result.exit_code == 2 and "non-empty JSON list" in result.output
     result = runner.invoke(app, ["evaluate", str(tmp_path)])
     assert result.exit_code == 2 and "not a finished" in result.output
+
+
+def test_train_refuses_evaluation_seeds_in_the_demos_scenes(tmp_path: Path) -> None:
+    demos, run = tmp_path / "d.hdf5", tmp_path / "run"
+    invoke("demos", "generate", "--num", "3", "--seed", "4", "--out", str(demos))  # reset seeds 4, 5, 6
+    args = ["train", "--algo", "airl", "--demos", str(demos), "--out", str(run)]
+    refused = runner.invoke(app, [*args, "--eval-first-seed", "1", "--eval-episodes", "10"])
+    message = " ".join(refused.output.split())
+    assert refused.exit_code == 2, refused.output
+    assert "evaluation seeds 1..10 overlap 3 demo reset seeds (4, 5, 6)" in message
+    config = tmp_path / "c.json"
+    config.write_text(json.dumps({"selection_first_seed": 0}))
+    refused = runner.invoke(app, [*args, "--config", str(config)])
+    assert refused.exit_code == 2 and "selection seeds 0..19 overlap 3 demo" in " ".join(
+        refused.output.split()
+    )
+    refused = runner.invoke(app, [*args, "--eval-first-seed", "100", "--selection-first-seed", "90"])
+    assert refused.exit_code == 2 and "selection seeds" in refused.output
+    assert not run.exists()  # refused before anything was written
 
 
 def test_terminating_demos_and_bc_warm_start(tmp_path: Path) -> None:

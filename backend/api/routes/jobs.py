@@ -12,9 +12,18 @@ from sqlalchemy import select
 
 from backend.api.deps import PathId, Researcher, SessionDep, SettingsDep
 from backend.api.routes.datasets import get_or_404
-from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec
+from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec, TrainJob
 from backend.db.models import Campaign, Dataset, Job, JobKind, JobStatus, Mode
-from backend.services.jobs import QueueError, create_job, request_cancel, send_all
+from backend.services.jobs import (
+    QueueError,
+    check_train_seeds,
+    create_job,
+    dataset_reset_seeds,
+    request_cancel,
+    send_all,
+)
+from phirl.demos.hdf5 import DatasetFormatError
+from phirl.evaluate import SeedOverlapError
 
 router = APIRouter(tags=["jobs"])
 
@@ -35,9 +44,15 @@ def _job(session: SessionDep, job_id: int) -> Job:
     return get_or_404(session, Job, job_id, "job")  # type: ignore[return-value]
 
 
-def _check_evaluable(session: SessionDep, train_job_id: int, policy: str) -> None:
-    """An evaluate job needs a succeeded training job (404 / 409 otherwise, nothing queued)."""
-    from phirl.evaluate import POLICY_FILES
+def _check_evaluable(
+    session: SessionDep, train_job_id: int, policy: str, episodes: int, first_seed: int | None
+) -> None:
+    """An evaluate job needs a succeeded training job (404 / 409 otherwise, nothing queued).
+
+    Its env seeds (by default the run's own final seeds) must avoid the run's demos' reset seeds
+    and its in-training evaluations' (422 naming the overlap).
+    """
+    from phirl.evaluate import POLICY_FILES, run_eval_seeds
 
     train = _job(session, train_job_id)
     if train.kind != JobKind.train:
@@ -53,6 +68,12 @@ def _check_evaluable(session: SessionDep, train_job_id: int, policy: str) -> Non
         raise HTTPException(
             status.HTTP_409_CONFLICT, f"job {train.id} left no {POLICY_FILES[policy]} (policy {policy!r})"
         )
+    try:
+        run_eval_seeds(train.out_dir or "", episodes, first_seed)
+    except SeedOverlapError as exc:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from exc
+    except (FileNotFoundError, DatasetFormatError) as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"job {train.id}: {exc}") from exc
 
 
 def check_campaigns(
@@ -71,6 +92,15 @@ def check_campaigns(
                 status.HTTP_422_UNPROCESSABLE_CONTENT,
                 f"campaign {campaign.id} is not a {mode.value} campaign of dataset {dataset_id}",
             )
+
+
+def _check_train_seeds(body: TrainJob, dataset: Dataset) -> None:
+    """422 when the job's evaluation seeds overlap the dataset's demo reset seeds or each other."""
+    demo_seeds = dataset_reset_seeds(dataset.path)
+    try:
+        check_train_seeds(body.eval_first_seed, body.eval_episodes, body.selection_first_seed, demo_seeds)
+    except SeedOverlapError as exc:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"dataset {dataset.id}: {exc}") from exc
 
 
 @router.post(
@@ -92,11 +122,12 @@ def submit_job(
             "online.annotator 'vlm' needs a VLM endpoint on the server (PHIRL_VLM_URL and PHIRL_VLM_MODEL)",
         )
     if body.kind == "evaluate":
-        _check_evaluable(session, body.train_job_id, body.policy)
+        _check_evaluable(session, body.train_job_id, body.policy, body.episodes, body.first_seed)
     else:
-        get_or_404(session, Dataset, body.dataset_id, "dataset")
-    if body.kind == "train":
-        check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
+        dataset: Dataset = get_or_404(session, Dataset, body.dataset_id, "dataset")  # type: ignore[assignment]
+        if body.kind == "train":
+            check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
+            _check_train_seeds(body, dataset)
     job = create_job(session, JobKind(body.kind), body.model_dump(mode="json"), who)
     try:
         send_all(session, settings.resolved_broker_url, [job])

@@ -49,6 +49,26 @@ def test_generation_is_reproducible() -> None:
         np.testing.assert_array_equal(da.actions, db.actions)
 
 
+def test_generated_demos_record_their_reset_seeds_and_they_round_trip(tmp_path: Path) -> None:
+    from phirl.demos.hdf5 import read_reset_seeds
+
+    ds = generate_fastlift("mh", 4, seed=7)
+    assert ds.reset_seeds() == [7, 8, 9, 10]
+    path = tmp_path / "d.hdf5"
+    write_dataset(path, ds)
+    assert read_dataset(path, load_obs=False).reset_seeds() == [7, 8, 9, 10]
+    assert sorted(read_reset_seeds(path) or []) == [7, 8, 9, 10]
+    # demo i really starts in reset(seed=7 + i)'s scene
+    env = FastLiftEnv(**ds.env_args["env_kwargs"])
+    for demo in ds.demos:
+        env.reset(seed=demo.reset_seed)
+        np.testing.assert_array_equal(env.get_state(), demo.states[0])
+    # a file that does not record them (an imported robomimic file): unknown, not partial
+    with h5py.File(path, "a") as f:
+        del f["data/demo_2"].attrs["reset_seed"]
+    assert read_reset_seeds(path) is None and read_dataset(path, load_obs=False).reset_seeds() is None
+
+
 def test_round_trip_and_replay_matches_stored_obs(tmp_path: Path, mh_dataset) -> None:
     path = tmp_path / "d.hdf5"
     write_dataset(path, mh_dataset)
