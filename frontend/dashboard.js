@@ -374,6 +374,14 @@ async function refreshExperiments(campaigns) {
   if (open && open.counts.succeeded !== shownReport.counts.succeeded) await showReport(open);
 }
 
+// A report row's difference from phirl with its 95% CI ("" on phirl's own row).
+const signed = (x, digits) => `${x >= 0 ? "+" : ""}${fmt(x, digits)}`;
+function diffWithCi(r) {
+  if (r.diff === null || r.diff === undefined) return "";
+  if (r.ci_low === null || r.ci_high === null) return signed(r.diff, 1);
+  return `${signed(r.diff, 1)} [${signed(r.ci_low, 1)}, ${signed(r.ci_high, 1)}]`;
+}
+
 async function showReport(experiment) {
   shownReport = experiment;
   const request = ++reportRequest;
@@ -401,7 +409,10 @@ async function showReport(experiment) {
         r.runs,
         `${fmt(r.return_mean, 1)} +- ${fmt(r.return_std, 1)}`,
         `${fmt(100 * r.success_mean, 0)}% +- ${fmt(100 * r.success_std, 0)}%`,
+        diffWithCi(r),
+        r.hedges_g === null || r.hedges_g === undefined ? "" : fmt(r.hedges_g, 2),
         r.p === null ? "" : `${fmt(r.p, 3)}${r.p < 0.05 ? " *" : ""}`,
+        r.seeds_needed === null || r.seeds_needed === undefined ? "" : String(r.seeds_needed),
       ]),
     ),
   );

@@ -61,6 +61,14 @@ def train(
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
     n_envs: Annotated[int, typer.Option(help="Parallel envs.")] = 8,
     eval_episodes: Annotated[int, typer.Option(help="Episodes of the final evaluation.")] = 100,
+    eval_first_seed: Annotated[
+        int | None,
+        typer.Option(help="First env seed of the final evaluation (default 2000000000); no demo's."),
+    ] = None,
+    selection_first_seed: Annotated[
+        int | None,
+        typer.Option(help="First env seed of in-training evaluations (keep_best; default 1000000000)."),
+    ] = None,
     config: Annotated[
         Path | None, typer.Option(help="JSON with any TrainConfig fields (overridden by flags).")
     ] = None,
@@ -69,7 +77,10 @@ def train(
     ] = None,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.")] = False,
 ) -> None:
-    """Train a reward (PHIRL or a baseline) and a PPO policy on it; writes metrics, summary, nets."""
+    """Train a reward (PHIRL or a baseline) and a PPO policy on it; writes metrics, summary, nets.
+
+    Evaluation seeds that overlap the demos' reset seeds (or each other) are refused (exit 2).
+    """
     from phirl.demos.hdf5 import DatasetFormatError
     from phirl.labels.preferences import PreferenceFormatError
     from phirl.labels.reference_json import LabelFormatError
@@ -92,6 +103,10 @@ def train(
     )
     if bc_epochs is not None:
         base["bc_epochs"] = bc_epochs
+    if eval_first_seed is not None:
+        base["eval_first_seed"] = eval_first_seed
+    if selection_first_seed is not None:
+        base["selection_first_seed"] = selection_first_seed
     try:
         cfg = TrainConfig.from_dict(base)
         trainer = Trainer(cfg, out)
@@ -131,27 +146,37 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
 @app.command()
 def evaluate(
     run_dir: Annotated[Path, typer.Argument(help="A folder written by `phirl train`.")],
-    episodes: Annotated[int, typer.Option(help="Episodes (env seeds 1..N).")] = 100,
+    episodes: Annotated[int, typer.Option(help="Episodes (env seeds FIRST_SEED..FIRST_SEED+N-1).")] = 100,
     policy: Annotated[
         str,
         typer.Option(help="final (policy.zip) or best (policy_best.zip, the best in-training evaluation)."),
     ] = "final",
+    first_seed: Annotated[
+        int | None,
+        typer.Option(
+            help="First env seed (default: the run's own final seeds, its eval_first_seed); "
+            "never a demo's reset seed or an in-training evaluation's."
+        ),
+    ] = None,
 ) -> None:
     """Evaluate a trained policy: mean and std of env return, success rate; writes eval.json."""
     from phirl.evaluate import POLICY_FILES, evaluate_run
 
     if policy not in POLICY_FILES:
         raise _fail(f"--policy must be one of {', '.join(POLICY_FILES)}")
+    if episodes < 1:
+        raise _fail("--episodes must be at least 1")
     try:
         with tqdm(total=episodes, unit="episode", desc="evaluating") as bar:
-            result = evaluate_run(run_dir, episodes, policy, on_episode=lambda _n: bar.update(1))
-    except FileNotFoundError as exc:
+            result = evaluate_run(run_dir, episodes, policy, first_seed, on_episode=lambda _n: bar.update(1))
+    except (FileNotFoundError, ValueError) as exc:  # SeedOverlapError and DatasetFormatError too
         raise _fail(str(exc)) from exc
     name = "eval.json" if policy == "final" else f"eval_{policy}.json"
     (run_dir / name).write_text(json.dumps(result.to_dict(), indent=2))
+    seeds = f" (env seeds {result.seeds[0]}..{result.seeds[-1]})" if result.seeds else ""
     console.print(
         f"return {result.mean_return:.2f} +- {result.std_return:.2f}, success {result.success_rate:.0%} "
-        f"over {episodes} episodes"
+        f"over {episodes} episodes{seeds}"
     )
 
 
@@ -529,17 +554,36 @@ def experiment_report(
 
 
 def _print_report(result: dict[str, Any]) -> None:
-    table = Table(title=str(result["name"]))
-    for col in ("dataset", "variant", "runs", "return", "success", "p vs phirl"):
+    table = Table(
+        title=str(result["name"]), caption=f"primary: {result.get('primary_metric', 'final policy')}"
+    )
+    cols = (
+        "dataset",
+        "variant",
+        "runs",
+        "return",
+        "success",
+        "diff vs phirl (95% CI)",
+        "g",
+        "p",
+        "seeds/arm",
+    )
+    for col in cols:
         table.add_column(col, justify="right")
     for r in result["rows"]:
+        ci = ""
+        if r.get("diff") is not None and r.get("ci_low") is not None:
+            ci = f"{r['diff']:+.2f} [{r['ci_low']:+.2f}, {r['ci_high']:+.2f}]"
         table.add_row(
             r["dataset"],
             r["variant"],
             str(r["runs"]),
             f"{r['return_mean']:.2f} +- {r['return_std']:.2f}",
-            f"{100 * r['success_mean']:.0f}%",
+            f"{100 * r['success_mean']:.0f}% +- {100 * r['success_std']:.0f}%",
+            ci,
+            "" if r.get("hedges_g") is None else f"{r['hedges_g']:+.2f}",
             "" if r["p"] is None else f"{r['p']:.3f}",
+            "" if r.get("seeds_needed") is None else str(r["seeds_needed"]),
         )
     console.print(table)
     if result["missing_runs"]:
@@ -570,7 +614,11 @@ def analyse_progress(
         Path | None, typer.Option(help="An experiment folder: every finished run, by dataset/variant.")
     ] = None,
     demos: Annotated[
-        Path | None, typer.Option(help="Judge every run on these demos (default: each run's own).")
+        Path | None,
+        typer.Option(
+            help="Judge every run on these held-out demos (default: each run's own; refused when they "
+            "share scenes with a run's training demos)."
+        ),
     ] = None,
 ) -> None:
     """Spearman correlation of each learned reward with the task's true progress along demos."""
@@ -588,13 +636,17 @@ def analyse_progress(
         result = progress_report(runs, out, demos)
     except (OSError, ValueError, DatasetFormatError) as exc:
         raise _fail(str(exc)) from exc
-    table = Table("run", "runs", "Spearman, all frames", "within demos (median)")
+    table = Table(
+        "run", "runs", "progress, all frames", "progress, within demos", "dense, all frames", "dense, within"
+    )
     for label, e in result["labels"].items():
         table.add_row(
             label,
             str(len(e["runs"])),
-            f"{e['pooled_mean']:.3f} +- {e['pooled_std']:.3f}",
-            f"{e['per_demo_median_mean']:.3f} +- {e['per_demo_median_std']:.3f}",
+            *(
+                f"{e[f'{k}_mean']:.3f} +- {e[f'{k}_std']:.3f}"
+                for k in ("pooled", "per_demo_median", "dense_pooled", "dense_per_demo_median")
+            ),
         )
     console.print(table)
     console.print(f"wrote {out.with_suffix('.json')} and {out.with_suffix('.md')}")

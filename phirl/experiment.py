@@ -8,6 +8,7 @@ A spec (YAML or JSON)::
       mh: {demos: data/mh.hdf5, labels: data/mh-labels, preferences: data/mh-prefs.json}
     methods: [phirl, airl, pref, airlpref, rank2reward, ppo]
     seeds: [0, 1, 2, 3, 4]
+    seeds_by_variant: {phirl: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}  # more seeds for some variants
     annotated_fractions: [0.2, 0.5]    # phirl's; the other methods do not use progress labels
     ablations: [none, delta, magnitude, potential, completion]   # phirl's: drop that term
     base: {total_steps: 300000, n_envs: 8}                       # any TrainConfig fields
@@ -19,9 +20,11 @@ sensitivity rows; a method that uses neither runs once per dataset and seed), ea
 ``OUT/<dataset>/<variant>/seed<k>/``.
 :func:`run_experiment` trains the runs not finished yet in parallel processes, resuming any that
 left a checkpoint, so an interrupted grid goes on where it stopped; :func:`report` aggregates the
-summaries: mean and standard deviation of the final evaluation's return and success per
-dataset and variant, Welch's t-test of each variant against PHIRL's default on the same dataset,
-and a bar chart with error bars per dataset (the paper's figure).
+summaries: mean and standard deviation (ddof 1) of the final evaluation's return and success per
+dataset and variant (the primary metric); each variant against PHIRL's default on the same dataset:
+the difference with its 95% CI, Welch's t-test, Hedges' g, the seeds per arm 80% power would need,
+and a paired test over the seeds both have (:mod:`phirl.common.stats`); the in-training best as a
+secondary figure; and a bar chart with error bars per dataset (the paper's figure).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ import numpy as np
 
 from phirl.algos import ALGOS, NEEDS_PREFERENCES, NEEDS_PROGRESS
 from phirl.common.files import atomic_write_text
-from phirl.common.stats import welch_t_test
+from phirl.common.stats import MAX_SEEDS, compare, paired
 
 # phirl.train (torch, stable-baselines3) is imported where runs are checked or trained, so the
 # grid and the report stay light for the API (backend.services.experiments).
@@ -111,28 +114,42 @@ def grid_runs(
     seeds: Sequence[int],
     fractions: Sequence[float] = (0.2,),
     ablations: Sequence[str] = ("none",),
+    seeds_by_variant: Mapping[str, Sequence[int]] | None = None,
 ) -> list[Run]:
     """The cells of one dataset's grid, without configs.
 
     phirl runs at ``fractions[0]`` once per ablation and at each further fraction without one;
-    every other method once; each of them for every seed.
+    every other method once; each of them for every seed, or for the seeds ``seeds_by_variant``
+    gives its variant (e.g. ``{"phirl": [0..9], "airl": [0..9]}``: the headline pair with more
+    seeds). Runs come in priority order: the methods (phirl first), then phirl's ablations, then
+    its further fractions, so a grid cut short has its headline comparison first.
     """
     default = fractions[0]
-    phirl = [(default, "none"), *((default, a) for a in ablations), *((f, "none") for f in fractions)]
     cells: list[tuple[str, float | None, str]] = []
     for method in methods:
-        if method == REFERENCE:
-            cells += [(method, f, a) for f, a in dict.fromkeys(phirl)]  # in order, each once
-        else:
-            cells.append((method, None, "none"))
-    return [Run(dataset, m, int(seed), f, a, default) for m, f, a in cells for seed in seeds]
+        cells.append((method, default if method == REFERENCE else None, "none"))
+    if REFERENCE in methods:
+        cells += [(REFERENCE, default, a) for a in ablations if a != "none"]
+        cells += [(REFERENCE, f, "none") for f in fractions[1:]]
+    cells = list(dict.fromkeys(cells))  # in order, each once
+    by_variant = dict(seeds_by_variant or {})
+    runs = []
+    for m, f, a in cells:
+        cell = Run(dataset, m, 0, f, a, default)
+        for seed in by_variant.get(cell.variant, seeds):
+            runs.append(dataclasses.replace(cell, seed=int(seed)))
+    return runs
 
 
 def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[Run]:
     """The runs of a spec, checked: every method known, every run's files there, configs valid.
 
-    Relative file paths are taken from ``root`` (the spec's folder).
+    Every run's evaluation seeds (final and selection) must avoid its dataset's demo reset seeds
+    (when the file records them) and each other (``phirl.evaluate.check_seeds``). Relative file
+    paths are taken from ``root`` (the spec's folder).
     """
+    from phirl.demos.hdf5 import read_reset_seeds
+    from phirl.evaluate import SeedOverlapError, check_seeds, seed_range
     from phirl.train import TrainConfig
 
     root = Path(root)
@@ -146,6 +163,7 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
             "seeds",
             "annotated_fractions",
             "ablations",
+            "seeds_by_variant",
             "base",
             "per_method",
             "out",
@@ -161,6 +179,11 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
     if bad:
         raise SpecError(f"unknown methods {bad}: use {list(ALGOS)}")
     seeds = [int(s) for s in spec.get("seeds", [0])]
+    seeds_by_variant = spec.get("seeds_by_variant") or {}
+    if not isinstance(seeds_by_variant, Mapping) or not all(
+        isinstance(v, list) and v and all(isinstance(x, int) for x in v) for v in seeds_by_variant.values()
+    ):
+        raise SpecError("seeds_by_variant: give variant -> a non-empty list of integer seeds")
     fractions = [float(f) for f in spec.get("annotated_fractions", [0.2])]
     ablations = list(spec.get("ablations", ["none"]))
     bad = [a for a in ablations if a not in ABLATIONS]
@@ -180,12 +203,20 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
         for key, value in paths.items():
             if not Path(value).exists():
                 raise SpecError(f"dataset {name!r}: {key} {value} does not exist")
+        try:
+            demo_seeds = read_reset_seeds(paths["demos"])
+        except ValueError as exc:  # DatasetFormatError
+            raise SpecError(f"dataset {name!r}: {exc}") from exc
         for method in methods:
             if method in NEEDS_PROGRESS and "labels" not in paths:
                 raise SpecError(f"dataset {name!r}: {method} needs labels")
             if method in NEEDS_PREFERENCES and "preferences" not in paths:
                 raise SpecError(f"dataset {name!r}: {method} needs preferences")
-        for run in grid_runs(name, methods, seeds, fractions, ablations):
+        cells = grid_runs(name, methods, seeds, fractions, ablations, seeds_by_variant)
+        unknown_variants = sorted(set(seeds_by_variant) - {r.variant for r in cells})
+        if unknown_variants:
+            raise SpecError(f"seeds_by_variant: no such variant in the grid: {unknown_variants}")
+        for run in cells:
             method = run.method
             cfg = {**base, **per_method.get(method, {}), "algo": method, "seed": run.seed}
             cfg["task"] = spec.get("task", cfg.get("task", "fastlift"))
@@ -197,9 +228,21 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
             if ABLATIONS[run.ablation] is not None:
                 cfg["align"] = {**cfg.get("align", {}), ABLATIONS[run.ablation]: 0.0}
             try:
-                TrainConfig.from_dict(cfg)
+                train_config = TrainConfig.from_dict(cfg)
             except (TypeError, ValueError) as exc:
                 raise SpecError(f"{name}/{method}: {exc}") from exc
+            in_training = train_config.eval_every or train_config.bc_epochs
+            try:
+                check_seeds(
+                    seed_range(train_config.eval_first_seed, train_config.eval_episodes),
+                    demo_seeds,
+                    seed_range(
+                        train_config.selection_first_seed,
+                        train_config.eval_episodes_during if in_training else 0,
+                    ),
+                )
+            except SeedOverlapError as exc:
+                raise SpecError(f"dataset {name!r}, run {run.path}: {exc}") from exc
             runs.append(dataclasses.replace(run, config=cfg))
     return runs
 
@@ -279,6 +322,77 @@ def variant_row(variant: str) -> str:
     return "methods"
 
 
+#: What the report's tests and its first table are about.
+PRIMARY_METRIC = "final policy: evaluation success rate and return (seeds disjoint from demos and selection)"
+#: The report's secondary figures.
+SECONDARY_METRIC = (
+    "best in-training evaluation (summary best_eval): selected on the evaluations it reports, so "
+    "optimistic; secondary, not tested"
+)
+#: How the report's standard deviations are taken.
+STD_CONVENTION = "sample standard deviation over seeds (ddof 1); 0.0 for a single run"
+
+
+def _values(summaries: Sequence[Mapping[str, Any]], key: str) -> list[float]:
+    return [float(s[key]) for s in summaries]
+
+
+def _best(summaries: Sequence[Mapping[str, Any]], key: str) -> list[float]:
+    """The in-training best's ``key`` of each run that has one."""
+    found = []
+    for s in summaries:
+        best = s.get("best_eval")
+        if isinstance(best, Mapping) and best.get(key) is not None:
+            found.append(float(best[key]))
+    return found
+
+
+def _by_seed(summaries: Sequence[Mapping[str, Any]]) -> dict[int, float]:
+    return {int(s["seed"]): float(s["eval_return"]) for s in summaries if s.get("seed") is not None}
+
+
+#: The fields :func:`aggregate` adds to a row compared with the reference (None on the reference's
+#: own row and where a test cannot be made).
+COMPARISON_FIELDS = (
+    "t",
+    "p",
+    "df",
+    "diff",
+    "ci_low",
+    "ci_high",
+    "hedges_g",
+    "seeds_needed",
+    "success_diff",
+    "success_p",
+    "success_ci_low",
+    "success_ci_high",
+    "paired_n",
+    "paired_diff",
+    "paired_p",
+)
+
+
+def _comparison(
+    summaries: Sequence[Mapping[str, Any]], reference: Sequence[Mapping[str, Any]]
+) -> dict[str, Any]:
+    """A variant's runs against the reference's on the same dataset (:mod:`phirl.common.stats`)."""
+    ret = compare(_values(summaries, "eval_return"), _values(reference, "eval_return"))
+    ok = compare(_values(summaries, "eval_success"), _values(reference, "eval_success"))
+    mine, theirs = _by_seed(summaries), _by_seed(reference)
+    seeds = sorted(set(mine) & set(theirs))
+    pair = paired([mine[k] for k in seeds], [theirs[k] for k in seeds])
+    return {
+        **{k: ret[k] for k in ("t", "p", "df", "diff", "ci_low", "ci_high", "hedges_g", "seeds_needed")},
+        "success_diff": ok["diff"],
+        "success_p": ok["p"],
+        "success_ci_low": ok["ci_low"],
+        "success_ci_high": ok["ci_high"],
+        "paired_n": pair["n"],
+        "paired_diff": pair["diff"],
+        "paired_p": pair["p"],
+    }
+
+
 def aggregate(
     name: str,
     entries: Iterable[tuple[str, str, Mapping[str, Any] | None]],
@@ -286,8 +400,19 @@ def aggregate(
 ) -> dict[str, Any]:
     """A grid's table: per dataset and variant, the final evaluations over seeds.
 
-    Each row: runs finished, mean and std (ddof 1) of the final evaluation's return and success,
-    and Welch's t-test of the returns against PHIRL's default variant.
+    The primary metric (``PRIMARY_METRIC``) is the final policy's evaluation, ``eval_return``
+    and ``eval_success`` of each run's summary. Each row: ``runs`` finished, mean and std
+    (ddof 1) of return and success, and, for every variant but PHIRL's default
+    (``REFERENCE``), its comparison with PHIRL's runs on the same dataset
+    (:func:`phirl.common.stats.compare`, the variant first, so a positive ``diff`` is the
+    variant ahead): of the returns ``diff``, Welch's ``t``, ``p`` and ``df``, the 95% CI
+    ``ci_low``/``ci_high`` of the difference, ``hedges_g`` and ``seeds_needed`` (per arm, for 80%
+    power to detect that g); of the success rates ``success_diff``, ``success_p`` and
+    ``success_ci_low``/``success_ci_high``; and, over the seeds both have (summaries' ``seed``),
+    the paired difference of returns ``paired_n``, ``paired_diff``, ``paired_p``
+    (:func:`phirl.common.stats.paired`). These are None on the reference's row and where too few
+    runs allow no test. Secondary (``SECONDARY_METRIC``): ``best_return_mean`` and
+    ``best_success_mean``, means over the ``best_runs`` runs whose summary has a ``best_eval``.
 
     ``entries`` are (dataset, variant, summary) per run, summary None for a run not finished
     (counted in ``missing_runs``). ``default_fraction`` is phirl's default annotated fraction (the
@@ -302,8 +427,9 @@ def aggregate(
         groups.setdefault((dataset, variant), []).append(summary)
     rows = []
     for (dataset, variant), summaries in sorted(groups.items()):
-        returns = [float(s["eval_return"]) for s in summaries]
-        success = [float(s["eval_success"]) for s in summaries]
+        returns = _values(summaries, "eval_return")
+        success = _values(summaries, "eval_success")
+        best_return, best_success = _best(summaries, "eval_return"), _best(summaries, "eval_success")
         row: dict[str, Any] = {
             "dataset": dataset,
             "variant": variant,
@@ -313,15 +439,25 @@ def aggregate(
             "return_std": float(np.std(returns, ddof=1)) if len(returns) > 1 else 0.0,
             "success_mean": float(np.mean(success)),
             "success_std": float(np.std(success, ddof=1)) if len(success) > 1 else 0.0,
-            "t": None,
-            "p": None,
+            **dict.fromkeys(COMPARISON_FIELDS),
+            "best_runs": len(best_success),
+            "best_return_mean": float(np.mean(best_return)) if best_return else None,
+            "best_success_mean": float(np.mean(best_success)) if best_success else None,
         }
         reference = groups.get((dataset, REFERENCE))
-        if variant != REFERENCE and reference and len(reference) > 1 and len(returns) > 1:
-            t, p = welch_t_test([float(s["eval_return"]) for s in reference], returns)
-            row["t"], row["p"] = (None if np.isnan(t) else t), (None if np.isnan(p) else p)
+        if variant != REFERENCE and reference:
+            row.update(_comparison(summaries, reference))
         rows.append(row)
-    return {"name": name, "rows": rows, "missing_runs": missing, "default_fraction": default_fraction}
+    return {
+        "name": name,
+        "rows": rows,
+        "missing_runs": missing,
+        "default_fraction": default_fraction,
+        "reference": REFERENCE,
+        "primary_metric": PRIMARY_METRIC,
+        "secondary_metric": SECONDARY_METRIC,
+        "std_convention": STD_CONVENTION,
+    }
 
 
 def report(out: str | os.PathLike[str], plot: bool = True) -> dict[str, Any]:
@@ -345,19 +481,77 @@ def report(out: str | os.PathLike[str], plot: bool = True) -> dict[str, Any]:
     return result
 
 
+def _num(x: float | None, fmt: str = ".2f") -> str:
+    return "" if x is None else format(x, fmt)
+
+
+def _ci(diff: float | None, low: float | None, high: float | None, scale: float = 1.0) -> str:
+    """``diff [low, high]``, or the difference alone where there is no interval."""
+    if diff is None:
+        return ""
+    if low is None or high is None:
+        return f"{scale * diff:+.2f}"
+    return f"{scale * diff:+.2f} [{scale * low:+.2f}, {scale * high:+.2f}]"
+
+
 def _markdown(result: Mapping[str, Any]) -> str:
+    ref = result.get("reference", REFERENCE)
     lines = [
         f"# {result['name']}",
         "",
-        "| dataset | variant | runs | return (mean +- std) | success (mean +- std) | Welch t vs phirl | p |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        f"Primary metric: {result.get('primary_metric', PRIMARY_METRIC)}. Mean +- std over seeds "
+        f"(std: {result.get('std_convention', STD_CONVENTION)}). diff = variant - {ref} on the same "
+        "dataset, with its 95% CI (Welch-Satterthwaite df); Hedges' g of the returns (pooled sd); "
+        "Welch's two-sided p; seeds per arm for 80% power at two-sided alpha 0.05 to detect the "
+        "observed g; paired: the return difference over the seeds both have. p >= 0.05 is absence "
+        "of evidence, not evidence of equivalence: read the CI and the seeds needed.",
+        "",
+        f"| dataset | variant | runs | return (mean +- std) | success (mean +- std) "
+        f"| return diff vs {ref} (95% CI) | Hedges g | Welch p | seeds/arm for 80% power "
+        f"| success diff vs {ref}, points (95% CI) | success p | paired return diff (n, p) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in result["rows"]:
-        t = "" if r["t"] is None else f"{r['t']:.2f}"
-        p = "" if r["p"] is None else f"{r['p']:.3f}"
         ret = f"{r['return_mean']:.2f} +- {r['return_std']:.2f}"
         succ = f"{100 * r['success_mean']:.0f}% +- {100 * r['success_std']:.0f}%"
-        lines.append(f"| {r['dataset']} | {r['variant']} | {r['runs']} | {ret} | {succ} | {t} | {p} |")
+        seeds = _num(r.get("seeds_needed"), "d")
+        if not seeds and r.get("hedges_g"):  # an effect, but past the search's cap
+            seeds = f"> {MAX_SEEDS}"
+        pair = ""
+        if r.get("paired_diff") is not None:
+            pair = f"{r['paired_diff']:+.2f} ({r['paired_n']}, p {_num(r.get('paired_p'), '.3f') or '-'})"
+        cols = [
+            r["dataset"],
+            r["variant"],
+            str(r["runs"]),
+            ret,
+            succ,
+            _ci(r.get("diff"), r.get("ci_low"), r.get("ci_high")),
+            _num(r.get("hedges_g")),
+            _num(r.get("p"), ".3f"),
+            seeds,
+            _ci(r.get("success_diff"), r.get("success_ci_low"), r.get("success_ci_high"), 100),
+            _num(r.get("success_p"), ".3f"),
+            pair,
+        ]
+        lines.append("| " + " | ".join(cols) + " |")
+    lines += [
+        "",
+        f"## Secondary: {result.get('secondary_metric', SECONDARY_METRIC)}",
+        "",
+        "| dataset | variant | runs with a best | best return (mean) | best success (mean) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for r in result["rows"]:
+        best_success = r.get("best_success_mean")
+        cols = [
+            r["dataset"],
+            r["variant"],
+            str(r.get("best_runs", 0)),
+            _num(r.get("best_return_mean")),
+            "" if best_success is None else f"{100 * best_success:.0f}%",
+        ]
+        lines.append("| " + " | ".join(cols) + " |")
     if result["missing_runs"]:
         lines += ["", f"{result['missing_runs']} runs have not finished."]
     return "\n".join(lines) + "\n"

@@ -49,7 +49,16 @@ from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
 from phirl.common.vec_env import GroupedSubprocVecEnv
 from phirl.demos.hdf5 import Demo, DemoDataset, read_dataset, write_dataset
-from phirl.evaluate import EvalResult, evaluate
+from phirl.evaluate import (
+    FINAL_FIRST_SEED,
+    SELECTION_EPISODES,
+    SELECTION_FIRST_SEED,
+    EvalResult,
+    SeedOverlapError,
+    check_seeds,
+    evaluate,
+    seed_range,
+)
 from phirl.labels.preferences import PreferenceLabel, read_preferences
 from phirl.labels.progress import AnnotatorError, DemoProgress
 from phirl.labels.progress_model import ProgressModel, ProgressModelAnnotator
@@ -165,10 +174,17 @@ class TrainConfig:
     online: OnlineConfig = field(default_factory=OnlineConfig)
     #: Evaluate every n rounds during training (0: only at the end).
     eval_every: int = 10
-    #: Episodes per evaluation during training (seeds 1..n).
-    eval_episodes_during: int = 20
-    #: Episodes of the final evaluation (seeds 1..n; the paper uses 100).
+    #: Episodes per evaluation during training (env seeds from ``selection_first_seed``).
+    eval_episodes_during: int = SELECTION_EPISODES
+    #: Episodes of the final evaluation (env seeds from ``eval_first_seed``; the paper uses 100).
     eval_episodes: int = 100
+    #: First env seed of the final evaluation (seeds ``eval_first_seed .. + eval_episodes - 1``).
+    #: None of them may be a demo's reset seed (the policy would start in a demonstrated scene) or a
+    #: selection seed; the default lies far above the seeds demos are generated with.
+    eval_first_seed: int = FINAL_FIRST_SEED
+    #: First env seed of the in-training evaluations (``eval_episodes_during`` of them), on which
+    #: ``keep_best`` selects a policy: apart from the demos' and the final evaluation's seeds.
+    selection_first_seed: int = SELECTION_FIRST_SEED
     #: Checkpoint every n rounds (0: never).
     checkpoint_every: int = 10
     #: Scale the learned reward PPO sees by a running mean and std over every reward given so far
@@ -252,10 +268,17 @@ def expert_transitions(
     return Transitions.concatenate(parts)
 
 
+#: Entropy key of the annotated subset's stream (``default_rng([seed, ANNOTATED_STREAM])``).
+ANNOTATED_STREAM = 3
+
+
 def choose_annotated(
     dataset: DemoDataset, labels: Mapping[str, DemoProgress], fraction: float, seed: int
 ) -> dict[str, DemoProgress]:
-    """A seeded random ``fraction`` of the dataset's demos, among those that have labels."""
+    """A seeded random ``fraction`` of the dataset's demos, among those that have labels.
+
+    The subsets of one seed are nested: a larger fraction holds every demo of a smaller one.
+    """
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"annotated_fraction must be in (0, 1], got {fraction}")
     candidates = [d.name for d in dataset.demos if d.name in labels]
@@ -266,9 +289,10 @@ def choose_annotated(
         raise ValueError(
             f"annotated_fraction {fraction} asks for {k} demos but only {len(candidates)} have labels"
         )
-    rng = np.random.default_rng(seed)
-    chosen = sorted(rng.choice(len(candidates), size=k, replace=False))
-    return {candidates[i]: labels[candidates[i]] for i in chosen}
+    # One seeded order of the candidates, cut at k: every variant of a seed (ablations, and larger
+    # fractions, which hold the smaller ones' demos) annotates the same demos.
+    order = np.random.default_rng([seed, ANNOTATED_STREAM]).permutation(len(candidates))
+    return {candidates[i]: labels[candidates[i]] for i in sorted(order[:k])}
 
 
 def label_set_hash(labels: Mapping[str, DemoProgress]) -> str:
@@ -317,6 +341,7 @@ class Trainer:
         # Before anything draws: the reward net's initial weights come from torch's global RNG.
         set_random_seed(config.seed)
         self.dataset = read_dataset(config.demos)
+        self._check_seeds()
         self.env_kwargs = {**self.dataset.env_args.get("env_kwargs", {}), **config.env_kwargs}
         probe = make_env(config.task, **self.env_kwargs)
         self.obs_keys = obs_keys_for(probe, self.dataset)
@@ -381,6 +406,37 @@ class Trainer:
         self.elapsed = 0.0
         self.reward_stats = RunningMeanStd(shape=())
         self.best_eval: dict[str, Any] | None = None
+
+    def _check_seeds(self) -> None:
+        """Evaluation seeds apart from the demos' scenes and from each other, before any training.
+
+        Final (``eval_first_seed``) and selection (``selection_first_seed``, used only when the run
+        evaluates during training) seeds are checked against the dataset's reset seeds (when it
+        records them) and each other. Online rounds roll out on training scenes, env seeds
+        ``1_000_000 + seed * 10_000 + round * trajectories + i`` (``_online_round``): below
+        :data:`SELECTION_FIRST_SEED` for seeds < 99,900 while ``(rounds + 1) * trajectories`` stays
+        within 10,000; checked here for the run's actual budget.
+        """
+        cfg = self.config
+        for name in ("eval_first_seed", "selection_first_seed"):
+            if getattr(cfg, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(cfg, name)}")
+        in_training = bool(cfg.eval_every or cfg.bc_epochs)
+        self.eval_seeds = seed_range(cfg.eval_first_seed, cfg.eval_episodes)
+        during = cfg.eval_episodes_during if in_training else 0
+        self.selection_seeds = seed_range(cfg.selection_first_seed, during)
+        self.demo_seeds = self.dataset.reset_seeds()
+        check_seeds(self.eval_seeds, self.demo_seeds, self.selection_seeds)
+        if cfg.online.every:
+            rounds = -(-cfg.total_steps // max(1, cfg.n_envs * cfg.ppo.n_steps))
+            first = 1_000_000 + cfg.seed * 10_000
+            online = range(first, first + (rounds + 1) * cfg.online.trajectories)
+            for what, seeds in (("evaluation", self.eval_seeds), ("selection", self.selection_seeds)):
+                if seeds and online.start < seeds.stop and seeds.start < online.stop:
+                    raise SeedOverlapError(
+                        f"online rollouts' env seeds {online.start}..{online.stop - 1} reach the {what} "
+                        f"seeds {seeds.start}..{seeds.stop - 1}: use a smaller seed (< 99,900) or move them"
+                    )
 
     def make_learner(self) -> RewardLearner:
         """The reward learner for ``config.algo`` (override to add a method)."""
@@ -455,11 +511,16 @@ class Trainer:
         """The deterministic policy, for evaluation."""
         return lambda obs: self.model.predict(obs, deterministic=True)[0]
 
-    def evaluate(self, episodes: int) -> EvalResult:
-        """Evaluate the current policy on a fresh env, seeds 1..episodes."""
+    def evaluate(self, episodes: int, first_seed: int | None = None) -> EvalResult:
+        """Evaluate the current policy on a fresh env, env seeds ``first_seed .. + episodes - 1``.
+
+        By default (None) the selection seeds (``selection_first_seed``), those of in-training
+        evaluations; :meth:`finish` passes the final evaluation's ``eval_first_seed``.
+        """
+        first = self.config.selection_first_seed if first_seed is None else first_seed
         env = make_env(self.config.task, **self.env_kwargs)
         try:
-            return evaluate(env, self.policy_fn(), range(1, episodes + 1))
+            return evaluate(env, self.policy_fn(), seed_range(first, episodes))
         finally:
             env.close()
 
@@ -593,7 +654,13 @@ class Trainer:
                     start += dims[k]
                 demos.append(
                     Demo.from_episode(
-                        f"online_r{self.round}_{i}", states, actions, rewards, split, operator="policy"
+                        f"online_r{self.round}_{i}",
+                        states,
+                        actions,
+                        rewards,
+                        split,
+                        operator="policy",
+                        reset_seed=seed + i,
                     )
                 )
         finally:
@@ -789,7 +856,7 @@ class Trainer:
         if self._render_env is not None:
             self._render_env.close()
             self._render_env = None
-        result = self.evaluate(cfg.eval_episodes)
+        result = self.evaluate(cfg.eval_episodes, cfg.eval_first_seed)
         self.reward_net.save(str(self.out / "reward_net.pt"))
         self.model.save(self.out / "policy.zip")
         summary = {
@@ -802,6 +869,9 @@ class Trainer:
             "steps_per_s": round(self.model.num_timesteps / train_time, 1) if train_time > 0 else None,
             **result.summary(),
             "eval_returns": result.returns,
+            "eval_seeds": {"first": cfg.eval_first_seed, "count": cfg.eval_episodes},
+            "selection_seeds": {"first": cfg.selection_first_seed, "count": len(self.selection_seeds)},
+            "demo_seeds": self.demo_seeds,
             "best_eval": self.best_eval,
             "num_demos": len(self.dataset.demos),
             "annotated_demos": sorted(self.labels),

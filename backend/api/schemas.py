@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from backend.db.models import Choice, Mode, Role, Source
 from phirl.algos import NEEDS_PREFERENCES, NEEDS_PROGRESS
+from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
 
 #: Progress on the 0-100 scale; NaN and infinities are refused.
 Progress = Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
@@ -16,6 +17,8 @@ Progress = Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
 INT_MAX = 2_147_483_647
 #: A row id in a request body.
 Id = Annotated[int, Field(ge=1, le=INT_MAX)]
+#: The first env seed of an evaluation: numpy seeds below 2**32, with room for its episodes.
+FirstSeed = Annotated[int, Field(ge=0, le=2**32 - 1_000_001)]
 #: A server-side path: no NUL bytes (the OS refuses them).
 ServerPath = Annotated[str, Field(min_length=1, max_length=4096, pattern=r"^[^\x00]+$")]
 
@@ -285,6 +288,7 @@ class AlignParams(_Strict):
     """PHIRL's alignment terms; see ``phirl.algos.phirl.AlignmentConfig``."""
 
     margin: float = Field(default=0.1, ge=0.0, le=100.0)
+    margin_relative: bool = False
     lambda_delta: float = Field(default=1.0, ge=0.0, le=1e4)
     lambda_magnitude: float = Field(default=1.0, ge=0.0, le=1e4)
     lambda_potential: float = Field(default=1.0, ge=0.0, le=1e4)
@@ -302,6 +306,7 @@ class PrefParams(_Strict):
     batch_pairs: int = Field(default=64, ge=1, le=100_000)
     assumed_error: float = Field(default=0.1, ge=0.0, lt=1.0)
     pref_weight: float = Field(default=1.0, ge=0.0, le=1e4)
+    segment_score: Literal["increment", "sum"] = "increment"
 
 
 class Rank2RewardParams(_Strict):
@@ -350,6 +355,12 @@ class TrainJob(_Strict):
     seed: int = Field(default=0, ge=0, le=INT_MAX)
     steps: int = Field(default=200_000, ge=1, le=100_000_000)
     eval_episodes: int = Field(default=100, ge=1, le=10_000)
+    #: The final evaluation's env seeds start here (``phirl.train.TrainConfig.eval_first_seed``).
+    #: They, and the selection seeds, must not be reset seeds of the dataset's demos, nor overlap
+    #: each other: 422 naming the overlap otherwise.
+    eval_first_seed: FirstSeed = FINAL_FIRST_SEED
+    #: In-training evaluations' env seeds start here (``keep_best`` selects a policy on them).
+    selection_first_seed: FirstSeed = SELECTION_FIRST_SEED
     n_envs: int = Field(default=8, ge=1, le=256)
     bc_epochs: int = Field(default=0, ge=0, le=10_000)
     #: Scale PPO's reward by running statistics (see ``phirl.train.TrainConfig.normalize_reward``).
@@ -392,8 +403,10 @@ class EvaluateJob(_Strict):
     episodes: int = Field(default=100, ge=1, le=10_000)
     #: ``final`` (the run's last policy) or ``best`` (its best in-training evaluation, when kept).
     policy: Literal["final", "best"] = "final"
-    #: Episodes use env seeds ``first_seed .. first_seed + episodes - 1`` (the paper: 1..100).
-    first_seed: int = Field(default=1, ge=0, le=INT_MAX - 10_000)
+    #: Episodes use env seeds ``first_seed .. first_seed + episodes - 1``; null (the default): the
+    #: training run's own final seeds. Seeds that overlap its demos' reset seeds or its in-training
+    #: evaluations' are refused (422).
+    first_seed: FirstSeed | None = None
 
 
 JobSpec = Annotated[TrainJob | RenderJob | EvaluateJob, Field(discriminator="kind")]
@@ -463,6 +476,12 @@ class ExperimentCreate(_Strict):
         default_factory=lambda: [0.2], min_length=1, max_length=10
     )
     ablations: list[Ablation] = Field(default_factory=lambda: ["none"], min_length=1, max_length=5)
+    #: Seeds for some variants instead of ``seeds`` (e.g. ``{"phirl": [0..9], "airl": [0..9]}``: the
+    #: headline pair with more seeds); a variant the grid does not make is refused.
+    seeds_by_variant: dict[
+        Annotated[str, Field(max_length=60)],
+        Annotated[list[Annotated[int, Field(ge=0, le=INT_MAX)]], Field(min_length=1, max_length=100)],
+    ] = Field(default_factory=dict, max_length=20)
     #: :class:`TrainJob` fields every run shares (not algo, dataset, campaigns, seed or fraction).
     base: dict[str, Any] = Field(default_factory=dict)
     #: Overrides per method on top of ``base`` (e.g. ``{"ppo": {"normalize_reward": false}}``).

@@ -9,6 +9,7 @@ the finished jobs' summaries with ``phirl.experiment.aggregate``.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,7 +17,9 @@ from pydantic import ValidationError
 
 from backend.api.schemas import ExperimentCreate, ExperimentRunOut, TrainJob
 from backend.db.models import Experiment, Job, JobStatus
+from backend.services.jobs import check_train_seeds
 from phirl.algos import NEEDS_PREFERENCES, NEEDS_PROGRESS
+from phirl.evaluate import SeedOverlapError
 from phirl.experiment import ABLATIONS, Run, aggregate, grid_runs
 
 #: The most runs one experiment may hold (a typo in ``seeds`` should not queue ten thousand jobs).
@@ -75,7 +78,14 @@ def plan(body: ExperimentCreate) -> list[PlannedRun]:
         raise ExperimentError(errors)
     planned: list[PlannedRun] = []
     for i, ds in enumerate(body.datasets):
-        runs = grid_runs(ds.name, body.methods, body.seeds, body.annotated_fractions, body.ablations)
+        runs = grid_runs(
+            ds.name, body.methods, body.seeds, body.annotated_fractions, body.ablations, body.seeds_by_variant
+        )
+        unknown = sorted(set(body.seeds_by_variant) - {r.variant for r in runs})
+        if unknown:
+            raise ExperimentError(
+                [{"loc": ["body", "seeds_by_variant"], "msg": f"no such variant in the grid: {unknown}"}]
+            )
         if len(planned) + len(runs) > MAX_RUNS:
             raise ExperimentError(
                 [{"loc": ["body"], "msg": f"more than {MAX_RUNS} runs; split the grid into experiments"}]
@@ -107,6 +117,30 @@ def plan(body: ExperimentCreate) -> list[PlannedRun]:
     return planned
 
 
+def check_seeds(
+    body: ExperimentCreate, planned: list[PlannedRun], demo_seeds: Mapping[int, list[int] | None]
+) -> None:
+    """Every run's evaluation seeds apart from its dataset's demo reset seeds and from each other.
+
+    ``demo_seeds`` maps dataset ids to their files' reset seeds (None: not recorded). Raises
+    :class:`ExperimentError` naming the dataset, the run and the overlap.
+    """
+    index = {ds.name: i for i, ds in enumerate(body.datasets)}
+    for p in planned:
+        spec = p.spec
+        try:
+            check_train_seeds(
+                spec.eval_first_seed,
+                spec.eval_episodes,
+                spec.selection_first_seed,
+                demo_seeds.get(spec.dataset_id),
+            )
+        except SeedOverlapError as exc:
+            loc = ["body", "datasets", str(index[p.run.dataset])]
+            msg = f"dataset {p.run.dataset!r} (id {spec.dataset_id}), run {p.run.path}: {exc}"
+            raise ExperimentError([{"loc": loc, "msg": msg}]) from exc
+
+
 def run_out(job: Job) -> ExperimentRunOut:
     """One run of an experiment as the API shows it."""
     dataset, variant, seed = (job.experiment_run or "?/?/seed0").split("/")
@@ -131,10 +165,14 @@ def counts(experiment: Experiment) -> dict[str, int]:
 
 
 def report(experiment: Experiment) -> dict[str, Any]:
-    """``phirl.experiment.aggregate`` over the runs that succeeded (the others count as missing)."""
+    """``phirl.experiment.aggregate`` over the runs that succeeded (the others count as missing).
+
+    A summary without its ``seed`` gets the run's (from its cell), so the paired comparison by
+    seed covers every finished run.
+    """
     entries = []
     for job in experiment.jobs:
         out = run_out(job)
-        summary = job.result if job.status == JobStatus.succeeded else None
+        summary = {"seed": out.seed, **(job.result or {})} if job.status == JobStatus.succeeded else None
         entries.append((out.dataset, out.variant, summary))
     return aggregate(experiment.name, entries, default_fraction=experiment.spec["annotated_fractions"][0])

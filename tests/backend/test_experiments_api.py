@@ -9,8 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from scipy import stats
 
 from backend.db.models import Job, JobStatus
 from backend.db.session import session_scope
@@ -106,8 +108,20 @@ def test_a_grid_becomes_one_job_per_run(client: TestClient, demo_file: Path) -> 
         7.0711, abs=1e-4
     )
     assert rows["airl"]["success_mean"] == pytest.approx(0.1)
-    # Welch: t = (15 - 2) / sqrt(50/2 + 2/2) = 2.5495
-    assert rows["airl"]["t"] == pytest.approx(2.5495, abs=1e-4) and rows["pref"]["t"] is None
+    # against phirl, the variant first: diff = 2 - 15 = -13; Welch t = -13 / sqrt(2/2 + 50/2) = -2.5495,
+    # df = 26^2 / (1^2 + 25^2) = 1.0799; Hedges g = -13 / sqrt((2 + 50) / 2) * (1 - 3 / 7) = -1.4569
+    airl = rows["airl"]
+    assert airl["t"] == pytest.approx(-2.5495, abs=1e-4) and rows["pref"]["t"] is None
+    assert airl["diff"] == -13.0 and airl["df"] == pytest.approx(676 / 626)
+    half = stats.t.ppf(0.975, 676 / 626) * np.sqrt(26)
+    assert (airl["ci_low"], airl["ci_high"]) == (pytest.approx(-13 - half), pytest.approx(-13 + half))
+    assert airl["hedges_g"] == pytest.approx(-1.4569, abs=1e-4) and airl["seeds_needed"] >= 2
+    assert airl["success_diff"] == pytest.approx(0.1 - 0.75) and airl["success_p"] is not None
+    # paired by the runs' seeds (0 and 1): 1 - 10 = -9, 3 - 20 = -17, t = -13 / (sqrt(32) / sqrt(2))
+    assert (airl["paired_n"], airl["paired_diff"]) == (2, -13.0)
+    assert airl["paired_p"] == pytest.approx(2 * stats.t.sf(13 / 4, 1))
+    assert rows["phirl"]["diff"] is None and rows["phirl"]["best_runs"] == 0
+    assert report["primary_metric"].startswith("final policy") and report["reference"] == "phirl"
     png = client.get(f"/api/experiments/{accepted['id']}/report.png")
     assert (
         png.status_code == 200
@@ -122,6 +136,24 @@ def test_a_grid_becomes_one_job_per_run(client: TestClient, demo_file: Path) -> 
     # cancel: the queued runs at once, the finished ones stay
     cancelled = client.post(f"/api/experiments/{accepted['id']}/cancel").json()
     assert cancelled["counts"] == {"queued": 0, "running": 0, "succeeded": 5, "failed": 1, "cancelled": 4}
+
+
+def test_seeds_by_variant_gives_the_headline_pair_more_seeds(client: TestClient, demo_file: Path) -> None:
+    ids = _seed(client, demo_file)
+    grid = {**_grid(*ids), "seeds_by_variant": {"phirl": [0, 1, 2, 3], "airl": [0, 1, 2, 3]}}
+    r = client.post("/api/experiments", json=grid)
+    assert r.status_code == 202, r.text
+    exp = client.get(f"/api/experiments/{r.json()['id']}").json()
+    seeds: dict[str, list[int]] = {}
+    for run in exp["runs"]:
+        seeds.setdefault(run["variant"], []).append(run["seed"])
+    assert {v: sorted(s) for v, s in seeds.items()} == {
+        "phirl": [0, 1, 2, 3],
+        "airl": [0, 1, 2, 3],
+        "phirl-no-delta": [0, 1],
+        "phirl-f0.5": [0, 1],
+        "pref": [0, 1],
+    }
 
 
 def test_bad_grids_are_refused_whole_with_nothing_queued(client: TestClient, demo_file: Path) -> None:
@@ -154,6 +186,8 @@ def test_bad_grids_are_refused_whole_with_nothing_queued(client: TestClient, dem
         ({"datasets": [{**grid["datasets"][0], "dataset_id": 999}]}, 404, "dataset 999"),
         ({"datasets": [{**grid["datasets"][0], "name": "m h"}]}, 422, "name"),
         ({"datasets": []}, 422, "datasets"),
+        ({"seeds_by_variant": {"phirl-f0.3": [0, 1]}}, 422, "no such variant"),
+        ({"seeds_by_variant": {"airl": []}}, 422, "seeds_by_variant"),
     ]
     for change, code, text in bad:
         r = client.post("/api/experiments", json={**grid, **change})

@@ -9,8 +9,9 @@ import pytest
 import torch
 
 from phirl.demos.hdf5 import Demo, DemoDataset
+from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED, SeedOverlapError
 from phirl.labels.progress import DemoProgress, Segment, equal_segments
-from phirl.train import PPOConfig, TrainConfig, Trainer, choose_annotated, label_set_hash
+from phirl.train import OnlineConfig, PPOConfig, TrainConfig, Trainer, choose_annotated, label_set_hash
 from tests.phirl.tiny import TINY, tiny_config
 
 config = tiny_config
@@ -38,6 +39,15 @@ def test_phirl_run_writes_every_artefact(tmp_path: Path, mh_files) -> None:
     # 20% of 36 demos, all labelled -> 7 annotated demos, traced by name and hash
     assert len(summary["annotated_demos"]) == 7
     assert len(summary["label_hash"]) == 64
+    # which scenes were evaluated: final, selection (keep_best) and demo seeds, all apart
+    assert summary["eval_seeds"] == {"first": FINAL_FIRST_SEED, "count": 3}
+    assert summary["selection_seeds"] == {"first": SELECTION_FIRST_SEED, "count": 2}
+    assert summary["demo_seeds"] == list(range(36))  # the mh fixture: generate_fastlift(seed=0)
+    final = set(range(FINAL_FIRST_SEED, FINAL_FIRST_SEED + 3))
+    selection = set(range(SELECTION_FIRST_SEED, SELECTION_FIRST_SEED + 2))
+    assert not final & selection and not final & set(summary["demo_seeds"])
+    assert not selection & set(summary["demo_seeds"])
+    assert json.loads((tmp_path / "summary.json").read_text())["eval_seeds"] == summary["eval_seeds"]
 
 
 def test_airl_needs_no_labels(tmp_path: Path, mh_files) -> None:
@@ -97,6 +107,12 @@ def test_annotated_fraction_is_seeded_and_bounded(mh_files, mh_dataset) -> None:
     assert len(a) == 18
     assert a.keys() == choose_annotated(mh_dataset, labels, 0.5, seed=3).keys()
     assert a.keys() != choose_annotated(mh_dataset, labels, 0.5, seed=4).keys()
+    # paired variants: a seed's smaller share is inside its larger one
+    small, big = (
+        choose_annotated(mh_dataset, labels, 0.2, seed=3),
+        choose_annotated(mh_dataset, labels, 1.0, seed=3),
+    )
+    assert len(small) == 7 and set(small) < set(a) < set(big)
     assert label_set_hash(a) == label_set_hash(dict(reversed(list(a.items()))))
     few = dict(list(labels.items())[:3])
     with pytest.raises(ValueError, match="only 3 have labels"):
@@ -110,6 +126,32 @@ def test_bad_configs_are_rejected(mh_files) -> None:
         Trainer(config(mh_files, labels=None), "unused")
     with pytest.raises(ValueError, match=r"unknown fields \['bogus'\]"):
         TrainConfig.from_dict({"bogus": 1})
+
+
+def test_evaluation_seeds_in_demos_scenes_are_refused_before_training(
+    tmp_path: Path, mh_files, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import phirl.train
+
+    def never(*_a, **_k):  # type: ignore[no-untyped-def]
+        raise AssertionError("built an env or a learner before checking the seeds")
+
+    monkeypatch.setattr(phirl.train, "make_env", never)
+    monkeypatch.setattr(Trainer, "make_learner", never)
+    out = tmp_path / "run"
+    # the mh fixture's demos were reset with seeds 0..35
+    with pytest.raises(SeedOverlapError, match=r"evaluation seeds 30\.\.32 overlap 3 demo reset seeds"):
+        Trainer(config(mh_files, eval_first_seed=30), out)
+    with pytest.raises(SeedOverlapError, match=r"selection seeds 1\.\.2 overlap 2 demo reset seeds"):
+        Trainer(config(mh_files, selection_first_seed=1), out)
+    with pytest.raises(SeedOverlapError, match="overlap 2 selection seeds"):
+        Trainer(config(mh_files, eval_first_seed=5000, selection_first_seed=5001), out)
+    # online rollouts' training scenes (1_000_000 + seed * 10_000 + ...) must not reach them either
+    with pytest.raises(SeedOverlapError, match="online rollouts"):
+        Trainer(config(mh_files, eval_first_seed=1_000_010, online=OnlineConfig(every=1)), out)
+    with pytest.raises(ValueError, match="eval_first_seed must be >= 0"):
+        Trainer(config(mh_files, eval_first_seed=-1), out)
+    assert not out.exists()
 
 
 def test_config_round_trips_through_json() -> None:

@@ -16,7 +16,7 @@ from backend.api.routes.jobs import check_campaigns
 from backend.api.schemas import ExperimentAccepted, ExperimentCreate, ExperimentOut
 from backend.db.models import Dataset, Experiment, JobKind
 from backend.services import experiments as svc
-from backend.services.jobs import QueueError, create_job, request_cancel, send_all
+from backend.services.jobs import QueueError, create_job, dataset_reset_seeds, request_cancel, send_all
 
 router = APIRouter(tags=["experiments"])
 
@@ -49,13 +49,17 @@ def submit_experiment(
 ) -> ExperimentAccepted:
     """Queue every run of a grid as a training job; 202 with the experiment's id and the jobs'.
 
-    A grid with any invalid run is refused whole (422 naming the field), with nothing queued.
+    A grid with any invalid run is refused whole (422 naming the field), with nothing queued; so is
+    one whose evaluation seeds overlap a dataset's demo reset seeds (or each other).
     """
+    demo_seeds = {}
     for ds in body.datasets:
-        get_or_404(session, Dataset, ds.dataset_id, "dataset")
+        dataset: Dataset = get_or_404(session, Dataset, ds.dataset_id, "dataset")  # type: ignore[assignment]
         check_campaigns(session, ds.dataset_id, ds.campaign_id, ds.preference_campaign_id)
+        demo_seeds[ds.dataset_id] = dataset_reset_seeds(dataset.path)
     try:
         planned = svc.plan(body)
+        svc.check_seeds(body, planned, demo_seeds)
     except svc.ExperimentError as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, exc.errors) from exc
     experiment = Experiment(name=body.name, spec=body.model_dump(mode="json"), created_by=who.id)
@@ -93,8 +97,13 @@ def read_experiment(experiment_id: PathId, session: SessionDep, _who: Researcher
 def experiment_report(experiment_id: PathId, session: SessionDep, _who: Researcher) -> dict[str, Any]:
     """The table: per dataset and variant, the final evaluations over the finished runs.
 
-    Mean and std of return and success, and Welch's t-test against phirl
-    (``phirl.experiment.aggregate``); runs not finished count as missing.
+    The primary metric is the final policy's evaluation (``primary_metric``): mean and std (ddof
+    1) of return and success; against phirl on the same dataset, the difference with its 95% CI
+    (``diff``, ``ci_low``, ``ci_high``; ``success_*`` for the success rate), Welch's ``t``, ``p``
+    and ``df``, ``hedges_g``, ``seeds_needed`` per arm for 80% power, and the paired test over the
+    seeds both have (``paired_n``, ``paired_diff``, ``paired_p``); secondary, the in-training best
+    (``best_return_mean``, ``best_success_mean`` over ``best_runs``). See
+    ``phirl.experiment.aggregate``; runs not finished count as missing.
     """
     return svc.report(_experiment(session, experiment_id))
 
