@@ -2,10 +2,20 @@
 
 **Pref** (Christiano et al., 2017, "Deep reinforcement learning from human preferences"): a reward
 ``r(s)`` (the reward net's ``g``) is fit to pairwise judgements of segments with the
-Bradley-Terry model over segment returns ``R(sigma) = sum of r over the states the segment
-reaches``::
+Bradley-Terry model over a score ``R(sigma)`` of each segment::
 
     P(left > right) = e / 2 + (1 - e) * sigmoid(R(left) - R(right))
+
+The model must be able to represent its judge. Our annotators (the app's preference mode, and the
+simulated judge in ``phirl.labels.preferences``) answer "which segment made more progress", a
+judgement of the progress *change* over the segment, so the default score is the change of ``g``
+over it, ``R = g(s_end) - g(s_start)`` (``segment_score="increment"``), the same quantity PHIRL's
+temporal-delta term aligns. Christiano et al.'s ``R = sum of r over the states the segment reaches``
+(``"sum"``) fits a judge of summed reward; against a progress-change judge it cannot fit (on the
+fast task, 240/60 pairs of 36 MH demos: 0.67-0.71 held-out pair accuracy and Spearman 0.19 with
+true progress, against 0.86-0.93 and 0.78-0.86 for the increment, docs/BENCHMARKS.md) since a sum
+of a state-only quantity grows with where the segment sits and how long it is, not with what it
+achieved.
 
 where ``e`` (``assumed_error``, 0.1 as in the paper) is the chance the judge answered at random.
 The loss is the cross-entropy with target 1 (``left``), 0 (``right``) or 1/2 (``equal``);
@@ -38,6 +48,9 @@ from phirl.algos.base import LogPiFn
 from phirl.common.types import Transitions
 from phirl.labels.preferences import PreferenceLabel
 from phirl.rewards.net import RewardNet
+
+#: Entropy key of AIRL+Pref's preference-sampling stream (``default_rng([seed, PREF_STREAM])``).
+PREF_STREAM = 2
 
 #: Target probability that ``left`` is preferred, by answer (``skip`` is not used).
 TARGETS = {"left": 1.0, "right": 0.0, "equal": 0.5}
@@ -72,11 +85,15 @@ class PrefConfig:
     assumed_error: float = 0.1
     #: Weight of the preference loss (AIRL+Pref; Pref's only loss is unweighted).
     pref_weight: float = 1.0
+    #: A segment's score in the Bradley-Terry model: "increment" (``g(end) - g(start)``, matching a
+    #: judge of progress made) or "sum" (sum of ``g`` over the frames it reaches, Christiano et al.'s
+    #: form for a judge of summed reward).
+    segment_score: str = "increment"
 
 
 @dataclass
 class PreferenceSet:
-    """Judged segment pairs as tensors: the frames each segment reaches, and their segment ids."""
+    """Judged segment pairs as tensors: each segment's frames, and their segment ids."""
 
     #: Frames reached by every segment, concatenated.
     obs: torch.Tensor
@@ -86,6 +103,9 @@ class PreferenceSet:
     left: torch.Tensor
     right: torch.Tensor
     target: torch.Tensor
+    #: Per segment: the frame it starts at and the frame it ends at.
+    start_obs: torch.Tensor | None = None
+    end_obs: torch.Tensor | None = None
 
     @property
     def num_pairs(self) -> int:
@@ -102,6 +122,8 @@ class PreferenceSet:
         index: dict[tuple[str, int, int], int] = {}
         parts: list[np.ndarray] = []
         seg_ids: list[np.ndarray] = []
+        starts: list[np.ndarray] = []
+        ends: list[np.ndarray] = []
         left, right, target = [], [], []
 
         def segment_id(ref: Any) -> int:
@@ -115,6 +137,8 @@ class PreferenceSet:
                     raise ValueError(f"{ref.demo}: segment {span} is outside its {len(obs)} frames")
                 index[key] = len(index)
                 parts.append(obs[ref.start_step + 1 : ref.end_step + 1])
+                starts.append(obs[ref.start_step])
+                ends.append(obs[ref.end_step])
                 seg_ids.append(np.full(ref.end_step - ref.start_step, index[key]))
             return index[key]
 
@@ -125,31 +149,53 @@ class PreferenceSet:
             right.append(segment_id(lab.right))
             target.append(TARGETS[lab.label])
         dim = next(iter(frames.values())).shape[1] if frames else 0
+
+        def stack(rows: list[np.ndarray]) -> torch.Tensor:
+            return torch.as_tensor(np.stack(rows) if rows else np.zeros((0, dim)), dtype=torch.float32)
+
         return cls(
             torch.as_tensor(np.concatenate(parts) if parts else np.zeros((0, dim)), dtype=torch.float32),
             torch.as_tensor(np.concatenate(seg_ids) if seg_ids else np.zeros(0), dtype=torch.int64),
             torch.as_tensor(left, dtype=torch.int64),
             torch.as_tensor(right, dtype=torch.int64),
             torch.as_tensor(target, dtype=torch.float32),
+            stack(starts),
+            stack(ends),
         )
 
     def segment_returns(self, reward_net: RewardNet) -> torch.Tensor:
-        """``R`` of every segment: the sum of ``g`` over the frames it reaches."""
+        """Christiano et al.'s ``R`` of every segment: the sum of ``g`` over the frames it reaches."""
         g = reward_net.g(self.obs)
         num = int(self.segment.max()) + 1 if self.segment.numel() else 0
         return torch.zeros(num, dtype=g.dtype).index_add(0, self.segment, g)
 
-    def loss(self, reward_net: RewardNet, pairs: torch.Tensor, assumed_error: float) -> torch.Tensor:
+    def segment_increments(self, reward_net: RewardNet) -> torch.Tensor:
+        """``g(end) - g(start)`` of every segment: the progress it made, in the reward's units."""
+        if self.start_obs is None or self.end_obs is None:
+            raise ValueError("this PreferenceSet was built without segment start and end frames")
+        return reward_net.g(self.end_obs) - reward_net.g(self.start_obs)
+
+    def segment_scores(self, reward_net: RewardNet, score: str = "increment") -> torch.Tensor:
+        """Every segment's score for the Bradley-Terry model: ``"increment"`` or ``"sum"``."""
+        if score == "increment":
+            return self.segment_increments(reward_net)
+        if score == "sum":
+            return self.segment_returns(reward_net)
+        raise ValueError(f"segment_score must be 'increment' or 'sum', got {score!r}")
+
+    def loss(
+        self, reward_net: RewardNet, pairs: torch.Tensor, assumed_error: float, score: str = "increment"
+    ) -> torch.Tensor:
         """The preference loss over the pairs at indices ``pairs``."""
-        returns = self.segment_returns(reward_net)
+        returns = self.segment_scores(reward_net, score)
         return preference_loss(
             returns[self.left[pairs]], returns[self.right[pairs]], self.target[pairs], assumed_error
         )
 
-    def accuracy(self, reward_net: RewardNet) -> float:
+    def accuracy(self, reward_net: RewardNet, score: str = "increment") -> float:
         """Share of strict (left/right) judgements the reward agrees with."""
         with torch.no_grad():
-            returns = self.segment_returns(reward_net)
+            returns = self.segment_scores(reward_net, score)
         strict = self.target != 0.5
         if not bool(strict.any()):
             return float("nan")
@@ -163,6 +209,8 @@ class _PreferenceSteps:
     def __init__(
         self, reward_net: RewardNet, prefs: PreferenceSet, config: PrefConfig, rng: np.random.Generator
     ):
+        if config.segment_score not in ("increment", "sum"):
+            raise ValueError(f"segment_score must be 'increment' or 'sum', got {config.segment_score!r}")
         if prefs.num_pairs == 0:
             raise ValueError("preference learning needs at least one left/right/equal judgement")
         self.reward_net, self.prefs, self.config, self.rng = reward_net, prefs, config, rng
@@ -171,7 +219,7 @@ class _PreferenceSteps:
     def step(self, weight: float = 1.0) -> float:
         n = self.prefs.num_pairs
         pairs = torch.as_tensor(self.rng.choice(n, size=min(n, self.config.batch_pairs), replace=False))
-        loss = self.prefs.loss(self.reward_net, pairs, self.config.assumed_error)
+        loss = self.prefs.loss(self.reward_net, pairs, self.config.assumed_error, self.config.segment_score)
         self.opt.zero_grad()
         (weight * loss).backward()
         self.opt.step()
@@ -180,7 +228,7 @@ class _PreferenceSteps:
     def run(self, weight: float = 1.0) -> dict[str, float]:
         losses = [self.step(weight) for _ in range(self.config.pref_steps)]
         out = {"pref_loss": float(np.mean(losses))} if losses else {}
-        out["pref_accuracy"] = self.prefs.accuracy(self.reward_net)
+        out["pref_accuracy"] = self.prefs.accuracy(self.reward_net, self.config.segment_score)
         return out
 
 
@@ -237,7 +285,9 @@ class AIRLPref(AIRL):
     ) -> None:
         super().__init__(reward_net, expert, config, seed=seed)
         self.pref_config = pref_config
-        self.pref = _PreferenceSteps(reward_net, prefs, pref_config, self.rng)
+        # Its own stream, so the discriminator's batches are AIRL's with the same seed (paired runs).
+        self.pref_rng = np.random.default_rng([seed, PREF_STREAM])
+        self.pref = _PreferenceSteps(reward_net, prefs, pref_config, self.pref_rng)
 
     def update(self, generated: Transitions, log_pi_fn: LogPiFn) -> dict[str, float]:
         """AIRL's discriminator steps, then the weighted preference steps."""
@@ -246,10 +296,16 @@ class AIRLPref(AIRL):
         return metrics
 
     def state_dict(self) -> dict[str, Any]:
-        """AIRL's state plus the preference optimiser."""
-        return {**super().state_dict(), "pref_opt": self.pref.opt.state_dict()}
+        """AIRL's state plus the preference optimiser and sampling RNG."""
+        return {
+            **super().state_dict(),
+            "pref_opt": self.pref.opt.state_dict(),
+            "pref_rng": self.pref_rng.bit_generator.state,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore from :meth:`state_dict`."""
         super().load_state_dict(state)
         self.pref.opt.load_state_dict(state["pref_opt"])
+        if "pref_rng" in state:
+            self.pref_rng.bit_generator.state = state["pref_rng"]

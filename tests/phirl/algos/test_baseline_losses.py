@@ -79,9 +79,17 @@ def test_segment_returns_sum_g_over_the_frames_a_segment_reaches() -> None:
     assert returns[prefs.left].tolist() == [3.0, 12.0, 10.0]
     assert returns[prefs.right].tolist() == [20.0, 3.0, 5.0]
     assert prefs.target.tolist() == [0.0, 1.0, 0.5]
-    assert prefs.accuracy(net) == 1.0  # both strict judgements agree with g
+    assert prefs.accuracy(net, "sum") == 1.0  # both strict judgements agree with g's sums
     p = [0.05 + 0.9 * _sigmoid(3 - 20), 0.05 + 0.9 * _sigmoid(12 - 3), 0.05 + 0.9 * _sigmoid(10 - 5)]
     by_hand = -(math.log(1 - p[0]) + math.log(p[1]) + 0.5 * math.log(p[2]) + 0.5 * math.log(1 - p[2])) / 3
+    assert prefs.loss(net, torch.arange(3), 0.1, "sum").item() == pytest.approx(by_hand, rel=1e-5)
+    # the default score: what g gained over the segment, g(end) - g(start)
+    inc = prefs.segment_scores(net)
+    assert inc[prefs.left].tolist() == [2.0, 3.0, 0.0]  # a 0->2, a 2->5, b 0->1
+    assert inc[prefs.right].tolist() == [0.0, 2.0, 1.0]  # b 1->3, a 0->2, a 4->5
+    assert prefs.accuracy(net) == 0.5  # "right" for a's +2 against b's 0 disagrees; "left" agrees
+    q = [0.05 + 0.9 * _sigmoid(2 - 0), 0.05 + 0.9 * _sigmoid(3 - 2), 0.05 + 0.9 * _sigmoid(0 - 1)]
+    by_hand = -(math.log(1 - q[0]) + math.log(q[1]) + 0.5 * math.log(q[2]) + 0.5 * math.log(1 - q[2])) / 3
     assert prefs.loss(net, torch.arange(3), 0.1).item() == pytest.approx(by_hand, rel=1e-5)
     with pytest.raises(ValueError, match="not in the dataset"):
         PreferenceSet.build(frames, [PreferenceLabel(SegmentRef("z", 0, 1), SegmentRef("a", 0, 1), "left")])

@@ -75,6 +75,30 @@ def test_pref_reward_learns_the_judgements(mh_dataset, mh_preferences: Path) -> 
     assert metrics["pref_accuracy"] >= 0.8 > before
 
 
+def test_pref_reward_fits_its_judge_on_held_out_pairs_and_scenes(mh_dataset, mh_preferences: Path) -> None:
+    """The model compares what the judge compares (progress made), so it generalises.
+
+    ``bench/pref_consistency.py`` (5 initialisations): the increment score reaches 0.83 held-out pair
+    accuracy and Spearman 0.80-0.87 with true progress on demos from disjoint scenes; the segment
+    sum (Christiano et al.'s score, for a judge of summed reward) 0.62-0.69 and 0.10-0.19.
+    """
+    from phirl.demos.generate import generate_fastlift
+    from phirl.tasks.fastlift import OBS_KEYS, progress_from_state
+
+    frames, net = _frames_and_net(mh_dataset)
+    labels = read_preferences(mh_preferences)
+    fit, held = PreferenceSet.build(frames, labels[:240]), PreferenceSet.build(frames, labels[240:])
+    Pref(net, fit, PrefConfig(pref_steps=300, lr=1e-3), seed=0).steps.run()
+    assert held.accuracy(net) >= 0.75
+    other = generate_fastlift("mh", 12, seed=10_000)  # scenes no training demo started in
+    assert not set(mh_dataset.reset_seeds() or []) & set(other.reset_seeds() or [])
+    obs = np.concatenate([d.flat_obs(OBS_KEYS) for d in other.demos])
+    truth = np.concatenate([[progress_from_state(s) for s in [*d.states, d.states[-1]]] for d in other.demos])
+    with torch.no_grad():
+        g = net.g(torch.as_tensor(obs)).numpy()
+    assert spearmanr(g, truth).statistic >= 0.7
+
+
 def test_rank2reward_progress_rises_along_the_demos(mh_dataset) -> None:
     frames, net = _frames_and_net(mh_dataset)
     learner = Rank2Reward(net, frames, Rank2RewardConfig(rank_lr=1e-3), seed=0)
