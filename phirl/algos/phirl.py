@@ -186,8 +186,12 @@ class AlignmentSet:
 class AlignmentConfig:
     """PHIRL's alignment hyperparameters; set a lambda to 0 to ablate its term."""
 
-    #: Hinge margin m.
+    #: Hinge margin m, in reward units (or, with ``margin_relative``, as a fraction of g's span).
     margin: float = 0.1
+    #: Read ``margin`` as a fraction of the span of ``g`` over the sampled demos' frames (max - min,
+    #: no gradient through it), so the margin keeps its meaning while g's scale drifts; False: the
+    #: paper's absolute margin (docs/ARCHITECTURE.md, "PHIRL as implemented").
+    margin_relative: bool = False
     #: Weight of the temporal-delta term (lambda1).
     lambda_delta: float = 1.0
     #: Weight of the magnitude term (lambda2).
@@ -243,10 +247,14 @@ class ProgressAlignment:
         h = net.h(d.obs)
         dr = g[d.trans_j] - g[d.trans_i]
         shaping = net.gamma * h[d.trans_j] - h[d.trans_i]
+        margin = c.margin
+        if c.margin_relative:
+            span = g.detach()[demo_mask[d.frame_demo]]
+            margin = c.margin * float(span.max() - span.min()) if span.numel() else 0.0
         # Keep pair indices global (they index dr), restricted to the sampled demos.
-        l_delta = temporal_delta_loss(d.dp[t_mask], dr[t_mask], c.margin)
-        l_mag = magnitude_loss(d.dp, dr, self.pair_a[p_mask], self.pair_b[p_mask], c.margin)
-        l_pot = potential_loss(d.dp[t_mask], shaping[t_mask], c.margin)
+        l_delta = temporal_delta_loss(d.dp[t_mask], dr[t_mask], margin)
+        l_mag = magnitude_loss(d.dp, dr, self.pair_a[p_mask], self.pair_b[p_mask], margin)
+        l_pot = potential_loss(d.dp[t_mask], shaping[t_mask], margin)
         if c.completion_return == "increments":
             returns = torch.zeros(d.num_demos).index_add(0, d.trans_demo, dr)
         else:
@@ -264,8 +272,13 @@ class ProgressAlignment:
             "align_magnitude": l_mag.item(),
             "align_potential": l_pot.item(),
             "align_completion": l_comp.item(),
+            "align_margin": float(margin),
         }
         return total, terms
+
+
+#: Entropy key of PHIRL's alignment-sampling stream (``default_rng([seed, ALIGN_STREAM])``).
+ALIGN_STREAM = 1
 
 
 class PHIRL(AIRL):
@@ -282,12 +295,14 @@ class PHIRL(AIRL):
         super().__init__(reward_net, expert, config, seed=seed)
         self.alignment = alignment
         self.align_opt = torch.optim.Adam(reward_net.parameters(), lr=alignment.config.align_lr)
+        # Its own stream: the discriminator's batches are then AIRL's with the same seed (paired runs).
+        self.align_rng = np.random.default_rng([seed, ALIGN_STREAM])
 
     def align_step(self) -> dict[str, float]:
         """One gradient step on ``L_align`` over a random sample of annotated demos."""
         n = self.alignment.data.num_demos
         k = min(n, self.alignment.config.align_batch_demos)
-        demos = torch.as_tensor(self.rng.choice(n, size=k, replace=False))
+        demos = torch.as_tensor(self.align_rng.choice(n, size=k, replace=False))
         loss, terms = self.alignment.loss(self.reward_net, demos)
         self.align_opt.zero_grad()
         loss.backward()
@@ -303,10 +318,16 @@ class PHIRL(AIRL):
         return metrics
 
     def state_dict(self) -> dict[str, Any]:
-        """AIRL's state plus the alignment optimiser."""
-        return {**super().state_dict(), "align_opt": self.align_opt.state_dict()}
+        """AIRL's state plus the alignment optimiser and sampling RNG."""
+        return {
+            **super().state_dict(),
+            "align_opt": self.align_opt.state_dict(),
+            "align_rng": self.align_rng.bit_generator.state,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore from :meth:`state_dict`."""
         super().load_state_dict(state)
         self.align_opt.load_state_dict(state["align_opt"])
+        if "align_rng" in state:
+            self.align_rng.bit_generator.state = state["align_rng"]

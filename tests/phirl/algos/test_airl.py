@@ -78,3 +78,36 @@ def test_state_dict_round_trip() -> None:
     b = AIRL(linear_net(gamma=0.9), batch(), AIRLConfig(), seed=2)
     b.load_state_dict(a.state_dict())
     assert a.rng.integers(0, 1000) == b.rng.integers(0, 1000)
+
+
+def test_phirl_and_airl_of_one_seed_draw_the_same_discriminator_batches() -> None:
+    """Paired runs: PHIRL's alignment and AIRL+Pref's preference steps sample from their own streams."""
+    from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlignment
+    from phirl.algos.preference import AIRLPref, PrefConfig, PreferenceSet
+    from phirl.labels.preferences import PreferenceLabel, SegmentRef
+    from phirl.labels.progress import DemoProgress, Segment
+
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(64, 2)).astype(np.float32)
+    expert = Transitions(obs[:-1], np.zeros((63, 1), np.float32), obs[1:], np.zeros(63, np.float32))
+    gen = Transitions(obs[1:], np.zeros((63, 1), np.float32), obs[:-1], np.zeros(63, np.float32))
+    frames = {f"d{i}": obs[8 * i : 8 * i + 8] for i in range(8)}
+    labels = {n: DemoProgress(n, [Segment(0, 3, 0, 30), Segment(3, 7, 30, 90)]) for n in frames}
+    align = ProgressAlignment(AlignmentSet.build(frames, labels), AlignmentConfig(align_batch_demos=3), 8)
+    prefs = PreferenceSet.build(
+        frames, [PreferenceLabel(SegmentRef("d0", 0, 3), SegmentRef("d1", 3, 7), "right")]
+    )
+
+    def log_pi(o: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        return torch.zeros(len(o))
+
+    learners = [
+        AIRL(linear_net(0.9), expert, AIRLConfig(disc_batch_size=16), seed=5),
+        PHIRL(linear_net(0.9), expert, AIRLConfig(disc_batch_size=16), align, seed=5),
+        AIRLPref(linear_net(0.9), expert, AIRLConfig(disc_batch_size=16), prefs, PrefConfig(), seed=5),
+    ]
+    for _ in range(3):
+        for learner in learners:
+            learner.update(gen, log_pi)
+    states = [learner.rng.bit_generator.state for learner in learners]
+    assert states[0] == states[1] == states[2]
