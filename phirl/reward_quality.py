@@ -5,7 +5,14 @@ no policy has learned the task yet; the reward itself can still be judged. For e
 evaluated at every frame of a dataset's demos and compared with the task's privileged progress
 oracle at the same states (``phirl.labels.oracle``): Spearman's rank correlation over all frames
 pooled (does a higher reward mean more progress, across demos of different skill?) and the median
-over demos of the within-demo correlation (does the reward rise as a demo advances?).
+over demos of the within-demo correlation (does the reward rise as a demo advances?). The same two
+against the task's own dense reward (the reward each step of a demo earned, stored in the file):
+``g`` at the frame a step reached against that step's reward, so the yardstick is not only the
+oracle that made PHIRL's simulated labels.
+
+Judge on held-out demos from scenes no training demo started in (``demos=``): a run's own demos
+include the ones it was trained on and annotated. Held-out demos whose reset seeds overlap the
+training demos' are refused (:class:`~phirl.evaluate.SeedOverlapError`).
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from phirl.demos.hdf5 import DemoDataset, read_dataset
+from phirl.demos.hdf5 import DemoDataset, read_dataset, read_reset_seeds
 from phirl.labels.oracle import dataset_oracle
 from phirl.trained_reward import load_trained_reward, run_config
 
@@ -49,19 +56,52 @@ def progress_correlation(
     data = reward.demos
     truth = progress if progress is not None else true_progress(data, reward.config["task"])
     rewards, truths, per_demo = [], [], []
+    reached, dense, per_demo_dense = [], [], []
     for demo in data.demos:
-        g = reward.g(demo.flat_obs(reward.keys)[: len(demo)])
+        frames = reward.g(demo.flat_obs(reward.keys))
+        g = frames[: len(demo)]
         p = np.asarray(truth[demo.name], dtype=np.float64)
         rewards.append(g)
         truths.append(p)
         if np.ptp(p) > 0 and np.ptp(g) > 0:
             per_demo.append(float(stats.spearmanr(g, p).statistic))
+        # a step's dense reward is the env's judgement of the state it reached: frame t + 1
+        r = np.asarray(demo.rewards, dtype=np.float64)
+        reached.append(frames[1 : len(demo) + 1])
+        dense.append(r)
+        if np.ptp(r) > 0 and np.ptp(reached[-1]) > 0:
+            per_demo_dense.append(float(stats.spearmanr(reached[-1], r).statistic))
     pooled = float(stats.spearmanr(np.concatenate(rewards), np.concatenate(truths)).statistic)
+    all_dense = np.concatenate(dense)
     return {
         "pooled": pooled,
         "per_demo_median": float(np.median(per_demo)) if per_demo else float("nan"),
+        "dense_pooled": float(stats.spearmanr(np.concatenate(reached), all_dense).statistic)
+        if np.ptp(all_dense) > 0
+        else float("nan"),
+        "dense_per_demo_median": float(np.median(per_demo_dense)) if per_demo_dense else float("nan"),
         "demos": float(len(data.demos)),
     }
+
+
+def check_held_out(run: str | os.PathLike[str], demos: str | os.PathLike[str]) -> None:
+    """Refuse ``demos`` as held out for ``run`` when any shares a reset seed with its training demos.
+
+    Unknown seeds (a file that does not record them) cannot be checked and pass.
+    """
+    from phirl.evaluate import SeedOverlapError
+
+    trained = read_reset_seeds(run_config(run)["demos"])
+    held = read_reset_seeds(demos)
+    if trained is None or held is None:
+        return
+    shared = sorted(set(trained) & set(held))
+    if shared:
+        raise SeedOverlapError(
+            f"{demos}: {len(shared)} held-out demos start in the scenes of training demos "
+            f"(reset seeds {', '.join(map(str, shared[:5]))}{', ...' if len(shared) > 5 else ''}); "
+            "generate held-out demos from other seeds"
+        )
 
 
 def progress_report(
@@ -71,8 +111,9 @@ def progress_report(
 ) -> dict[str, Any]:
     """:func:`progress_correlation` for every run, grouped by label; writes ``out``.json and .md.
 
-    Each run is judged on its own demos (``config.json``), or all on ``demos`` if given. Per
-    label: each run's correlations, and the mean and std (ddof 1) of both over its runs.
+    Each run is judged on its own demos (``config.json``), or all on ``demos`` if given (held out:
+    refused when they share scenes with a run's training demos, :func:`check_held_out`). Per label:
+    each run's correlations, and the mean and std (ddof 1) of each over its runs.
     """
     cache: dict[str, tuple[DemoDataset, dict[str, np.ndarray]]] = {}
     labels: dict[str, Any] = {}
@@ -80,6 +121,8 @@ def progress_report(
         per_run = []
         for folder in folders:
             config = run_config(folder)
+            if demos is not None:
+                check_held_out(folder, demos)
             path = str(demos) if demos is not None else str(config["demos"])
             if path not in cache:
                 data = read_dataset(path)
@@ -87,7 +130,7 @@ def progress_report(
             data, truth = cache[path]
             per_run.append({**progress_correlation(folder, data, truth), "demos_file": path})
         entry: dict[str, Any] = {"runs": [str(f) for f in folders], "per_run": per_run}
-        for key in ("pooled", "per_demo_median"):
+        for key in ("pooled", "per_demo_median", "dense_pooled", "dense_per_demo_median"):
             values = [float(r[key]) for r in per_run]
             entry[f"{key}_mean"] = float(np.mean(values))
             entry[f"{key}_std"] = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
@@ -97,13 +140,19 @@ def progress_report(
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(result, indent=1))
     lines = [
-        "| run | runs | Spearman, all frames (mean +- std) | Spearman within demos, median (mean +- std) |",
-        "| --- | --- | --- | --- |",
+        "Spearman of the learned reward g with the task's true progress (oracle) and with its dense reward,",
+        "over all frames and within demos (median over demos); mean +- std (ddof 1) over runs.",
+        "",
+        "| run | runs | progress, all frames | progress, within demos | dense reward, all frames "
+        "| dense reward, within demos |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for label, e in labels.items():
-        pooled = f"{e['pooled_mean']:.3f} +- {e['pooled_std']:.3f}"
-        within = f"{e['per_demo_median_mean']:.3f} +- {e['per_demo_median_std']:.3f}"
-        lines.append(f"| {label} | {len(e['runs'])} | {pooled} | {within} |")
+        cells = [
+            f"{e[f'{k}_mean']:.3f} +- {e[f'{k}_std']:.3f}"
+            for k in ("pooled", "per_demo_median", "dense_pooled", "dense_per_demo_median")
+        ]
+        lines.append(f"| {label} | {len(e['runs'])} | " + " | ".join(cells) + " |")
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     return result
 

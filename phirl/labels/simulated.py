@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -50,3 +50,63 @@ class SimulatedAnnotator:
         return DemoProgress(
             demo=demo.name, segments=segments, meta={"annotator": self.name, "source": "simulated"}
         )
+
+
+@dataclass(frozen=True)
+class SimulatedPanel:
+    """Several simulated annotators who differ as people do, each labelling a share of the demos.
+
+    Annotator ``k`` of ``size`` gets its own scale, offset, noise and rounding, drawn once from
+    ``seed`` (scale uniform in ``scale_range``, offset normal with sd ``offset_sd``, noise uniform in
+    ``noise_range``, rounding one of ``roundings``); demo ``i`` is labelled by annotator
+    ``i mod size``, so every annotator labels about as many demos as the others. People scale
+    progress differently; this is what PHIRL's magnitude term (relative, within one demo) is for.
+    """
+
+    size: int = 4
+    scale_range: tuple[float, float] = (0.9, 1.15)
+    offset_sd: float = 4.0
+    noise_range: tuple[float, float] = (2.0, 6.0)
+    roundings: tuple[float, ...] = (1.0, 5.0, 10.0)
+    seed: int = 0
+
+    def annotators(self) -> list[SimulatedAnnotator]:
+        """The panel's members, the same for the same settings."""
+        if self.size < 1:
+            raise ValueError("a panel needs at least one annotator")
+        rng = np.random.default_rng(self.seed)
+        out = []
+        for k in range(self.size):
+            out.append(
+                SimulatedAnnotator(
+                    name=f"sim-{k}",
+                    scale=float(rng.uniform(*self.scale_range)),
+                    offset=float(rng.normal(0.0, self.offset_sd)),
+                    noise=float(rng.uniform(*self.noise_range)),
+                    rounding=float(self.roundings[int(rng.integers(len(self.roundings)))]),
+                )
+            )
+        return out
+
+    def annotate_all(
+        self,
+        demos: Sequence[Demo],
+        oracle: Callable[[Demo], Callable[[np.ndarray], float]],
+        rng: np.random.Generator,
+        num_segments: int = 10,
+    ) -> list[DemoProgress]:
+        """Label every demo, demo ``i`` by member ``i mod size``; ``meta`` records who and how."""
+        members = self.annotators()
+        out = []
+        for i, demo in enumerate(demos):
+            ann = members[i % len(members)]
+            lab = ann.annotate(demo, oracle(demo), rng, num_segments)
+            meta = {
+                **lab.meta,
+                "scale": f"{ann.scale:.4g}",
+                "offset": f"{ann.offset:.4g}",
+                "noise": f"{ann.noise:.4g}",
+                "rounding": f"{ann.rounding:g}",
+            }
+            out.append(replace(lab, meta=meta))
+        return out

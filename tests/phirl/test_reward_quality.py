@@ -81,3 +81,41 @@ def test_progress_cli_over_runs_and_an_experiment(tmp_path: Path, mh_files) -> N
     assert "| mh/a | 2 |" in (tmp_path / "q.md").read_text()
     bad = CliRunner().invoke(app, ["analyse", "progress", "--out", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "--experiment" in " ".join(bad.output.split())
+
+
+def test_dense_reward_correlation_pairs_a_step_s_reward_with_the_frame_it_reached(
+    tmp_path: Path, mh_files
+) -> None:
+    demos, _labels = mh_files
+    data = read_dataset(demos)
+    dim = data.demos[0].flat_obs(KEYS).shape[1]
+    _linear_run(tmp_path / "up", demos, {CUBE_Z: 1.0}, dim)
+    got = progress_correlation(tmp_path / "up")
+    reached = np.concatenate([d.flat_obs(KEYS)[1 : len(d) + 1, CUBE_Z] for d in data.demos])
+    rewards = np.concatenate([d.rewards for d in data.demos])
+    expected = stats.spearmanr(reached, rewards).statistic
+    assert expected > 0.2
+    assert got["dense_pooled"] == pytest.approx(expected, abs=1e-6)
+    assert np.isfinite(got["dense_per_demo_median"])
+
+
+def test_held_out_demos_from_training_scenes_are_refused(tmp_path: Path, mh_files) -> None:
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+
+    demos, _labels = mh_files  # reset seeds 0..35
+    dim = read_dataset(demos).demos[0].flat_obs(KEYS).shape[1]
+    _linear_run(tmp_path / "run", demos, {CUBE_Z: 1.0}, dim)
+    same = tmp_path / "same.hdf5"
+    write_dataset(same, generate_fastlift("mh", 6, seed=30))  # seeds 30..35: training scenes
+    other = tmp_path / "other.hdf5"
+    write_dataset(other, generate_fastlift("mh", 6, seed=50_000))
+    runner = CliRunner()
+    args = ["analyse", "progress", "--run", f"a={tmp_path / 'run'}", "--out", str(tmp_path / "q")]
+    refused = runner.invoke(app, [*args, "--demos", str(same)])
+    assert refused.exit_code == 2
+    assert "6 held-out demos start in the scenes of training demos" in " ".join(refused.output.split())
+    ok = runner.invoke(app, [*args, "--demos", str(other)])
+    assert ok.exit_code == 0, ok.output
+    row = json.loads((tmp_path / "q.json").read_text())["labels"]["a"]
+    assert row["per_run"][0]["demos"] == 6 and np.isfinite(row["dense_pooled_mean"])
