@@ -1,9 +1,17 @@
 """phirl's AIRL against imitation's AIRL (the reference) on Pendulum-v1, side by side.
 
 Same expert demos (50 episodes of an rl-zoo-tuned PPO expert), state-only reward, 4 envs, the same
-PPO settings, 300k steps, seeds 0..2; evaluation: deterministic policy, env seeds 1..50.
+PPO settings, 300k steps, seeds 0..2; evaluation: deterministic policy, 50 episodes from env seed
+2,000,000,000 (the demos reset at 1000..).
 
     python bench/airl_pendulum.py --imitation-python /path/to/venv/bin/python [--steps 300000]
+    python bench/airl_pendulum.py --seeds 5 --form f-minus-logpi     # phirl only, one AIRL form
+
+``--form`` picks how the policy's entropy enters AIRL (issue 14, docs/BENCHMARKS.md "Protocol
+decisions"): ``f-noent`` (PPO on f, no entropy anywhere for the policy, the discriminator's logit
+f - log pi: the old default), ``f-minus-logpi`` (PPO on log D - log(1 - D) = f - log pi, Fu et
+al.), ``f-entbonus`` (PPO on f with an entropy bonus, ``--ent-coef``), ``f-nopolicyterm`` (logit
+f alone, PPO on f).
 
 The imitation venv needs ``imitation==1.0.1 stable-baselines3==2.2.1 torch``; without it only
 phirl's side runs. Prints a table and writes ``bench/out/airl_pendulum.json``.
@@ -27,8 +35,23 @@ from pendulum_common import PPO_KWARGS, train_expert, write_demos
 OUT = Path(__file__).resolve().parent / "out"
 
 
+#: --form -> (entropy_in_reward, disc_policy_term, uses the entropy bonus)
+FORMS = {
+    "f-noent": (False, True, False),
+    "f-minus-logpi": (True, True, False),
+    "f-entbonus": (False, True, True),
+    "f-nopolicyterm": (False, False, False),
+}
+
+
 def run_phirl(
-    demos: str, seed: int, steps: int, hidden: tuple[int, ...], disc_batch: int, entropy: bool
+    demos: str,
+    seed: int,
+    steps: int,
+    hidden: tuple[int, ...],
+    disc_batch: int,
+    form: str,
+    ent_coef: float,
 ) -> dict:
     import torch
 
@@ -38,7 +61,9 @@ def run_phirl(
     from phirl.train import PPOConfig, TrainConfig, Trainer
 
     torch.set_num_threads(1)
+    entropy, policy_term, bonus = FORMS[form]
     ppo = {k: v for k, v in PPO_KWARGS.items() if k not in ("gamma",)}
+    ppo["ent_coef"] = ent_coef if bonus else 0.0
     cfg = TrainConfig(
         algo="airl",
         task="Pendulum-v1",
@@ -54,18 +79,22 @@ def run_phirl(
             disc_batch_size=disc_batch,
             hidden=hidden,
             entropy_in_reward=entropy,
+            disc_policy_term=policy_term,
         ),
         eval_every=0,
         eval_episodes=1,
         checkpoint_every=0,
     )
-    trainer = Trainer(cfg, OUT / f"phirl_airl_pendulum_s{seed}")
+    trainer = Trainer(cfg, OUT / f"phirl_airl_pendulum_{form}_s{seed}")
     t0 = time.perf_counter()
     trainer.run()
     wall = time.perf_counter() - t0
-    res = evaluate(make_env("Pendulum-v1"), trainer.policy_fn(), range(1, 51))
+    res = evaluate(
+        make_env("Pendulum-v1"), trainer.policy_fn(), range(2_000_000_000, 2_000_000_050)
+    )  # disjoint from the demos (1000..)
     return {
         "impl": "phirl",
+        "form": form,
         "seed": seed,
         "eval_return": res.mean_return,
         "eval_return_std": res.std_return,
@@ -101,7 +130,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="phirl's g and h widths")
     ap.add_argument("--disc-batch", type=int, default=2048, help="phirl's discriminator batch (both halves)")
-    ap.add_argument("--entropy-in-reward", action="store_true", help="train PPO on f - log pi instead of f")
+    ap.add_argument("--form", choices=sorted(FORMS), default="f-noent", help="how entropy enters AIRL")
+    ap.add_argument("--ent-coef", type=float, default=0.01, help="PPO's entropy bonus for --form f-entbonus")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
     expert = train_expert(OUT)
@@ -125,7 +155,8 @@ def main() -> None:
                     args.steps,
                     tuple(args.hidden),
                     args.disc_batch,
-                    args.entropy_in_reward,
+                    args.form,
+                    args.ent_coef,
                 )
             )
             if args.imitation_python:
@@ -138,7 +169,7 @@ def main() -> None:
             f"{r['impl']:10s} {r['seed']:4d} {r['eval_return']:9.1f} {r['eval_return_std']:7.1f} "
             f"{r['steps_per_s']:8.0f}"
         )
-    (OUT / "airl_pendulum.json").write_text(
+    (OUT / f"airl_pendulum_{args.form}.json").write_text(
         json.dumps({"expert_return": expert_return, "runs": results}, indent=2)
     )
 

@@ -4,8 +4,8 @@
 
 Generates an MH-style dataset, labels every demo
 with a simulated annotator (noise 3, multiples of 5), trains both methods on the same data and
-seeds, evaluates each final policy on env seeds 1..100, and reports mean +- std across seeds of
-the eval return and success, Welch's t-test on the per-seed returns, and the wall-time ratio
+seeds, evaluates each final policy on env seeds 1..100, and reports mean +- std (ddof 1) across seeds
+of the eval return and success, Welch's t-test on the per-seed returns, and the wall-time ratio
 PHIRL / AIRL at an equal step budget. Writes ``bench/out/airl_vs_phirl.json`` and a PNG of the
 learning curves.
 
@@ -88,9 +88,9 @@ def main() -> None:
         runs = [results[(algo, s)] for s in range(args.seeds)]
         table[algo] = {
             "return_mean": float(np.mean([r["eval_return"] for r in runs])),
-            "return_std": float(np.std([r["eval_return"] for r in runs])),
+            "return_std": float(np.std([r["eval_return"] for r in runs], ddof=1)) if len(runs) > 1 else 0.0,
             "success_mean": float(np.mean([r["eval_success"] for r in runs])),
-            "success_std": float(np.std([r["eval_success"] for r in runs])),
+            "success_std": float(np.std([r["eval_success"] for r in runs], ddof=1)) if len(runs) > 1 else 0.0,
             "train_time_mean": float(np.mean([r["train_time_s"] for r in runs])),
             "per_seed_return": [r["eval_return"] for r in runs],
         }
@@ -130,8 +130,12 @@ def _train_expert(steps: int) -> bytes:
     return buf.getvalue()
 
 
-def rl_mh(num: int):
-    """MH-style demos from three PPO experts of graded training (see the module docstring)."""
+def rl_mh(num: int, heldout: int = 0):
+    """MH-style demos from three PPO experts of graded training (see the module docstring).
+
+    Demos reset with seeds 1000..; with ``heldout`` > 0 also returns that many more demos of the
+    same experts from disjoint scenes (seeds 5000..), as ``(train, heldout)``.
+    """
     import io
 
     from stable_baselines3 import PPO
@@ -142,17 +146,23 @@ def rl_mh(num: int):
     skills = {"better": 250_000, "okay": 170_000, "worse": 130_000}
     with ProcessPoolExecutor(max_workers=2) as pool:
         blobs = dict(zip(skills, pool.map(_train_expert, skills.values()), strict=True))
-    demos, ops = [], []
-    for k, skill in enumerate(skills):
-        expert = PPO.load(io.BytesIO(blobs[skill]), device="cpu")
-        n = num // 3 + (1 if k < num % 3 else 0)
-        part = record_policy_demos(expert, n, seed=1000 + len(demos))
-        for d in part.demos:
-            d.name, d.operator = f"demo_{len(demos)}", f"{skill}_ppo_expert"
-            demos.append(d)
-        ops.append((f"{skill}_ppo_expert", skill))
-    part.demos, part.masks = demos, build_masks(demos, ops, 0)
-    return part
+    sets = []
+    for total, first_seed in ((num, 1000), (heldout, 5000)):
+        demos, ops, part = [], [], None
+        for k, skill in enumerate(skills):
+            expert = PPO.load(io.BytesIO(blobs[skill]), device="cpu")
+            n = total // 3 + (1 if k < total % 3 else 0)
+            if n == 0:
+                continue
+            part = record_policy_demos(expert, n, seed=first_seed + len(demos))
+            for d in part.demos:
+                d.name, d.operator = f"demo_{len(demos)}", f"{skill}_ppo_expert"
+                demos.append(d)
+            ops.append((f"{skill}_ppo_expert", skill))
+        if part is not None:
+            part.demos, part.masks = demos, build_masks(demos, ops, 0)
+        sets.append(part)
+    return (sets[0], sets[1]) if heldout else sets[0]
 
 
 def plot(results: dict, seeds: int, path: Path, source: str) -> None:
@@ -167,7 +177,8 @@ def plot(results: dict, seeds: int, path: Path, source: str) -> None:
         steps = curves[0][:, 0]
         vals = np.stack([c[:, 1] for c in curves])
         ax.plot(steps, vals.mean(0), color=color, label=algo.upper())
-        ax.fill_between(steps, vals.mean(0) - vals.std(0), vals.mean(0) + vals.std(0), color=color, alpha=0.2)
+        band = vals.std(0, ddof=1) if len(vals) > 1 else np.zeros_like(vals[0])  # across seeds
+        ax.fill_between(steps, vals.mean(0) - band, vals.mean(0) + band, color=color, alpha=0.2)
     ax.set_xlabel("env steps")
     ax.set_ylabel("eval return (10 episodes)")
     ax.set_title(f"fast lift, MH demos ({source}), 20% annotated")

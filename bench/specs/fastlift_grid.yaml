@@ -1,5 +1,12 @@
-# PHIRL against every baseline on the fast lift task, 5 seeds, at a budget where PPO on the env's
-# reward converges (docs/RESULTS.md). Data: python bench/fastlift_grid_data.py
+# PHIRL against every baseline, its ablations and annotated shares on the fast lift task, under the
+# protocol of issue 14 (docs/RESULTS.md): evaluation seeds from 2,000,000,000 and in-training
+# selection seeds from 1,000,000,000, both disjoint from the demos' reset seeds (1000..1059);
+# the primary metric is the final policy's evaluation (100 episodes) success rate and return.
+# PHIRL and AIRL get 10 seeds (paired: seed k of every method shares its PPO and reward-net
+# initialisation, env seeds and discriminator batches; every phirl variant of seed k annotates the
+# same demos, larger shares holding the smaller ones'); the other arms 5.
+# Data: python bench/fastlift_grid_data.py
+# Run:  phirl experiment run bench/specs/fastlift_grid.yaml --workers 2   (runs come headline first)
 name: fastlift-grid
 task: fastlift
 datasets:
@@ -9,7 +16,11 @@ datasets:
     preferences: ../../data/fastlift_rl_mh-prefs.json
 methods: [phirl, airl, pref, airlpref, rank2reward, ppo]
 seeds: [0, 1, 2, 3, 4]
-annotated_fractions: [0.2]
+seeds_by_variant:
+  phirl: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+  airl: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+annotated_fractions: [0.2, 0.5, 1.0]
+ablations: [none, delta, magnitude, potential, completion]
 base:
   total_steps: 300000
   eval_every: 10

@@ -8,7 +8,12 @@
 #     phirl labels simulate-preferences --demos data/lift_${p}50.hdf5 --task lift --pairs 300 \
 #       --error-rate 0.1 --out data/lift_${p}50-prefs.json
 #   done
+#   # held out in scenes as well as names (demo reset seeds 100000.., the grid's are 0..49):
+#   phirl demos generate --task lift --profile mh --num 30 --seed 100000 --out data/lift_mh30-heldout.hdf5
 # Run: phirl experiment run bench/specs/lift_grid.yaml --workers 2
+# Reward quality: phirl analyse progress --experiment data/experiments/lift-grid \
+#   --demos data/lift_mh30-heldout.hdf5 --out data/experiments/lift-grid/progress-heldout
+# Evaluation seeds are the defaults (final from 2,000,000,000, selection from 1,000,000,000).
 name: lift-grid
 task: lift
 datasets:

@@ -1,0 +1,18 @@
+# PHIRL, hinge margin 1% of g's span over the sampled demos instead of 0.1 absolute
+# Issue 14's decisions (docs/BENCHMARKS.md, "Protocol decisions"); data: python bench/fastlift_grid_data.py
+name: margin-relative
+task: fastlift
+seeds: [0, 1, 2, 3, 4]
+annotated_fractions: [0.2]
+datasets:
+  rl-mh:
+    demos: ../../../data/fastlift_rl_mh.hdf5
+    labels: ../../../data/fastlift_rl_mh-labels
+methods: [phirl]
+base:
+  total_steps: 300000
+  eval_every: 10
+  eval_episodes_during: 10
+  eval_episodes: 100
+  checkpoint_every: 10
+  align: {margin: 0.01, margin_relative: true}
