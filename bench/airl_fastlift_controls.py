@@ -3,7 +3,8 @@
     python bench/airl_fastlift_controls.py [--seeds 2] [--steps 300000] [--workers 2]
 
 Every condition starts PPO from the same behaviour-cloned policy (50 epochs on 50 "better" demos)
-and trains for ``--steps`` env steps; evaluation every 10 rounds on env seeds 1..10, final on 1..50.
+and trains for ``--steps`` env steps; evaluation every 10 rounds on 10 selection seeds (from
+1,000,000,000), final on 50 from 2,000,000,000.
 
 - ``airl_bc``: AIRL (library defaults) on the usual demos (they end 5 steps after success; the env
   only truncates).

@@ -6,7 +6,8 @@ Trains one PPO expert on FastLift's shaped reward (``phirl.demos.rl_expert``), r
 full-horizon demos with its sampled actions, then runs AIRL (library defaults plus the options
 named per condition) for every seed. Reports, per run: the best in-training success (10 episodes,
 every 10 rounds), the env steps of the first in-training evaluation at >= 50%, the final
-policy's success and the kept best policy's success (both over env seeds 1..50), and a random
+policy's success and the kept best policy's success (both over 50 env seeds from 2,000,000,000; the
+demos reset at 1000..), and a random
 policy's success for scale.
 
 - ``norm``: ``normalize_reward=True`` (the policy's reward scaled by running statistics).
@@ -32,7 +33,7 @@ CONDITIONS = {"norm": {"normalize_reward": True}, "raw": {"normalize_reward": Fa
 def run(condition: str, seed: int, steps: int, demos: str) -> dict[str, Any]:
     from stable_baselines3 import PPO
 
-    from phirl.evaluate import evaluate
+    from phirl.evaluate import FINAL_FIRST_SEED, evaluate, seed_range
     from phirl.tasks.fastlift import FastLiftEnv
     from phirl.train import TrainConfig, Trainer
 
@@ -51,7 +52,9 @@ def run(condition: str, seed: int, steps: int, demos: str) -> dict[str, Any]:
     out = OUT / f"rl_expert_{condition}_s{seed}"
     summary = Trainer(cfg, out).run()
     best = PPO.load(out / "policy_best.zip", device="cpu")
-    best_eval = evaluate(FastLiftEnv(), lambda o: best.predict(o, deterministic=True)[0], range(1, 51))
+    best_eval = evaluate(  # the final policy's seeds (the defaults), so the two compare on one set of scenes
+        FastLiftEnv(), lambda o: best.predict(o, deterministic=True)[0], seed_range(FINAL_FIRST_SEED, 50)
+    )
     lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
     curve = [(ln["steps"], ln["eval_success"]) for ln in lines if "eval_success" in ln]
     first = next((s for s, ok in curve if ok >= 0.5), None)
@@ -69,12 +72,14 @@ def run(condition: str, seed: int, steps: int, demos: str) -> dict[str, Any]:
 
 
 def random_success(episodes: int = 50) -> float:
-    from phirl.evaluate import evaluate
+    from phirl.evaluate import FINAL_FIRST_SEED, evaluate, seed_range
     from phirl.tasks.fastlift import FastLiftEnv
 
     env = FastLiftEnv()
     rng = np.random.default_rng(0)
-    return evaluate(env, lambda _o: rng.uniform(-1, 1, size=4), range(1, episodes + 1)).success_rate
+    return evaluate(
+        env, lambda _o: rng.uniform(-1, 1, size=4), seed_range(FINAL_FIRST_SEED, episodes)
+    ).success_rate
 
 
 def main() -> None:
@@ -87,12 +92,14 @@ def main() -> None:
     args = ap.parse_args()
     from phirl.demos.hdf5 import write_dataset
     from phirl.demos.rl_expert import RLExpertConfig, record_policy_demos, train_rl_expert
-    from phirl.evaluate import evaluate
+    from phirl.evaluate import FINAL_FIRST_SEED, evaluate, seed_range
     from phirl.tasks.fastlift import FastLiftEnv
 
     OUT.mkdir(exist_ok=True)
     expert = train_rl_expert(RLExpertConfig(steps=args.expert_steps))
-    expert_eval = evaluate(FastLiftEnv(), lambda o: expert.predict(o, deterministic=True)[0], range(1, 51))
+    expert_eval = evaluate(
+        FastLiftEnv(), lambda o: expert.predict(o, deterministic=True)[0], seed_range(FINAL_FIRST_SEED, 50)
+    )
     demos = OUT / "fastlift_rl_expert50.hdf5"
     dataset = record_policy_demos(expert, 50, seed=1000)
     write_dataset(demos, dataset)

@@ -4,7 +4,8 @@
 
 Generates an MH-style dataset, labels every demo
 with a simulated annotator (noise 3, multiples of 5), trains both methods on the same data and
-seeds, evaluates each final policy on env seeds 1..100, and reports mean +- std (ddof 1) across seeds
+seeds, evaluates each final policy on 100 env seeds from 2,000,000,000 (the defaults; demos reset
+at 0.. or 1000..), and reports mean +- std (ddof 1) across seeds
 of the eval return and success, Welch's t-test on the per-seed returns, and the wall-time ratio
 PHIRL / AIRL at an equal step budget. Writes ``bench/out/airl_vs_phirl.json`` and a PNG of the
 learning curves.

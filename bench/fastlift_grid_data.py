@@ -10,7 +10,8 @@ Writes, under ``--out``:
 * ``fastlift_rl_mh.hdf5``: MH-style demos from three PPO experts of graded training (as
   ``bench/airl_vs_phirl.py --source rl`` makes them), reset seeds 1000.. (recorded per demo);
 * ``fastlift_rl_mh-heldout.hdf5``: ``--heldout`` demos of the same experts from disjoint scenes
-  (reset seeds 5000..), never trained on: the reward-quality yardstick;
+  (reset seeds 5000..) and with their own names (``heldout_i``), never trained on: the
+  reward-quality yardstick;
 * ``fastlift_rl_mh-labels/``: progress labels of one simulated annotator (true progress, noise 3,
   rounded to 5), and ``fastlift_rl_mh-labels-panel/`` from a heterogeneous simulated panel
   (``phirl.labels.simulated.SimulatedPanel``: four annotators with their own scale, offset, noise
@@ -58,7 +59,11 @@ def main() -> None:
     else:
         ds, held = rl_mh(args.demos, heldout=args.heldout)
         write_dataset(files[0], ds)
-        write_dataset(files[1], held)
+    # held out in names as well as scenes: no label or pair keyed by name can mix the two sets
+    for i, d in enumerate(held.demos):
+        d.name = f"heldout_{i}"
+    held.masks = {k: [f"heldout_{n.split('_')[-1]}" for n in v] for k, v in held.masks.items()}
+    write_dataset(files[1], held)
     rng = np.random.default_rng(0)
     ann = SimulatedAnnotator(noise=3.0, rounding=5.0)
     write_labels(

@@ -54,7 +54,7 @@ trainer.train(steps)
 wall = time.perf_counter() - t0
 env = gym.make("Pendulum-v1")
 returns = []
-for s in range(1, 51):
+for s in range(2_000_000_000, 2_000_000_050):  # as phirl's side: scenes no demo (1000..) started in
     o, _ = env.reset(seed=s)
     done, total = False, 0.0
     while not done:

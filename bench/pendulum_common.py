@@ -63,7 +63,9 @@ def write_demos(policy_path: Path, out: Path, episodes: int = 50, seed: int = 10
             n.append(nxt)
             obs, done = nxt, term or trunc
         returns.append(sum(r))
-        demos.append(Demo.from_episode(f"demo_{i}", o, a, r, {"obs": np.asarray([*o, n[-1]])}))
+        demos.append(
+            Demo.from_episode(f"demo_{i}", o, a, r, {"obs": np.asarray([*o, n[-1]])}, reset_seed=seed + i)
+        )
     path = out / "pendulum_expert.hdf5"
     write_dataset(
         path, DemoDataset({"env_name": "Pendulum-v1", "type": ENV_TYPE_GYM, "env_kwargs": {}}, demos)

@@ -36,6 +36,10 @@ FINAL_FIRST_SEED = 2_000_000_000
 SELECTION_EPISODES = 20
 
 
+class UnrecordedSeedsWarning(UserWarning):
+    """The demos do not say which env seeds they were reset with, so no overlap can be checked."""
+
+
 class SeedOverlapError(ValueError):
     """Evaluation seeds that overlap the demos' reset seeds, or final seeds that overlap selection ones."""
 
@@ -218,6 +222,7 @@ def run_eval_seeds(run_dir: str | Path, episodes: int, first_seed: int | None = 
         warnings.warn(
             f"{config['demos']} does not record its demos' reset seeds: cannot check that evaluation "
             f"seeds {_span(seeds)} start in scenes no demo was recorded in",
+            UnrecordedSeedsWarning,
             stacklevel=2,
         )
     check_seeds(seeds, demo_seeds)

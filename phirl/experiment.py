@@ -122,22 +122,30 @@ def grid_runs(
     every other method once; each of them for every seed, or for the seeds ``seeds_by_variant``
     gives its variant (e.g. ``{"phirl": [0..9], "airl": [0..9]}``: the headline pair with more
     seeds). Runs come in priority order: the methods (phirl first), then phirl's ablations, then
-    its further fractions, so a grid cut short has its headline comparison first.
+    its further fractions, each group seed by seed (phirl s0, airl s0, ..., phirl s1, ...), so a
+    grid cut short holds complete pairs of its headline comparison.
     """
     default = fractions[0]
-    cells: list[tuple[str, float | None, str]] = []
-    for method in methods:
-        cells.append((method, default if method == REFERENCE else None, "none"))
-    if REFERENCE in methods:
-        cells += [(REFERENCE, default, a) for a in ablations if a != "none"]
-        cells += [(REFERENCE, f, "none") for f in fractions[1:]]
-    cells = list(dict.fromkeys(cells))  # in order, each once
+    groups: list[list[tuple[str, float | None, str]]] = [
+        [(m, default if m == REFERENCE else None, "none") for m in methods],
+        [(REFERENCE, default, a) for a in ablations if a != "none"] if REFERENCE in methods else [],
+        [(REFERENCE, f, "none") for f in fractions[1:]] if REFERENCE in methods else [],
+    ]
+    if REFERENCE in methods:  # phirl leads its group whatever the methods' order
+        groups[0].sort(key=lambda c: c[0] != REFERENCE)
     by_variant = dict(seeds_by_variant or {})
-    runs = []
-    for m, f, a in cells:
-        cell = Run(dataset, m, 0, f, a, default)
-        for seed in by_variant.get(cell.variant, seeds):
-            runs.append(dataclasses.replace(cell, seed=int(seed)))
+    runs: list[Run] = []
+    seen: set[tuple[str, float | None, str]] = set()
+    for group in groups:
+        ranked = []
+        for i, cell in enumerate(group):
+            if cell in seen:
+                continue
+            seen.add(cell)
+            template = Run(dataset, cell[0], 0, cell[1], cell[2], default)
+            for rank, seed in enumerate(dict.fromkeys(by_variant.get(template.variant, seeds))):
+                ranked.append((rank, i, dataclasses.replace(template, seed=int(seed))))
+        runs += [run for _, _, run in sorted(ranked, key=lambda x: (x[0], x[1]))]
     return runs
 
 
@@ -184,6 +192,13 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
         isinstance(v, list) and v and all(isinstance(x, int) for x in v) for v in seeds_by_variant.values()
     ):
         raise SpecError("seeds_by_variant: give variant -> a non-empty list of integer seeds")
+    for variant, values in {"seeds": seeds, **seeds_by_variant}.items():
+        if len(set(values)) != len(values):
+            raise SpecError(
+                f"seeds_by_variant: {variant} lists a seed twice"
+                if variant != "seeds"
+                else "seeds: each seed once"
+            )
     fractions = [float(f) for f in spec.get("annotated_fractions", [0.2])]
     ablations = list(spec.get("ablations", ["none"]))
     bad = [a for a in ablations if a not in ABLATIONS]
@@ -207,6 +222,17 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
             demo_seeds = read_reset_seeds(paths["demos"])
         except ValueError as exc:  # DatasetFormatError
             raise SpecError(f"dataset {name!r}: {exc}") from exc
+        if demo_seeds is None:
+            import warnings
+
+            from phirl.evaluate import UnrecordedSeedsWarning
+
+            warnings.warn(
+                f"dataset {name!r}: the demos do not record their reset seeds; evaluation seeds "
+                "cannot be checked against their scenes",
+                UnrecordedSeedsWarning,
+                stacklevel=2,
+            )
         for method in methods:
             if method in NEEDS_PROGRESS and "labels" not in paths:
                 raise SpecError(f"dataset {name!r}: {method} needs labels")

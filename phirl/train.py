@@ -44,6 +44,7 @@ from phirl.algos.env_reward import EnvReward
 from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlignment
 from phirl.algos.preference import AIRLPref, Pref, PrefConfig, PreferenceSet
 from phirl.algos.rank2reward import Rank2Reward, Rank2RewardConfig
+from phirl.common import streams
 from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
@@ -55,6 +56,7 @@ from phirl.evaluate import (
     SELECTION_FIRST_SEED,
     EvalResult,
     SeedOverlapError,
+    UnrecordedSeedsWarning,
     check_seeds,
     evaluate,
     seed_range,
@@ -268,10 +270,6 @@ def expert_transitions(
     return Transitions.concatenate(parts)
 
 
-#: Entropy key of the annotated subset's stream (``default_rng([seed, ANNOTATED_STREAM])``).
-ANNOTATED_STREAM = 3
-
-
 def choose_annotated(
     dataset: DemoDataset, labels: Mapping[str, DemoProgress], fraction: float, seed: int
 ) -> dict[str, DemoProgress]:
@@ -291,7 +289,7 @@ def choose_annotated(
         )
     # One seeded order of the candidates, cut at k: every variant of a seed (ablations, and larger
     # fractions, which hold the smaller ones' demos) annotates the same demos.
-    order = np.random.default_rng([seed, ANNOTATED_STREAM]).permutation(len(candidates))
+    order = streams.stream(seed, streams.ANNOTATED).permutation(len(candidates))
     return {candidates[i]: labels[candidates[i]] for i in sorted(order[:k])}
 
 
@@ -426,6 +424,13 @@ class Trainer:
         during = cfg.eval_episodes_during if in_training else 0
         self.selection_seeds = seed_range(cfg.selection_first_seed, during)
         self.demo_seeds = self.dataset.reset_seeds()
+        if self.demo_seeds is None:
+            warnings.warn(
+                f"{cfg.demos} does not record its demos' reset seeds (e.g. an imported robomimic file): "
+                "cannot check that evaluation starts in scenes no demo was recorded in",
+                UnrecordedSeedsWarning,
+                stacklevel=2,
+            )
         check_seeds(self.eval_seeds, self.demo_seeds, self.selection_seeds)
         if cfg.online.every:
             rounds = -(-cfg.total_steps // max(1, cfg.n_envs * cfg.ppo.n_steps))

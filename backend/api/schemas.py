@@ -495,6 +495,7 @@ class ExperimentCreate(_Strict):
             ("seeds", self.seeds),
             ("annotated_fractions", self.annotated_fractions),
             ("ablations", self.ablations),
+            *((f"seeds_by_variant.{v}", seeds) for v, seeds in self.seeds_by_variant.items()),
         ):
             if len(set(values)) != len(values):
                 raise ValueError(f"{what}: each value once")

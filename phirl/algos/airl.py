@@ -25,6 +25,7 @@ import torch
 from torch.nn import functional as F  # noqa: N812
 
 from phirl.algos.base import LogPiFn
+from phirl.common import streams
 from phirl.common.types import Transitions
 from phirl.rewards.net import RewardNet
 
@@ -64,7 +65,7 @@ class AIRL:
         self.reward_net = reward_net
         self.expert = expert
         self.config = config
-        self.rng = np.random.default_rng(seed)
+        self.rng = streams.stream(seed, streams.DISC)
         self.disc_opt = torch.optim.Adam(
             reward_net.parameters(), lr=config.disc_lr, weight_decay=config.weight_decay
         )

@@ -35,6 +35,7 @@ import torch
 
 from phirl.algos.airl import AIRL, AIRLConfig
 from phirl.algos.base import LogPiFn
+from phirl.common import streams
 from phirl.common.types import Transitions
 from phirl.labels.progress import DemoProgress
 from phirl.rewards.net import RewardNet
@@ -277,10 +278,6 @@ class ProgressAlignment:
         return total, terms
 
 
-#: Entropy key of PHIRL's alignment-sampling stream (``default_rng([seed, ALIGN_STREAM])``).
-ALIGN_STREAM = 1
-
-
 class PHIRL(AIRL):
     """AIRL plus progress alignment after each round's discriminator steps (Algorithm 1)."""
 
@@ -296,7 +293,7 @@ class PHIRL(AIRL):
         self.alignment = alignment
         self.align_opt = torch.optim.Adam(reward_net.parameters(), lr=alignment.config.align_lr)
         # Its own stream: the discriminator's batches are then AIRL's with the same seed (paired runs).
-        self.align_rng = np.random.default_rng([seed, ALIGN_STREAM])
+        self.align_rng = streams.stream(seed, streams.ALIGN)
 
     def align_step(self) -> dict[str, float]:
         """One gradient step on ``L_align`` over a random sample of annotated demos."""

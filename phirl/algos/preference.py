@@ -11,11 +11,12 @@ simulated judge in ``phirl.labels.preferences``) answer "which segment made more
 judgement of the progress *change* over the segment, so the default score is the change of ``g``
 over it, ``R = g(s_end) - g(s_start)`` (``segment_score="increment"``), the same quantity PHIRL's
 temporal-delta term aligns. Christiano et al.'s ``R = sum of r over the states the segment reaches``
-(``"sum"``) fits a judge of summed reward; against a progress-change judge it cannot fit (on the
-fast task, 240/60 pairs of 36 MH demos: 0.67-0.71 held-out pair accuracy and Spearman 0.19 with
-true progress, against 0.86-0.93 and 0.78-0.86 for the increment, docs/BENCHMARKS.md) since a sum
-of a state-only quantity grows with where the segment sits and how long it is, not with what it
-achieved.
+(``"sum"``) fits a judge of summed reward; against a progress-change judge it cannot fit
+(``bench/pref_consistency.py``, fast task, 240/60 pairs of 36 MH demos, 5 initialisations:
+0.62-0.69 held-out pair accuracy and Spearman 0.09-0.19 with true progress on demos from disjoint
+scenes, against 0.83 and 0.80-0.87 for the increment; docs/BENCHMARKS.md, "Protocol decisions")
+since a sum of a state-only quantity grows with where the segment sits and how long it is, not
+with what it achieved.
 
 where ``e`` (``assumed_error``, 0.1 as in the paper) is the chance the judge answered at random.
 The loss is the cross-entropy with target 1 (``left``), 0 (``right``) or 1/2 (``equal``);
@@ -45,12 +46,10 @@ from torch.nn import functional as F  # noqa: N812
 
 from phirl.algos.airl import AIRL, AIRLConfig
 from phirl.algos.base import LogPiFn
+from phirl.common import streams
 from phirl.common.types import Transitions
 from phirl.labels.preferences import PreferenceLabel
 from phirl.rewards.net import RewardNet
-
-#: Entropy key of AIRL+Pref's preference-sampling stream (``default_rng([seed, PREF_STREAM])``).
-PREF_STREAM = 2
 
 #: Target probability that ``left`` is preferred, by answer (``skip`` is not used).
 TARGETS = {"left": 1.0, "right": 0.0, "equal": 0.5}
@@ -240,7 +239,7 @@ class Pref:
     ) -> None:
         self.reward_net = reward_net
         self.config = config
-        self.rng = np.random.default_rng(seed)
+        self.rng = streams.stream(seed, streams.PREF)
         self.steps = _PreferenceSteps(reward_net, prefs, config, self.rng)
 
     def policy_reward(self, batch: Transitions, log_pi: np.ndarray) -> np.ndarray:
@@ -286,7 +285,7 @@ class AIRLPref(AIRL):
         super().__init__(reward_net, expert, config, seed=seed)
         self.pref_config = pref_config
         # Its own stream, so the discriminator's batches are AIRL's with the same seed (paired runs).
-        self.pref_rng = np.random.default_rng([seed, PREF_STREAM])
+        self.pref_rng = streams.stream(seed, streams.PREF)
         self.pref = _PreferenceSteps(reward_net, prefs, pref_config, self.pref_rng)
 
     def update(self, generated: Transitions, log_pi_fn: LogPiFn) -> dict[str, float]:

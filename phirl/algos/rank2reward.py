@@ -29,6 +29,7 @@ import torch
 from torch.nn import functional as F  # noqa: N812
 
 from phirl.algos.base import LogPiFn
+from phirl.common import streams
 from phirl.common.types import Transitions
 from phirl.rewards.net import RewardNet, mlp
 
@@ -89,7 +90,7 @@ class Rank2Reward:
             raise ValueError("Rank2Reward needs at least one demo with two frames")
         self.reward_net = reward_net
         self.config = config
-        self.rng = np.random.default_rng(seed)
+        self.rng = streams.stream(seed, streams.RANK)
         self._frames = np.concatenate(demos)
         self._lengths = np.array([len(f) for f in demos])
         self._starts = np.concatenate([[0], np.cumsum(self._lengths)[:-1]])

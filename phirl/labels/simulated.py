@@ -95,7 +95,11 @@ class SimulatedPanel:
         rng: np.random.Generator,
         num_segments: int = 10,
     ) -> list[DemoProgress]:
-        """Label every demo, demo ``i`` by member ``i mod size``; ``meta`` records who and how."""
+        """Label every demo, demo ``i`` by member ``i mod size``.
+
+        Each label's ``meta`` names its annotator and their settings (in memory: the reference JSON
+        format has no place for them, so a study writes :meth:`annotators` beside the labels).
+        """
         members = self.annotators()
         out = []
         for i, demo in enumerate(demos):

@@ -188,6 +188,7 @@ def test_bad_grids_are_refused_whole_with_nothing_queued(client: TestClient, dem
         ({"datasets": []}, 422, "datasets"),
         ({"seeds_by_variant": {"phirl-f0.3": [0, 1]}}, 422, "no such variant"),
         ({"seeds_by_variant": {"airl": []}}, 422, "seeds_by_variant"),
+        ({"seeds_by_variant": {"airl": [0, 0]}}, 422, "seeds_by_variant.airl: each value once"),
     ]
     for change, code, text in bad:
         r = client.post("/api/experiments", json={**grid, **change})

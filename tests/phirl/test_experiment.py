@@ -81,17 +81,29 @@ def test_seeds_by_variant_and_the_headline_runs_first(mh_files, mh_preferences: 
         seeds_by_variant={"phirl": [0, 1, 2, 3], "airl": [0, 1, 2, 3]},
     )
     order = [r.path for r in expand(spec)]
+    # complete pairs first: seed by seed through the methods, phirl leading
     assert order == [
-        *(f"mh/phirl/seed{s}" for s in range(4)),
-        *(f"mh/airl/seed{s}" for s in range(4)),
+        "mh/phirl/seed0",
+        "mh/airl/seed0",
         "mh/ppo/seed0",
+        "mh/phirl/seed1",
+        "mh/airl/seed1",
         "mh/ppo/seed1",
+        "mh/phirl/seed2",
+        "mh/airl/seed2",
+        "mh/phirl/seed3",
+        "mh/airl/seed3",
         "mh/phirl-no-delta/seed0",
         "mh/phirl-no-delta/seed1",
         "mh/phirl-f1/seed0",
         "mh/phirl-f1/seed1",
     ]
-    for bad, message in (({"phirl-f0.3": [0]}, "no such variant"), ({"airl": []}, "non-empty list")):
+    assert [r.path for r in expand({**spec, "methods": ["airl", "phirl", "ppo"]})] == order
+    for bad, message in (
+        ({"phirl-f0.3": [0]}, "no such variant"),
+        ({"airl": []}, "non-empty list"),
+        ({"phirl": [0, 0, 1]}, "phirl lists a seed twice"),
+    ):
         with pytest.raises(SpecError, match=message):
             expand({**spec, "seeds_by_variant": bad})
 

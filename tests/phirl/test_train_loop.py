@@ -154,6 +154,20 @@ def test_evaluation_seeds_in_demos_scenes_are_refused_before_training(
     assert not out.exists()
 
 
+def test_demos_without_reset_seeds_are_warned_about(tmp_path: Path) -> None:
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+    from phirl.evaluate import UnrecordedSeedsWarning
+
+    ds = generate_fastlift("better", 3, seed=0)
+    for d in ds.demos:
+        d.reset_seed = None  # as an imported robomimic file
+    write_dataset(tmp_path / "d.hdf5", ds)
+    with pytest.warns(UnrecordedSeedsWarning, match="does not record its demos' reset seeds"):
+        trainer = Trainer(TrainConfig(algo="airl", demos=str(tmp_path / "d.hdf5"), **TINY), tmp_path / "run")
+    assert trainer.demo_seeds is None
+
+
 def test_config_round_trips_through_json() -> None:
     cfg = TrainConfig(demos="x.hdf5", ppo=PPOConfig(net_arch=(32, 32)))
     back = TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
