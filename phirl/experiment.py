@@ -122,8 +122,9 @@ def grid_runs(
     every other method once; each of them for every seed, or for the seeds ``seeds_by_variant``
     gives its variant (e.g. ``{"phirl": [0..9], "airl": [0..9]}``: the headline pair with more
     seeds). Runs come in priority order: the methods (phirl first), then phirl's ablations, then
-    its further fractions, each group seed by seed (phirl s0, airl s0, ..., phirl s1, ...), so a
-    grid cut short holds complete pairs of its headline comparison.
+    its further fractions, each group seed by seed (phirl s0, airl s0, ..., phirl s1, ...) with the
+    variants ``seeds_by_variant`` names (the headline) before the rest of their group, so a grid cut
+    short holds complete pairs of its headline comparison.
     """
     default = fractions[0]
     groups: list[list[tuple[str, float | None, str]]] = [
@@ -143,9 +144,10 @@ def grid_runs(
                 continue
             seen.add(cell)
             template = Run(dataset, cell[0], 0, cell[1], cell[2], default)
+            headline = template.variant not in by_variant  # False sorts first
             for rank, seed in enumerate(dict.fromkeys(by_variant.get(template.variant, seeds))):
-                ranked.append((rank, i, dataclasses.replace(template, seed=int(seed))))
-        runs += [run for _, _, run in sorted(ranked, key=lambda x: (x[0], x[1]))]
+                ranked.append((headline, rank, i, dataclasses.replace(template, seed=int(seed))))
+        runs += [run for *_, run in sorted(ranked, key=lambda x: x[:3])]
     return runs
 
 

@@ -1,7 +1,9 @@
 # PHIRL against every baseline, its ablations and annotated shares on the fast lift task, under the
-# protocol of issue 14 (docs/RESULTS.md): evaluation seeds from 2,000,000,000 and in-training
-# selection seeds from 1,000,000,000, both disjoint from the demos' reset seeds (1000..1059);
-# the primary metric is the final policy's evaluation (100 episodes) success rate and return.
+# protocol of issue 14 (docs/RESULTS.md): final evaluation seeds from 3,000,000,000 and in-training
+# selection seeds from 1,000,000,000, both disjoint from the demos' reset seeds (1000..1059); the
+# defaults were decided on other training seeds (0-4) and other evaluation scenes (from
+# 2,000,000,000; docs/BENCHMARKS.md, "Protocol decisions"), so this grid is their test set.
+# The primary metric is the final policy's evaluation (100 episodes) success rate and return.
 # PHIRL and AIRL get 10 seeds (paired: seed k of every method shares its PPO and reward-net
 # initialisation, env seeds and discriminator batches; every phirl variant of seed k annotates the
 # same demos, larger shares holding the smaller ones'); the other arms 5.
@@ -15,10 +17,10 @@ datasets:
     labels: ../../data/fastlift_rl_mh-labels
     preferences: ../../data/fastlift_rl_mh-prefs.json
 methods: [phirl, airl, pref, airlpref, rank2reward, ppo]
-seeds: [0, 1, 2, 3, 4]
+seeds: [10, 11, 12, 13, 14]
 seeds_by_variant:
-  phirl: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
-  airl: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+  phirl: [10, 11, 12, 13, 14, 15, 16, 17, 18, 19]
+  airl: [10, 11, 12, 13, 14, 15, 16, 17, 18, 19]
 annotated_fractions: [0.2, 0.5, 1.0]
 ablations: [none, delta, magnitude, potential, completion]
 base:
@@ -26,4 +28,5 @@ base:
   eval_every: 10
   eval_episodes_during: 10
   eval_episodes: 100
+  eval_first_seed: 3000000000
   checkpoint_every: 10

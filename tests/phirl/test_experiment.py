@@ -81,18 +81,18 @@ def test_seeds_by_variant_and_the_headline_runs_first(mh_files, mh_preferences: 
         seeds_by_variant={"phirl": [0, 1, 2, 3], "airl": [0, 1, 2, 3]},
     )
     order = [r.path for r in expand(spec)]
-    # complete pairs first: seed by seed through the methods, phirl leading
+    # the headline's complete pairs first (seed by seed, phirl leading), then the other methods
     assert order == [
         "mh/phirl/seed0",
         "mh/airl/seed0",
-        "mh/ppo/seed0",
         "mh/phirl/seed1",
         "mh/airl/seed1",
-        "mh/ppo/seed1",
         "mh/phirl/seed2",
         "mh/airl/seed2",
         "mh/phirl/seed3",
         "mh/airl/seed3",
+        "mh/ppo/seed0",
+        "mh/ppo/seed1",
         "mh/phirl-no-delta/seed0",
         "mh/phirl-no-delta/seed1",
         "mh/phirl-f1/seed0",
