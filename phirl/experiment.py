@@ -531,8 +531,12 @@ def _markdown(result: Mapping[str, Any]) -> str:
         f"(std: {result.get('std_convention', STD_CONVENTION)}). diff = variant - {ref} on the same "
         "dataset, with its 95% CI (Welch-Satterthwaite df); Hedges' g of the returns (pooled sd); "
         "Welch's two-sided p; seeds per arm for 80% power at two-sided alpha 0.05 to detect the "
-        "observed g; paired: the return difference over the seeds both have. p >= 0.05 is absence "
-        "of evidence, not evidence of equivalence: read the CI and the seeds needed.",
+        "observed g (post hoc: the effect these seeds saw, which few seeds overstate; independent "
+        "arms, so a paired design needs fewer); paired: the return difference over the seeds both "
+        "have. Return and success are both primary and every variant is tested against the "
+        "reference, so read single p-values near 0.05 with the number of comparisons in mind. "
+        "p >= 0.05 is absence of evidence, not evidence of equivalence: read the CI and the seeds "
+        "needed.",
         "",
         f"| dataset | variant | runs | return (mean +- std) | success (mean +- std) "
         f"| return diff vs {ref} (95% CI) | Hedges g | Welch p | seeds/arm for 80% power "

@@ -280,7 +280,7 @@ class AIRLParams(_Strict):
     disc_updates_per_round: int = Field(default=4, ge=1, le=1000)
     disc_batch_size: int = Field(default=512, ge=2, le=65_536)
     entropy_in_reward: bool = False
-    disc_policy_term: bool = True
+    disc_policy_term: bool = False
     grad_penalty: float = Field(default=0.0, ge=0.0, le=1e4)
 
 

@@ -1,18 +1,26 @@
 """AIRL (Fu et al., 2018) with a state-only reward, alternating with PPO as imitation does.
 
-Discriminator: ``D(s, a, s') = exp(f) / (exp(f) + pi(a|s))``, so its logit is ``f - log pi(a|s)``
-with ``f = g(s) + gamma (1 - terminated) h(s') - h(s)``. Each round the loop collects a PPO rollout
-(rewarded by the current discriminator), takes PPO's update, then calls :meth:`AIRL.update`, which
-takes ``disc_updates_per_round`` steps of logistic regression on balanced expert / generator
-batches, evaluating ``log pi`` under the current policy for both.
+With ``f = g(s) + gamma (1 - terminated) h(s') - h(s)``, the discriminator is a logistic
+regression of expert against generator transitions on a logit that is either ``f`` alone
+(``disc_policy_term=False``, the default: ``D = sigmoid(f)``, a GAIL-style classifier with AIRL's
+reward structure) or Fu et al.'s ``f - log pi(a|s)`` (``D = exp(f) / (exp(f) + pi(a|s))``). Each
+round the loop collects a PPO rollout (rewarded by the current discriminator), takes PPO's
+update, then calls :meth:`AIRL.update`: ``disc_updates_per_round`` steps on balanced expert /
+generator batches (with the policy term, ``log pi`` is evaluated under the current policy for
+both).
 
-The generator's reward is ``f`` with PPO's own entropy bonus (``entropy_in_reward=False``, the
-default, imitation's choice) or ``log D - log(1 - D) = f - log pi(a|s)`` (``True``, Fu et al.'s
-max-entropy form; leave PPO's ``ent_coef`` at 0 then). On Pendulum-v1 with ``-log pi`` in the
-reward none of six seeded runs learned (about -1200; with ``f``: -187, -554, -831, see
-docs/BENCHMARKS.md), so the default is ``f``. The reward to evaluate a policy with, and to
-reuse, is ``g`` (state-only, shaping-free); ``f`` is what the discriminator learned and is saved
-with it.
+The objective is consistent in every offered form: the generator is trained on the
+discriminator's own logit. Default: logit ``f``, PPO on ``f``, no entropy term on either side.
+Fu et al.: logit ``f - log pi`` and PPO on ``log D - log(1 - D) = f - log pi``
+(``entropy_in_reward=True``, ``ent_coef`` 0); or logit ``f - log pi`` with PPO on ``f`` plus an
+entropy bonus (``ent_coef`` > 0, imitation's form). The old default, logit ``f - log pi`` with PPO
+on ``f`` and no entropy bonus, left ``log pi`` of expert actions a free feature for the
+discriminator. Chosen by measurement (docs/BENCHMARKS.md, "Protocol decisions"; fast task, 5
+seeds each): logit ``f`` 75.2 +- 14.7 final return and 80% success, Fu et al.'s form 62.2 and
+46%, the entropy bonus 58.9 and 41%, the old default 47.2 and 26%; and only the default's ``g``
+rises with true progress on held-out demos (Spearman 0.52 against -0.10 to -0.25). The reward to
+evaluate a policy with, and to reuse, is ``g`` (state-only, shaping-free); ``f`` is what the
+discriminator learned and is saved with it.
 """
 
 from __future__ import annotations
@@ -42,15 +50,15 @@ class AIRLConfig:
     disc_batch_size: int = 512
     #: Hidden layer widths of g and h.
     hidden: tuple[int, ...] = (64, 64)
-    #: Train PPO on ``f - log pi`` (True) or on ``f`` with PPO's entropy bonus (False).
+    #: Train PPO on ``f - log pi`` (True; Fu et al., with the policy term) or on ``f`` (False).
     entropy_in_reward: bool = False
     #: L2 penalty on the reward net's weights (Adam weight decay).
     weight_decay: float = 0.0
-    #: Subtract ``log pi(a|s)`` in the discriminator's logit (AIRL's ``D = exp f / (exp f + pi)``).
-    #: False makes the logit ``f`` alone (a GAIL-style classifier with AIRL's reward structure): with
-    #: the policy term, expert transitions whose action the policy finds unlikely (a grasp it has
-    #: never tried) are classified for free and ``f`` is never pushed up there (docs/BENCHMARKS.md).
-    disc_policy_term: bool = True
+    #: Subtract ``log pi(a|s)`` in the discriminator's logit (Fu et al.'s ``D = exp f / (exp f + pi)``;
+    #: pair it with ``entropy_in_reward`` or an entropy bonus). False (default): the logit is ``f``
+    #: alone; with the policy term, expert transitions whose action the policy finds unlikely (a
+    #: grasp it has never tried) are classified for free and ``f`` is never pushed up there.
+    disc_policy_term: bool = False
     #: Weight of a gradient penalty on expert transitions: ``E ||d f / d(s, s')||^2`` with respect
     #: to the normalised inputs (R1, as AMP uses); 0 disables it.
     grad_penalty: float = 0.0

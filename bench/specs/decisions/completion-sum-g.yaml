@@ -1,4 +1,5 @@
 # PHIRL, completion return = sum of g over the demo's frames
+# Under the entropy decision (AIRL's logit f alone, PPO on f; entropy-f-nopolicyterm).
 # Issue 14's decisions (docs/BENCHMARKS.md, "Protocol decisions"); data: python bench/fastlift_grid_data.py
 name: completion-sum-g
 task: fastlift
@@ -15,4 +16,5 @@ base:
   eval_episodes_during: 10
   eval_episodes: 100
   checkpoint_every: 10
+  airl: {disc_policy_term: false}
   align: {completion_return: sum_g}

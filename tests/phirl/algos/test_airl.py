@@ -28,14 +28,14 @@ def batch(terminated: float = 0.0) -> Transitions:
 
 def test_f_and_discriminator_logit() -> None:
     net = linear_net(gamma=0.5)
-    airl = AIRL(net, batch(), AIRLConfig())
-    # f = g(s) + gamma h(s') - h(s) = 3 + 0.5 * 3 - 1 = 3.5 ; logit = f - log pi
+    airl = AIRL(net, batch(), AIRLConfig(disc_policy_term=True))
+    # f = g(s) + gamma h(s') - h(s) = 3 + 0.5 * 3 - 1 = 3.5 ; logit = f - log pi (Fu et al.)
     logit = airl.disc_logits(batch(), torch.tensor([-2.0]))
     assert logit.item() == pytest.approx(5.5)
     # terminated drops the next potential: 3 - 1 = 2
     assert airl.disc_logits(batch(1.0), torch.tensor([0.0])).item() == pytest.approx(2.0)
-    # without the policy term the logit is f whatever log pi is
-    gail_style = AIRL(net, batch(), AIRLConfig(disc_policy_term=False))
+    # without the policy term (the default) the logit is f whatever log pi is
+    gail_style = AIRL(net, batch(), AIRLConfig())
     assert gail_style.disc_logits(batch(), torch.tensor([-2.0])).item() == pytest.approx(3.5)
 
 
