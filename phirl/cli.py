@@ -398,23 +398,47 @@ def labels_simulate(
     scale: Annotated[float, typer.Option(help="Annotator scale.")] = 1.0,
     offset: Annotated[float, typer.Option(help="Annotator offset.")] = 0.0,
     rounding: Annotated[float, typer.Option(help="Round to multiples of this.")] = 5.0,
+    panel: Annotated[
+        int,
+        typer.Option(
+            help="A panel of this many simulated annotators who differ in scale, offset, noise and "
+            "rounding (phirl.labels.simulated.SimulatedPanel), demo i labelled by member i mod N; "
+            "0: one annotator with the options above. The members are written to OUT.panel.json."
+        ),
+    ] = 0,
     seed: Annotated[int, typer.Option(help="Seed.")] = 0,
 ) -> None:
-    """Label every demo with a simulated annotator (privileged progress oracle)."""
+    """Label every demo with a simulated annotator (privileged progress oracle), or a panel of them."""
+    import dataclasses
+    import json
+
     from phirl.demos.hdf5 import read_dataset
     from phirl.labels.oracle import dataset_oracle
     from phirl.labels.reference_json import write_labels
-    from phirl.labels.simulated import SimulatedAnnotator
+    from phirl.labels.simulated import SimulatedAnnotator, SimulatedPanel
 
+    if panel < 0:
+        raise _fail("--panel must be 0 (one annotator) or the number of annotators")
     ds = read_dataset(demos, load_obs=False)
     ann = SimulatedAnnotator(scale=scale, offset=offset, noise=noise, rounding=rounding)
+    members = SimulatedPanel(size=panel, seed=seed) if panel else None
     rng = np.random.default_rng(seed)
     try:
         with dataset_oracle(ds, task) as oracle:
-            labels = [ann.annotate(d, oracle(d), rng, segments) for d in tqdm(ds.demos, unit="demo")]
+            if members is not None:
+                labels = members.annotate_all(list(tqdm(ds.demos, unit="demo")), oracle, rng, segments)
+            else:
+                labels = [ann.annotate(d, oracle(d), rng, segments) for d in tqdm(ds.demos, unit="demo")]
     except ValueError as exc:
         raise _fail(str(exc)) from exc
     written = write_labels(out, labels)
+    if members is not None:
+        record = {
+            "panel": dataclasses.asdict(members),
+            "members": [dataclasses.asdict(a) for a in members.annotators()],
+        }
+        Path(f"{out}.panel.json").write_text(json.dumps(record, indent=2))
+        console.print(f"panel of {panel}: members in {out}.panel.json")
     console.print(f"wrote {len(written)} label files to {out}")
 
 

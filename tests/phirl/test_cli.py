@@ -157,3 +157,29 @@ def test_a_preference_baseline_from_simulated_preferences(tmp_path: Path) -> Non
     invoke(*base, "--algo", "airlpref", "--preferences", str(prefs))
     summary = json.loads((run / "summary.json").read_text())
     assert summary["algo"] == "airlpref" and summary["preference_pairs"] == 40
+
+
+def test_simulate_a_panel_of_annotators_who_differ(tmp_path: Path) -> None:
+    from phirl.labels.reference_json import read_labels
+    from phirl.labels.simulated import SimulatedPanel
+    from phirl.tasks.fastlift import progress_from_state
+
+    demos, labels = tmp_path / "mh.hdf5", tmp_path / "labels"
+    invoke("demos", "generate", "--profile", "mh", "--num", "8", "--out", str(demos))
+    out = invoke("labels", "simulate", "--demos", str(demos), "--out", str(labels), "--panel", "4").output
+    assert "panel of 4" in out
+    record = json.loads((tmp_path / "labels.panel.json").read_text())
+    members = SimulatedPanel(size=4, seed=0).annotators()
+    assert [m["name"] for m in record["members"]] == ["sim-0", "sim-1", "sim-2", "sim-3"]
+    assert len({m["scale"] for m in record["members"]}) == 4  # they differ
+    got, _ = read_labels(labels)
+    ds = read_dataset(demos)
+    for i, demo in enumerate(ds.demos):  # demo i by member i mod 4, without its noise: within 3 sd + rounding
+        m = members[i % 4]
+        seg = got[demo.name].segments[-1]
+        expected = min(100.0, max(0.0, m.scale * progress_from_state(demo.states[seg.end_step]) + m.offset))
+        assert abs(seg.end_progress - expected) <= 3 * m.noise + m.rounding / 2 + 1e-9
+    bad = runner.invoke(
+        app, ["labels", "simulate", "--demos", str(demos), "--out", str(labels), "--panel", "-1"]
+    )
+    assert bad.exit_code == 2
