@@ -12,6 +12,7 @@ policy's success for scale.
 
 - ``norm``: ``normalize_reward=True`` (the policy's reward scaled by running statistics).
 - ``raw``: the learned ``f`` as is.
+- ``policyterm``: the discriminator's logit ``f - log pi`` (the default before 2026-12-17), PPO on ``f``.
 
 Writes ``bench/out/airl_fastlift_rl_expert.json``.
 """
@@ -26,8 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from phirl.algos.airl import AIRLConfig
+
 OUT = Path(__file__).resolve().parent / "out"
-CONDITIONS = {"norm": {"normalize_reward": True}, "raw": {"normalize_reward": False}}
+CONDITIONS = {
+    "norm": {"normalize_reward": True},
+    "raw": {"normalize_reward": False},
+    "policyterm": {"airl": AIRLConfig(disc_policy_term=True)},
+}
 
 
 def run(condition: str, seed: int, steps: int, demos: str) -> dict[str, Any]:

@@ -289,6 +289,7 @@ class AlignParams(_Strict):
 
     margin: float = Field(default=0.1, ge=0.0, le=100.0)
     margin_relative: bool = False
+    completion_return: Literal["sum_g", "increments"] = "sum_g"
     lambda_delta: float = Field(default=1.0, ge=0.0, le=1e4)
     lambda_magnitude: float = Field(default=1.0, ge=0.0, le=1e4)
     lambda_potential: float = Field(default=1.0, ge=0.0, le=1e4)

@@ -5,7 +5,7 @@ With the hinge ``l(a, b) = max(0, m - sign(a) b)`` and labelled transitions ``(s
 1. temporal delta  ``L1 = mean l(dp, r)`` with ``r = g(s_j) - g(s_i)``;
 2. magnitude       ``L2 = mean over pairs (k, l) of one demo of l(dp_k - dp_l, r_k - r_l)``;
 3. potential       ``L3 = mean l(dp, F)`` with ``F = gamma h(s_j) - h(s_i)`` (Phi = h);
-4. completion      ``L4 = sum over failed demos of max(0, R(d_f) - mean R(d_s))``, ``R(d) = sum of r``.
+4. completion      ``L4 = sum over failed demos of max(0, R(d_f) - mean R(d_s))``, ``R(d)`` a demo's total reward.
 
 ``L_align = l1 L1 + l2 L2 + l3 L3 + l4 L4`` with l1 = l2 = l3 = 1 and l4 = 1 / |D| by default.
 Each round: AIRL's discriminator steps, then ``align_steps`` steps on ``L_align`` over a sample of
@@ -17,9 +17,13 @@ Choices where the paper is ambiguous (see docs/ARCHITECTURE.md, "PHIRL as implem
   (``granularity="segment"``, default): progress is only known at segment ends, so that is the
   transition it speaks about. ``granularity="step"`` instead uses every step inside a segment with
   the segment's progress change spread evenly over its steps (linear interpolation).
-* ``R(d)`` sums the increments ``r`` over the demo's labelled transitions, which telescopes to
-  ``g(s_last) - g(s_first)``; ``completion_return="sum_g"`` uses the sum of ``g`` over every frame
-  of the demo instead (the horizon-dependent reading).
+* ``R(d)`` is the sum of ``g`` over every frame of the demo (``completion_return="sum_g"``,
+  default): the total a policy collects when ``g`` is its reward, so a failed demo must earn less in
+  all than the successful ones. ``"increments"`` sums the labelled increments ``r`` instead, which
+  telescopes to ``g(s_last) - g(s_first)`` and so says nothing of what is collected on the way.
+  Measured (docs/BENCHMARKS.md, "Protocol decisions"; fast task, 5 paired seeds): ``sum_g`` 73.9 +-
+  16.0 final return, 72% success, held-out AUC of a demo's total g for success vs failure 0.82;
+  ``increments`` 65.7 +- 20.7, 47%, 0.80 (paired p = 0.20: not separated, a choice).
 * ``|D|`` in ``l4 = 1/|D|`` is the size of the whole demo dataset, as written.
 * sign(0) = 0, so a zero progress change contributes the constant ``m`` and no gradient.
 """
@@ -205,8 +209,9 @@ class AlignmentConfig:
     fail_threshold: float = 90.0
     #: "segment" (consecutive labelled frames) or "step" (interpolated per-step progress).
     granularity: str = "segment"
-    #: "increments" (sum of g increments over the demo) or "sum_g" (sum of g over its frames).
-    completion_return: str = "increments"
+    #: "sum_g" (sum of g over the demo's frames, what a policy on g collects) or "increments"
+    #: (sum of the labelled increments of g, which telescopes to g(last) - g(first)).
+    completion_return: str = "sum_g"
     #: Alignment gradient steps per round, after the discriminator steps.
     align_steps: int = 4
     #: Annotated demos sampled per alignment step (all of them when fewer).

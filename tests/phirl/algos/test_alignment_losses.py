@@ -123,7 +123,8 @@ def test_alignment_set_step_granularity_spreads_progress() -> None:
 def test_full_alignment_loss_by_hand() -> None:
     gamma = 0.5
     net = LinearNet(gamma)
-    align = ProgressAlignment(two_demo_set(), AlignmentConfig(margin=1.0), num_dataset_demos=4)
+    cfg = AlignmentConfig(margin=1.0, completion_return="increments")
+    align = ProgressAlignment(two_demo_set(), cfg, num_dataset_demos=4)
     total, terms = align.loss(net)
     # r = g_j - g_i: a: 1, -0.5 ; b: 3.   dp all positive
     # delta: [max(0,1-1), 1+0.5, max(0,1-3)] = [0, 1.5, 0] -> 0.5
@@ -133,14 +134,15 @@ def test_full_alignment_loss_by_hand() -> None:
     # F = 0.5 h_j - h_i: a: 0.5*2-0 = 1, 0.5*2-2 = -1 ; b: 0.5*0-1 = -1
     # potential: [0, 2, 2] -> 4/3
     assert terms["align_potential"] == pytest.approx(4 / 3, abs=1e-6)
-    # completion: R(a) = 0.5 (success), R(b) = 3 (failed) -> 2.5; lambda4 = 1/4
+    # completion over increments: R(a) = 0.5 (success), R(b) = 3 (failed) -> 2.5; lambda4 = 1/4
     assert terms["align_completion"] == pytest.approx(2.5)
     assert total.item() == pytest.approx(0.5 + 0 + 4 / 3 + 2.5 / 4, abs=1e-5)
 
 
-def test_completion_sum_g_variant() -> None:
+def test_completion_sums_g_over_the_frames_by_default() -> None:
     net = LinearNet(0.5)
-    cfg = AlignmentConfig(margin=1.0, completion_return="sum_g", lambda_completion=1.0)
+    assert AlignmentConfig().completion_return == "sum_g"
+    cfg = AlignmentConfig(margin=1.0, lambda_completion=1.0)
     _, terms = ProgressAlignment(two_demo_set(), cfg, num_dataset_demos=2).loss(net)
     # sum g: a = 1.5 (success), b = 5 (failed) -> 3.5
     assert terms["align_completion"] == pytest.approx(3.5)
