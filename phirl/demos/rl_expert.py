@@ -13,7 +13,7 @@ FastLift only for now: a robosuite PPO expert needs hours on this machine's CPUs
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,10 +51,14 @@ def train_rl_expert(
     config: RLExpertConfig,
     env_kwargs: dict[str, Any] | None = None,
     on_steps: Callable[[int], None] | None = None,
+    snapshots: Sequence[int] = (),
 ) -> Any:
     """Train a PPO expert on FastLift's shaped reward; returns the stable-baselines3 model.
 
     ``on_steps(n)`` is called after every rollout with the env steps just taken (progress bars).
+    With ``snapshots`` (env step counts), returns ``{steps: model}`` instead: the policy as it was
+    at the first rollout end at or past each count (the final model for ``config.steps``), experts
+    of graded skill from one training run.
     """
     import torch
     from stable_baselines3 import PPO
@@ -80,6 +84,11 @@ def train_rl_expert(
         verbose=0,
     )
 
+    import io
+
+    taken: dict[int, Any] = {}
+    pending = sorted(int(n) for n in snapshots if int(n) < config.steps)
+
     class _Progress(BaseCallback):
         def _on_step(self) -> bool:
             return True
@@ -87,10 +96,18 @@ def train_rl_expert(
         def _on_rollout_end(self) -> None:
             if on_steps is not None:
                 on_steps(config.n_envs * config.n_steps)
+            while pending and self.model.num_timesteps >= pending[0]:
+                buf = io.BytesIO()
+                self.model.save(buf)
+                buf.seek(0)
+                taken[pending.pop(0)] = PPO.load(buf, device="cpu")
 
     model.learn(config.steps, callback=_Progress())
     venv.close()
-    return model
+    if not snapshots:
+        return model
+    taken.update({int(n): model for n in snapshots if int(n) >= config.steps})
+    return taken
 
 
 class PolicyOperator:
