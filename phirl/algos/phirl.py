@@ -5,7 +5,7 @@ With the hinge ``l(a, b) = max(0, m - sign(a) b)`` and labelled transitions ``(s
 1. temporal delta  ``L1 = mean l(dp, r)`` with ``r = g(s_j) - g(s_i)``;
 2. magnitude       ``L2 = mean over pairs (k, l) of one demo of l(dp_k - dp_l, r_k - r_l)``;
 3. potential       ``L3 = mean l(dp, F)`` with ``F = gamma h(s_j) - h(s_i)`` (Phi = h);
-4. completion      ``L4 = sum over failed demos of max(0, R(d_f) - mean R(d_s))``, ``R(d)`` a demo's total reward.
+4. completion      ``L4 = sum over failed demos of max(0, R(d_f) - mean R(d_s))``, ``R(d)`` its total.
 
 ``L_align = l1 L1 + l2 L2 + l3 L3 + l4 L4`` with l1 = l2 = l3 = 1 and l4 = 1 / |D| by default.
 Each round: AIRL's discriminator steps, then ``align_steps`` steps on ``L_align`` over a sample of
