@@ -50,22 +50,13 @@ def export(exp: Path, dest: Path) -> int:
 
 def report(dest: Path, figure: Path | None = None) -> dict:
     """The experiment's report from the kept summaries (runs not kept count as missing)."""
-    from phirl.common.files import atomic_write_text
-    from phirl.experiment import _markdown, aggregate, plot_report
+    from phirl.experiment import report as experiment_report
 
-    manifest = json.loads((dest / "experiment.json").read_text())
-    entries = []
-    for entry in manifest["runs"]:
-        path = dest / f"{entry['path']}.json"
-        summary = json.loads(path.read_text())["summary"] if path.exists() else None
-        entries.append((entry["path"].split("/")[0], entry["variant"], summary))
-    fractions = manifest["spec"].get("annotated_fractions", [0.2])
-    result = aggregate(manifest["spec"].get("name", dest.name), entries, float(fractions[0]))
-    atomic_write_text(dest / "report.json", json.dumps(result, indent=2))
-    atomic_write_text(dest / "report.md", _markdown(result))
-    if figure is not None and result["rows"]:
-        plot_report(result, figure)
-    return result
+    def kept(root: Path, path: str) -> dict | None:
+        record = root / f"{path}.json"
+        return json.loads(record.read_text())["summary"] if record.exists() else None
+
+    return experiment_report(dest, plot=figure is not None, summary_of=kept, figure=figure)
 
 
 def main() -> int:

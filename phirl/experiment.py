@@ -488,24 +488,33 @@ def aggregate(
     }
 
 
-def report(out: str | os.PathLike[str], plot: bool = True) -> dict[str, Any]:
+def report(
+    out: str | os.PathLike[str],
+    plot: bool = True,
+    summary_of: Callable[[Path, str], Mapping[str, Any] | None] | None = None,
+    figure: str | os.PathLike[str] | None = None,
+) -> dict[str, Any]:
     """Aggregate a grid's finished runs (:func:`aggregate`) into ``out``.
 
-    Writes ``report.json``, ``report.md`` and ``report.png`` (:func:`plot_report`).
+    Writes ``report.json``, ``report.md`` and the figure (:func:`plot_report`; ``figure``, by
+    default ``out/report.png``). ``summary_of(out, run_path)`` reads a run's summary (None: not
+    finished); by default ``out/<run_path>/summary.json``, a kept-summaries folder passes its own.
     """
     out = Path(out)
     manifest = json.loads((out / "experiment.json").read_text())
-    entries = []
-    for entry in manifest["runs"]:
-        summary_file = out / entry["path"] / "summary.json"
-        summary = json.loads(summary_file.read_text()) if summary_file.exists() else None
-        entries.append((entry["path"].split("/")[0], entry["variant"], summary))
+
+    def run_summary(root: Path, path: str) -> Mapping[str, Any] | None:
+        summary_file = root / path / "summary.json"
+        return json.loads(summary_file.read_text()) if summary_file.exists() else None
+
+    read = summary_of or run_summary
+    entries = [(e["path"].split("/")[0], e["variant"], read(out, e["path"])) for e in manifest["runs"]]
     fractions = manifest["spec"].get("annotated_fractions", [0.2])
     result = aggregate(manifest["spec"].get("name", out.name), entries, float(fractions[0]))
     atomic_write_text(out / "report.json", json.dumps(result, indent=2))
     atomic_write_text(out / "report.md", _markdown(result))
     if plot and result["rows"]:
-        plot_report(result, out / "report.png")
+        plot_report(result, figure if figure is not None else out / "report.png")
     return result
 
 
