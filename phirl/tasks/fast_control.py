@@ -291,6 +291,31 @@ def osc_pose_torques(
 
 
 @njit(cache=True)
+def delta_goal(
+    scaled: np.ndarray,
+    rotation_error: np.ndarray,
+    ref_pos: np.ndarray,
+    ref_ori: np.ndarray,
+    origin_pos: np.ndarray,
+    origin_ori: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """OSC_POSE's goal for a delta action, robosuite's ``compute_goal_pos`` / ``compute_goal_ori``.
+
+    "Achieved" update mode in the arm base's frame: the goal position is the end effector's
+    position in the base frame plus the scaled position delta; the goal orientation is
+    ``rotation_error`` (the scaled axis-angle delta as a matrix) times the end effector's
+    orientation in the base frame. ``origin_*``: the base's pose in the world.
+    """
+    rt = np.ascontiguousarray(origin_ori.transpose())
+    t = -_matvec(rt, origin_pos)
+    goal_pos = np.empty(3)
+    for i in range(3):
+        goal_pos[i] = rt[i, 0] * ref_pos[0] + rt[i, 1] * ref_pos[1] + rt[i, 2] * ref_pos[2] + t[i] + scaled[i]
+    goal_ori = _matmul(rotation_error, _matmul(rt, ref_ori))
+    return goal_pos, goal_ori
+
+
+@njit(cache=True)
 def clip_into(
     ctrl: np.ndarray, index: np.ndarray, values: np.ndarray, low: np.ndarray, high: np.ndarray
 ) -> None:
@@ -422,6 +447,12 @@ def unsupported(env: Any) -> str | None:
                 return "the arm controller runs full physics"
             if controller.num_ref_sites != 1:
                 return "several reference sites"
+            if controller.input_type != "delta":
+                return f"input type {controller.input_type!r}"
+            if getattr(controller, "_goal_update_mode", "achieved") != "achieved":
+                return f"goal update mode {controller._goal_update_mode!r}"
+            if controller.position_limits is not None or np.array(controller.orientation_limits).any():
+                return "position or orientation limits on the arm controller"
         elif part == "right_gripper":
             if type(controller) is not SimpleGripController:
                 return f"gripper controller {type(controller).__name__}"
@@ -502,6 +533,7 @@ class FastOSCStepper:
             self._part_actuators[part] = (index, ranges[:, 0].copy(), ranges[:, 1].copy())
         self._act, self._low, self._high = self._part_actuators["right"]
         self._substeps = int(env.control_timestep / env.model_timestep)
+        self._no_sensors = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         self._data_ptr = data
         self._take_goal(ctrl)
 
@@ -558,7 +590,28 @@ class FastOSCStepper:
         if self._data_ptr is not env.sim.data._data:
             self._bind()
         env.timestep += 1
-        env.sim.step1()
+        # Sensors feed nothing back into the dynamics and are read only after the step: MuJoCo
+        # computes them at the last substep alone (robosuite's path computes them at every one).
+        opt = self._model.opt
+        flags = opt.disableflags
+        opt.disableflags = flags | self._no_sensors
+        try:
+            env.sim.step1()
+            stale = self._policy_substep(action)
+            self._run_substeps(self._substeps - 1, True, stale)
+        finally:
+            opt.disableflags = flags
+        torques = self._run_substeps(1, self._substeps == 1, stale and self._substeps == 1)
+        # As robosuite's controller is after a step: its last torques, and its cache marked for a
+        # refresh at the next policy substep.
+        self._ctrl.torques = torques
+        self._ctrl.new_update = True
+        env.cur_time += env.control_timestep
+        return env._post_action(action)
+
+    def _policy_substep(self, action: np.ndarray) -> bool:
+        """Goals and the other parts' commands at the first substep; True right after a reset."""
+        env = self.env
         # The policy substep as robosuite's robot.control does it: the goal from the action (arm:
         # scaling, pose in the base frame; gripper: its command), then the gripper's command,
         # constant over the step. The arm's torques for all substeps come from the kernel.
@@ -569,21 +622,87 @@ class FastOSCStepper:
         # ``new_update`` is off), and robosuite's first torques of the episode come from it; take
         # those from robosuite itself, so they stay the same.
         stale = not arm.new_update
-        composite.update_state()
-        composite.set_goal(action)
+        if stale:
+            composite.update_state()
+            composite.set_goal(action)
+        else:
+            self._set_goal(action)
         ctrl = self._views.ctrl
         parts = [*self._other_parts, "right"] if stale else self._other_parts
         for part in parts:
-            command = robot.part_controllers[part].run_controller()
+            controller = robot.part_controllers[part]
+            command = controller.run_controller() if stale else self._gripper_command(controller)
             index, low, high = self._part_actuators[part]
             ctrl[index] = np.clip(command, low, high)
         self._take_goal(arm)
+        return stale
+
+    def _set_goal(self, action: np.ndarray) -> None:
+        """The policy substep's goals, as ``composite.update_state(); composite.set_goal(action)``.
+
+        The arm's goal comes from robosuite's own ``scale_action`` / ``compute_goal_pos`` /
+        ``compute_goal_ori`` with the reference and origin poses read from the sim (what the arm
+        controller's ``update`` would read), without that update's Jacobians and mass matrix,
+        which only robosuite's torque computation uses and the kernel computes itself. Other
+        parts (the gripper) go through robosuite's ``set_goal`` unchanged.
+        """
+        from robosuite.utils import transform_utils
+
+        robot = self.env.robots[0]
+        composite = robot.composite_controller
+        arm = robot.part_controllers["right"]
+        data = self._data
+        origin_pos = np.array(data.site_xpos[self._origin_id])
+        origin_ori = np.array(data.site_xmat[self._origin_id].reshape(3, 3))
+        arm.update_origin(origin_pos, origin_ori)
+        arm.ref_pos[:] = data.site_xpos[self._ref_id]
+        arm.ref_ori_mat[:, :] = data.site_xmat[self._ref_id].reshape(3, 3)
+        for part, controller in robot.part_controllers.items():
+            start, end = composite._action_split_indexes[part]
+            part_action = action[start:end]
+            if part == "right":
+                scaled = arm.scale_action(part_action)
+                # robosuite's own quaternion conversions (quat2mat rounds through float32).
+                rotation_error = transform_utils.quat2mat(transform_utils.axisangle2quat(scaled[3:6]))
+                arm.goal_pos, arm.goal_ori = delta_goal(
+                    scaled,
+                    np.asarray(rotation_error, dtype=np.float64),
+                    arm.ref_pos,
+                    arm.ref_ori_mat,
+                    origin_pos,
+                    origin_ori,
+                )
+                continue
+            if part in composite.grippers:
+                part_action = composite.grippers[part].format_action(part_action)
+            self._gripper_goal(controller, part_action)
+
+    @staticmethod
+    def _gripper_goal(controller: Any, action: np.ndarray) -> None:
+        """SimpleGripController's ``set_goal`` without its state update (joint copies it never uses)."""
+        controller.goal_qvel = controller.scale_action(action) if controller.use_action_scaling else action
+
+    @staticmethod
+    def _gripper_command(controller: Any) -> np.ndarray:
+        """SimpleGripController's ``run_controller`` (no interpolator): the goal in its ctrl range."""
+        desired = np.array(controller.goal_qvel)
+        if controller.use_action_scaling:
+            low, high = controller.actuator_min, controller.actuator_max
+            desired = 0.5 * (high + low) + 0.5 * (high - low) * desired
+        controller.vels = desired
+        controller.new_update = True
+        return desired
+
+    def _run_substeps(self, count: int, first_step1_done: bool, first_ctrl_done: bool) -> np.ndarray:
+        """``count`` substeps in the kernel; returns the last one's torques (zeros if none)."""
+        if count <= 0:
+            return np.zeros(self._qvel_index.shape[0])
         v = self._views
-        torques = _substeps(
+        return _substeps(
             _C_FUNCTIONS,
             self._model._address,
             self._data._address,
-            self._substeps,
+            count,
             v.site_xpos,
             v.site_xmat,
             v.qvel,
@@ -604,12 +723,6 @@ class FastOSCStepper:
             self._gains,
             self._initial_joint,
             self._uncouple,
-            True,
-            stale,
+            first_step1_done,
+            first_ctrl_done,
         )
-        # As robosuite's controller is after a step: its last torques, and its cache marked for a
-        # refresh at the next policy substep.
-        self._ctrl.torques = torques
-        self._ctrl.new_update = True
-        env.cur_time += env.control_timestep
-        return env._post_action(action)

@@ -159,7 +159,9 @@ class RobosuiteTaskEnv(gym.Env):
                 )
         self._t = 0
         self._env.reset()
-        obs = self._flat(self._observe())
+        self._fast_obs: Any = None
+        self._fast_obs_data: Any = None
+        obs = self._flat_obs()
         self._current_xml = self._own_xml = self.model_xml()
         low, high = self._env.action_spec
         self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
@@ -198,7 +200,7 @@ class RobosuiteTaskEnv(gym.Env):
     def set_state(self, state: np.ndarray) -> np.ndarray:
         """Set the simulator state, recompute kinematics; returns the flat observation."""
         self.set_sim_state(state)
-        return self._flat(self._observe())
+        return self._flat_obs()
 
     def reset_to(self, state: np.ndarray, model_xml: str | None = None) -> np.ndarray:
         """Rebuild the scene from ``model_xml`` (if given) and set ``state``, as robomimic replays."""
@@ -279,6 +281,24 @@ class RobosuiteTaskEnv(gym.Env):
             raw = self._env._get_observations(force_update=True)
         return raw
 
+    def _flat_obs(self) -> np.ndarray:
+        """The flat observation of the current state, robosuite's numbers.
+
+        On the fast path it comes from only the sensors it needs
+        (:class:`~phirl.tasks.fast_observe.FastObserver`); otherwise from robosuite's observables.
+        """
+        if self._fast is None:
+            return self._flat(self._observe())
+        data = self._env.sim.data._data
+        if self._fast_obs_data is not data:  # robosuite rebuilt the sim (a scene from a file)
+            from phirl.tasks.fast_observe import FastChecks, FastObserver
+
+            checks = FastChecks(self._env)
+            checks.install()
+            self._fast_obs = FastObserver(self._env, self.obs_keys)
+            self._fast_obs_data = data
+        return self._fast_obs.observe()
+
     def _flat(self, raw: dict[str, Any]) -> np.ndarray:
         parts = [raw["object-state"] if k == "object" else raw[k] for k in self.obs_keys]
         return np.concatenate([np.ravel(p) for p in parts]).astype(np.float32)
@@ -293,7 +313,7 @@ class RobosuiteTaskEnv(gym.Env):
             _reseed(self._env.rng, seed)
         self._t = 0
         self._env.reset()
-        obs = self._flat(self._observe())
+        obs = self._flat_obs()
         return obs, {"is_success": self.is_success()}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -307,11 +327,11 @@ class RobosuiteTaskEnv(gym.Env):
         # quantities (site positions) still lag qpos by one substep. One forward pass makes the
         # observation a function of the state, so replaying ``states`` reproduces it exactly.
         self._env.sim.forward()
-        raw = self._observe()
+        obs = self._flat_obs()
         self._t += 1
         info = dict(info)
         info["is_success"] = self.is_success()
-        return self._flat(raw), float(reward), False, self._t >= self.horizon, info
+        return obs, float(reward), False, self._t >= self.horizon, info
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         """An RGB frame from ``render_camera`` (``render_size`` square), upright."""
