@@ -28,6 +28,8 @@ import numpy as np
 if TYPE_CHECKING:
     import gymnasium as gym
 
+    from phirl.common.vec_env import EpisodePool
+
 #: First env seed of the in-training evaluations (``keep_best`` selects a policy on them).
 SELECTION_FIRST_SEED = 1_000_000_000
 #: First env seed of the final evaluation (``summary.json``, ``phirl evaluate``).
@@ -183,6 +185,18 @@ def evaluate(
         if on_episode is not None:
             on_episode(len(returns))
     return EvalResult(returns, successes, used)
+
+
+def evaluate_in_pool(
+    pool: EpisodePool, policy: Policy, seeds: Sequence[int], on_episode: Callable[[int], None] | None = None
+) -> EvalResult:
+    """:func:`evaluate` with the episodes spread over a :class:`~phirl.common.vec_env.EpisodePool`.
+
+    Each episode is the same as on one env (one seed, one observation at a time); results are in
+    the order of ``seeds``.
+    """
+    played = pool.run(policy, [int(s) for s in seeds], on_episode=on_episode)
+    return EvalResult([r for r, _ in played], [s for _, s in played], [int(s) for s in seeds])
 
 
 #: The policies a training run leaves: the last one, and the best in-training one (``keep_best``).

@@ -24,6 +24,7 @@ import time
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -45,10 +46,12 @@ from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlig
 from phirl.algos.preference import AIRLPref, Pref, PrefConfig, PreferenceSet
 from phirl.algos.rank2reward import Rank2Reward, Rank2RewardConfig
 from phirl.common import streams
+from phirl.common.collector import WorkerCollector
+from phirl.common.collector import supports as collector_supports
 from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
-from phirl.common.vec_env import GroupedSubprocVecEnv
+from phirl.common.vec_env import EpisodePool, GroupedSubprocVecEnv, available_cores
 from phirl.demos.hdf5 import Demo, DemoDataset, read_dataset, write_dataset
 from phirl.evaluate import (
     FINAL_FIRST_SEED,
@@ -59,6 +62,7 @@ from phirl.evaluate import (
     UnrecordedSeedsWarning,
     check_seeds,
     evaluate,
+    evaluate_in_pool,
     seed_range,
 )
 from phirl.labels.preferences import PreferenceLabel, read_preferences
@@ -201,6 +205,13 @@ class TrainConfig:
     keep_best: bool = True
     #: Torch intra-op threads (small MLPs run fastest on one).
     torch_threads: int = 1
+    #: How PPO's rollouts are collected (``phirl.common.collector``): "sb3" (SB3's
+    #: ``collect_rollouts``, the policy in the main process at every step), "workers" (each env
+    #: process runs a whole rollout with a copy of the policy, then the update), "async" (as
+    #: "workers", with the next rollout collected while the current one is learned from: the
+    #: policy collecting is one update behind) or "auto": "async" for subprocess vec envs, "sb3"
+    #: otherwise (and wherever the NumPy policy copy does not cover the policy, e.g. gSDE).
+    collector: str = "auto"
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
@@ -222,6 +233,10 @@ class TrainConfig:
             if key in data and isinstance(data[key], Mapping):
                 data[key] = _build(typ, data[key], key)
         return _build(cls, data, "config")
+
+
+#: ``TrainConfig.collector`` values.
+COLLECTORS = ("auto", "sb3", "workers", "async")
 
 
 def _build(cls: Any, data: Mapping[str, Any], where: str) -> Any:
@@ -404,6 +419,8 @@ class Trainer:
         self.elapsed = 0.0
         self.reward_stats = RunningMeanStd(shape=())
         self.best_eval: dict[str, Any] | None = None
+        #: Evaluation episodes' processes (subprocess tasks), made at the first evaluation.
+        self._eval_pool: EpisodePool | None = None
 
     def _check_seeds(self) -> None:
         """Evaluation seeds apart from the demos' scenes and from each other, before any training.
@@ -523,11 +540,51 @@ class Trainer:
         evaluations; :meth:`finish` passes the final evaluation's ``eval_first_seed``.
         """
         first = self.config.selection_first_seed if first_seed is None else first_seed
+        seeds = seed_range(first, episodes)
+        if self._uses_subprocesses() and episodes > 1:
+            if self._eval_pool is None:
+                task, kwargs = self.config.task, self.env_kwargs
+                self._eval_pool = EpisodePool(
+                    partial(make_env, task, **kwargs), processes=min(episodes, self._processes())
+                )
+            return evaluate_in_pool(self._eval_pool, self.policy_fn(), seeds)
         env = make_env(self.config.task, **self.env_kwargs)
         try:
-            return evaluate(env, self.policy_fn(), seed_range(first, episodes))
+            return evaluate(env, self.policy_fn(), seeds)
         finally:
             env.close()
+
+    def _make_collector(self) -> WorkerCollector | None:
+        """The collector ``config.collector`` asks for (None: SB3's own ``collect_rollouts``)."""
+        kind = self.config.collector
+        if kind not in COLLECTORS:
+            raise ValueError(f"collector must be one of {COLLECTORS}, got {kind!r}")
+        if kind == "sb3":
+            return None
+        inner = self.venv.venv
+        reason = collector_supports(self.model)
+        if not isinstance(inner, GroupedSubprocVecEnv):
+            reason = reason or "the vec env is not a subprocess one (vec_env 'subproc')"
+        if reason is not None:
+            if kind != "auto":
+                raise ValueError(f"collector {kind!r} cannot be used here: {reason}")
+            return None
+        lag = 0 if kind == "workers" else 1
+        return WorkerCollector(inner, self.model, self.config.ppo.n_steps, self.config.seed, lag=lag)
+
+    def _uses_subprocesses(self) -> bool:
+        kind = self.config.vec_env
+        return (resolve_task(self.config.task).vec_env if kind == "auto" else kind) == "subproc"
+
+    def _processes(self) -> int:
+        return max(1, min(self.config.n_envs, self.config.vec_processes or available_cores()))
+
+    def close(self) -> None:
+        """Stop the env processes (training's and evaluation's)."""
+        if self._eval_pool is not None:
+            self._eval_pool.close()
+            self._eval_pool = None
+        self.venv.close()
 
     def reward_curves(self) -> dict[str, list[float]]:
         """The learned reward ``g`` at frames ``0..N`` of every demo (to plot beside progress)."""
@@ -814,14 +871,36 @@ class Trainer:
         model = self.model
         _, callback = model._setup_learn(cfg.total_steps, reset_num_timesteps=not resume)
         callback.on_training_start(locals(), globals())
+        self._callback = callback
         rollout = cfg.n_envs * cfg.ppo.n_steps
+        try:
+            self._rounds(on_round, rollout)
+        except BaseException:
+            if self._eval_pool is not None:  # a stopped run leaves no evaluation processes
+                self._eval_pool.close()
+                self._eval_pool = None
+            raise
+        return self.finish()
+
+    def _rounds(self, on_round: Callable[[dict[str, Any]], None] | None, rollout: int) -> None:
+        cfg, model = self.config, self.model
+        callback = self._callback
+        collector = self._make_collector()
+        self.collector_kind = "sb3" if collector is None else ("async" if collector.lag else "workers")
         with (self.out / "metrics.jsonl").open("a") as metrics_file:
             while model.num_timesteps < cfg.total_steps:
                 t0 = time.perf_counter()
-                model.collect_rollouts(
-                    model.env, callback, model.rollout_buffer, n_rollout_steps=cfg.ppo.n_steps
-                )
-                generated, env_rewards = self.venv.pop()
+                if collector is None:
+                    model.collect_rollouts(
+                        model.env, callback, model.rollout_buffer, n_rollout_steps=cfg.ppo.n_steps
+                    )
+                    generated, env_rewards = self.venv.pop()
+                    returns, successes = self.venv.pop_episodes()
+                else:
+                    more = model.num_timesteps + rollout < cfg.total_steps
+                    got = collector.collect(more)
+                    generated, env_rewards = got.transitions, got.env_rewards
+                    returns, successes = got.episode_returns, got.episode_successes
                 learned_mean = self._relabel(generated, env_rewards)
                 model._update_current_progress_remaining(model.num_timesteps, cfg.total_steps)
                 model.train()
@@ -831,7 +910,6 @@ class Trainer:
                     learner_metrics.update(self._online_round())
                 if cfg.online.every and cfg.online.annotator == "human":
                     learner_metrics.update(self._collect_online())
-                returns, successes = self.venv.pop_episodes()
                 line: dict[str, Any] = {
                     "round": self.round,
                     "steps": int(model.num_timesteps),
@@ -852,7 +930,6 @@ class Trainer:
                     self.save_checkpoint()
                 if on_round is not None:
                     on_round(line)
-        return self.finish()
 
     def finish(self) -> dict[str, Any]:
         """Final evaluation and artefacts."""
@@ -862,6 +939,9 @@ class Trainer:
             self._render_env.close()
             self._render_env = None
         result = self.evaluate(cfg.eval_episodes, cfg.eval_first_seed)
+        if self._eval_pool is not None:
+            self._eval_pool.close()
+            self._eval_pool = None
         self.reward_net.save(str(self.out / "reward_net.pt"))
         self.model.save(self.out / "policy.zip")
         summary = {

@@ -223,7 +223,10 @@ class JobRunner:
             if self._update(job_id, **fields).cancel_requested:
                 raise JobCancelled
 
-        summary = trainer.run(resume=(out / "checkpoint").exists(), on_round=on_round)
+        try:
+            summary = trainer.run(resume=(out / "checkpoint").exists(), on_round=on_round)
+        finally:
+            trainer.close()
         (out / "reward_curves.json").write_text(json.dumps({"reward": "g", "demos": trainer.reward_curves()}))
         result = {k: v for k, v in summary.items() if k != "eval_returns"}
         if preferences is not None:

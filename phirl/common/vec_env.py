@@ -63,8 +63,14 @@ def _groups(n_envs: int, processes: int) -> list[list[int]]:
 def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> None:
     from stable_baselines3.common.env_util import is_wrapped
 
+    from phirl.common.collector import rollout
+
     parent_remote.close()
     envs = [_patch_env(fn()) for fn in env_fns.var]
+    # Each env's last observation, whether it starts an episode, its return so far: where a
+    # rollout in this process (``rollout`` command) continues from.
+    state: dict[str, Any] = {"obs": None, "starts": np.ones(len(envs), dtype=np.float32)}
+    state["returns"] = np.zeros(len(envs))
     while True:
         try:
             cmd, data = remote.recv()
@@ -72,21 +78,31 @@ def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> Non
             break
         if cmd == "step":
             out = []
-            for env, action in zip(envs, data, strict=True):
+            for i, (env, action) in enumerate(zip(envs, data, strict=True)):
                 obs, reward, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
                 info["TimeLimit.truncated"] = truncated and not terminated
                 reset_info: dict[str, Any] = {}
+                state["returns"][i] += reward
                 if done:
                     info["terminal_observation"] = obs
                     obs, reset_info = env.reset()
+                    state["returns"][i] = 0.0
                 out.append((obs, reward, done, info, reset_info))
+                state["starts"][i] = float(done)
+            state["obs"] = np.stack([np.asarray(o, dtype=np.float32) for o, *_ in out])
             remote.send(out)
         elif cmd == "reset":
             out = []
             for env, (seed, options) in zip(envs, data, strict=True):
                 out.append(env.reset(seed=seed, **({"options": options} if options else {})))
+            state["obs"] = np.stack([np.asarray(o, dtype=np.float32) for o, _ in out])
+            state["starts"][:] = 1.0
+            state["returns"][:] = 0.0
             remote.send(out)
+        elif cmd == "rollout":
+            params, n_steps, seed, gamma = data
+            remote.send(rollout(envs, state, params, n_steps, seed, gamma))
         elif cmd == "close":
             for env in envs:
                 env.close()
@@ -167,6 +183,24 @@ class GroupedSubprocVecEnv(VecEnv):
         obs, rews, dones, infos, self.reset_infos = zip(*results, strict=True)  # type: ignore[assignment]
         return _stack_obs(obs, self.observation_space), np.stack(rews), np.stack(dones), infos  # type: ignore[return-value]
 
+    def rollout_async(
+        self, params: dict[str, np.ndarray], n_steps: int, seed: tuple[int, ...], gamma: float
+    ) -> None:
+        """Have every process collect ``n_steps`` steps of its envs with a NumPy copy of the policy.
+
+        See :func:`phirl.common.collector.rollout`; each process's RNG is seeded by ``seed`` and
+        the process's index.
+        """
+        for g, remote in enumerate(self.remotes):
+            remote.send(("rollout", (params, n_steps, (*seed, g), gamma)))
+        self.waiting = True
+
+    def rollout_wait(self) -> list[dict[str, Any]]:
+        """Each process's rollout, in process (so env) order."""
+        parts = [remote.recv() for remote in self.remotes]
+        self.waiting = False
+        return parts
+
     def reset(self) -> VecEnvObs:
         """Reset every env with its pending seed and options (used once, as in SB3)."""
         for remote, group in zip(self.remotes, self.groups, strict=True):
@@ -233,3 +267,115 @@ class GroupedSubprocVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         """Whether each env is wrapped by ``wrapper_class``."""
         return self._ask("is_wrapped", indices, wrapper_class)
+
+
+def _episode_worker(remote: Any, parent_remote: Any, env_fn: CloudpickleWrapper) -> None:
+    parent_remote.close()
+    env = env_fn.var()
+    while True:
+        try:
+            cmd, data = remote.recv()
+        except (EOFError, KeyboardInterrupt):
+            break
+        if cmd == "reset":
+            obs, _info = env.reset(seed=data)
+            remote.send(obs)
+        elif cmd == "step":
+            obs, reward, terminated, truncated, info = env.step(data)
+            remote.send(
+                (obs, float(reward), bool(terminated), bool(truncated), bool(info.get("is_success", False)))
+            )
+        elif cmd == "close":
+            env.close()
+            remote.close()
+            break
+        else:
+            raise NotImplementedError(f"{cmd!r} is not a command of the episode worker")
+
+
+class EpisodePool:
+    """Whole seeded episodes in subprocesses, one env each: evaluation on every core.
+
+    :meth:`run` plays one episode per seed (``reset(seed=s)``, then the policy's action for each
+    observation until the episode ends) and returns per-seed results in the order of ``seeds``.
+    The policy sees one observation at a time, as in a sequential evaluation on one env, so each
+    episode's numbers are the same as there; only the wall time differs. While one process steps,
+    the main process computes the next action for another that has answered.
+    """
+
+    def __init__(
+        self, env_fn: Callable[[], gym.Env], processes: int | None = None, start_method: str | None = None
+    ) -> None:
+        processes = max(1, processes or available_cores())
+        if start_method is None:
+            start_method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        ctx = mp.get_context(start_method)
+        self.remotes, work_remotes = zip(*[ctx.Pipe() for _ in range(processes)], strict=True)
+        self.processes = []
+        for work, remote in zip(work_remotes, self.remotes, strict=True):
+            process = ctx.Process(
+                target=_episode_worker, args=(work, remote, CloudpickleWrapper(env_fn)), daemon=True
+            )  # type: ignore[attr-defined]
+            process.start()
+            self.processes.append(process)
+            work.close()
+        self.closed = False
+
+    def run(
+        self,
+        policy: Callable[[np.ndarray], np.ndarray],
+        seeds: Sequence[int],
+        on_episode: Callable[[int], None] | None = None,
+    ) -> list[tuple[float, bool]]:
+        """``(return, ever succeeded)`` of one episode per seed, in the order of ``seeds``."""
+        from multiprocessing.connection import wait
+
+        if self.closed:
+            raise RuntimeError("the episode pool is closed")
+        results: list[tuple[float, bool] | None] = [None] * len(seeds)
+        todo = iter(range(len(seeds)))
+        # Per busy remote: [episode index, return so far, succeeded yet, waiting for a reset]
+        busy: dict[Any, list[Any]] = {}
+
+        def start(remote: Any) -> None:
+            index = next(todo, None)
+            if index is not None:
+                busy[remote] = [index, 0.0, False, True]
+                remote.send(("reset", int(seeds[index])))
+
+        for remote in self.remotes:
+            start(remote)
+        finished = 0
+        while busy:
+            for remote in wait(list(busy)):
+                state = busy[remote]
+                answer = remote.recv()
+                if state[3]:  # the reset's first observation
+                    state[3] = False
+                    remote.send(("step", policy(answer)))
+                    continue
+                obs, reward, terminated, truncated, success = answer
+                state[1] += reward
+                state[2] = state[2] or success
+                if terminated or truncated:
+                    results[state[0]] = (state[1], state[2])
+                    del busy[remote]
+                    finished += 1
+                    if on_episode is not None:
+                        on_episode(finished)
+                    start(remote)
+                else:
+                    remote.send(("step", policy(obs)))
+        return [r for r in results if r is not None]
+
+    def close(self) -> None:
+        """Close the envs and join the processes."""
+        if self.closed:
+            return
+        for remote in self.remotes:
+            remote.send(("close", None))
+        for process in self.processes:
+            process.join()
+        for remote in self.remotes:
+            remote.close()
+        self.closed = True

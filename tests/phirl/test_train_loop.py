@@ -356,3 +356,74 @@ def test_folder_label_queue_reads_what_people_drop_in(tmp_path: Path, mh_files) 
     assert trainer._collect_online()["online_new"] == 1.0
     assert "not valid JSON" in queue.errors["online_r1_0.json"]
     assert sorted(trainer.online_pending) == ["online_r1_0"]
+
+
+def test_subprocess_runs_evaluate_on_every_core_with_the_same_numbers(tmp_path: Path, mh_files) -> None:
+    """A subprocess run's evaluations go to an episode pool (one process per core), made at the
+    first evaluation and closed by ``finish``; its numbers are those of one episode after another."""
+    from phirl.evaluate import evaluate, seed_range
+    from phirl.tasks import make_env
+
+    trainer = Trainer(
+        config(mh_files, total_steps=512, eval_every=1, eval_episodes=4, vec_env="subproc", vec_processes=2),
+        tmp_path / "run",
+    )
+    pools: list[bool] = []
+    original = trainer.evaluate
+
+    def spy(episodes: int, first_seed: int | None = None) -> object:
+        result = original(episodes, first_seed)
+        pools.append(trainer._eval_pool is not None)
+        return result
+
+    trainer.evaluate = spy  # type: ignore[method-assign]
+    try:
+        summary = trainer.run()
+        assert pools == [True, True]  # one in-training evaluation, then the final one
+        assert trainer._eval_pool is None  # closed by finish()
+        env = make_env("fastlift")
+        one_by_one = evaluate(env, trainer.policy_fn(), seed_range(FINAL_FIRST_SEED, 4))
+        env.close()
+    finally:
+        trainer.close()
+    assert summary["eval_returns"] == one_by_one.returns
+    assert summary["eval_success"] == one_by_one.success_rate
+
+
+@pytest.mark.parametrize("kind", ["workers", "async"])
+def test_rollouts_collected_in_the_env_processes_train(tmp_path: Path, mh_files, kind: str) -> None:
+    """Both worker collectors fill what SB3's collect_rollouts fills: a run trains to its budget,
+    logs the training episodes and learns; "workers" (no lag) is reproducible from its seed."""
+    runs = []
+    for name in ("a", "b"):
+        trainer = Trainer(
+            config(
+                mh_files, total_steps=1024, eval_every=1, vec_env="subproc", vec_processes=2, collector=kind
+            ),
+            tmp_path / f"{kind}-{name}",
+        )
+        try:
+            summary = trainer.run()
+        finally:
+            trainer.close()
+        assert trainer.collector_kind == kind
+        assert summary["steps"] == 1024
+        lines = [
+            json.loads(x) for x in (tmp_path / f"{kind}-{name}" / "metrics.jsonl").read_text().splitlines()
+        ]
+        assert [ln["steps"] for ln in lines] == [512, 1024]
+        assert all(ln["train_env_return"] is not None for ln in lines)  # 100-step episodes finished
+        assert all(np.isfinite(ln["disc_loss"]) for ln in lines)
+        runs.append([{k: v for k, v in ln.items() if k not in ("time_s", "fps")} for ln in lines])
+    if kind == "workers":
+        assert runs[0] == runs[1]
+
+
+def test_collector_choice_is_checked(tmp_path: Path, mh_files) -> None:
+    with pytest.raises(ValueError, match="collector must be one of"):
+        Trainer(config(mh_files, collector="fast"), tmp_path / "a").run()
+    with pytest.raises(ValueError, match="not a subprocess one"):
+        Trainer(config(mh_files, collector="async", vec_env="dummy"), tmp_path / "b").run()
+    trainer = Trainer(config(mh_files, total_steps=512, vec_env="dummy"), tmp_path / "c")
+    trainer.run()  # "auto" on a dummy vec env: SB3's collector
+    assert trainer.collector_kind == "sb3"

@@ -71,3 +71,33 @@ def test_available_cores_reads_the_cgroup_quota(tmp_path: Path) -> None:
     assert available_cores(tmp_path) == affinity
     (tmp_path / "cpu.max").write_text("50000 100000\n")
     assert available_cores(tmp_path) == 1
+
+
+def _tilted_policy(obs: np.ndarray) -> np.ndarray:
+    """A deterministic policy whose episodes differ from seed to seed."""
+    return np.tanh(obs[:4] * 3.0 - 0.5).astype(np.float32)
+
+
+def test_episode_pool_plays_the_same_episodes_as_one_env() -> None:
+    from phirl.common.vec_env import EpisodePool
+    from phirl.evaluate import evaluate, evaluate_in_pool
+
+    seeds = [2_000_000_000 + i for i in range(7)]
+    env = _fastlift()
+    one = evaluate(env, _tilted_policy, seeds)
+    env.close()
+    pool = EpisodePool(_fastlift, processes=3)
+    finished: list[int] = []
+    try:
+        spread = evaluate_in_pool(pool, _tilted_policy, seeds, on_episode=finished.append)
+        again = evaluate_in_pool(pool, _tilted_policy, seeds[:2])  # the pool is reusable
+    finally:
+        pool.close()
+    assert spread.returns == one.returns  # exactly: the same episodes, in seed order
+    assert spread.successes == one.successes
+    assert spread.seeds == seeds
+    assert len(set(one.returns)) > 1  # the seeds give different episodes
+    assert finished == list(range(1, 8))
+    assert again.returns == one.returns[:2]
+    with pytest.raises(RuntimeError, match="closed"):
+        pool.run(_tilted_policy, seeds)
