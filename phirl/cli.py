@@ -75,6 +75,13 @@ def train(
     bc_epochs: Annotated[
         int | None, typer.Option(help="Behaviour-cloning warm start epochs (default 0: none).")
     ] = None,
+    collector: Annotated[
+        str | None,
+        typer.Option(
+            help="PPO rollouts: auto (async for subprocess envs), sb3 (SB3's, in this process), "
+            "workers (in the env processes) or async (workers, one policy update behind)."
+        ),
+    ] = None,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.")] = False,
 ) -> None:
     """Train a reward (PHIRL or a baseline) and a PPO policy on it; writes metrics, summary, nets.
@@ -103,6 +110,8 @@ def train(
     )
     if bc_epochs is not None:
         base["bc_epochs"] = bc_epochs
+    if collector is not None:
+        base["collector"] = collector
     if eval_first_seed is not None:
         base["eval_first_seed"] = eval_first_seed
     if selection_first_seed is not None:

@@ -51,7 +51,7 @@ from phirl.common.collector import supports as collector_supports
 from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
-from phirl.common.vec_env import EpisodePool, GroupedSubprocVecEnv, available_cores
+from phirl.common.vec_env import EpisodePool, GroupedSubprocVecEnv
 from phirl.demos.hdf5 import Demo, DemoDataset, read_dataset, write_dataset
 from phirl.evaluate import (
     FINAL_FIRST_SEED,
@@ -421,6 +421,11 @@ class Trainer:
         self.best_eval: dict[str, Any] | None = None
         #: Evaluation episodes' processes (subprocess tasks), made at the first evaluation.
         self._eval_pool: EpisodePool | None = None
+        self._collector = self._make_collector()
+        #: The rollout collector in use: "sb3", "workers" or "async" (``TrainConfig.collector``).
+        self.collector_kind = (
+            "sb3" if self._collector is None else ("async" if self._collector.lag else "workers")
+        )
 
     def _check_seeds(self) -> None:
         """Evaluation seeds apart from the demos' scenes and from each other, before any training.
@@ -541,11 +546,15 @@ class Trainer:
         """
         first = self.config.selection_first_seed if first_seed is None else first_seed
         seeds = seed_range(first, episodes)
-        if self._uses_subprocesses() and episodes > 1:
+        inner = self.venv.venv
+        if isinstance(inner, GroupedSubprocVecEnv) and episodes > 1:
+            # The episodes run in the training envs' processes, one evaluation env each; a
+            # rollout under way there finishes first (the collector keeps it for its round).
+            if self._collector is not None:
+                self._collector.drain()
             if self._eval_pool is None:
-                task, kwargs = self.config.task, self.env_kwargs
-                self._eval_pool = EpisodePool(
-                    partial(make_env, task, **kwargs), processes=min(episodes, self._processes())
+                self._eval_pool = EpisodePool.sharing(
+                    inner, partial(make_env, self.config.task, **self.env_kwargs)
                 )
             return evaluate_in_pool(self._eval_pool, self.policy_fn(), seeds)
         env = make_env(self.config.task, **self.env_kwargs)
@@ -572,15 +581,10 @@ class Trainer:
         lag = 0 if kind == "workers" else 1
         return WorkerCollector(inner, self.model, self.config.ppo.n_steps, self.config.seed, lag=lag)
 
-    def _uses_subprocesses(self) -> bool:
-        kind = self.config.vec_env
-        return (resolve_task(self.config.task).vec_env if kind == "auto" else kind) == "subproc"
-
-    def _processes(self) -> int:
-        return max(1, min(self.config.n_envs, self.config.vec_processes or available_cores()))
-
     def close(self) -> None:
-        """Stop the env processes (training's and evaluation's)."""
+        """Stop the env processes."""
+        if self._collector is not None:
+            self._collector.close()
         if self._eval_pool is not None:
             self._eval_pool.close()
             self._eval_pool = None
@@ -876,7 +880,9 @@ class Trainer:
         try:
             self._rounds(on_round, rollout)
         except BaseException:
-            if self._eval_pool is not None:  # a stopped run leaves no evaluation processes
+            if self._eval_pool is not None:  # a stopped run leaves no evaluation envs
+                if self._collector is not None:
+                    self._collector.close()
                 self._eval_pool.close()
                 self._eval_pool = None
             raise
@@ -885,8 +891,7 @@ class Trainer:
     def _rounds(self, on_round: Callable[[dict[str, Any]], None] | None, rollout: int) -> None:
         cfg, model = self.config, self.model
         callback = self._callback
-        collector = self._make_collector()
-        self.collector_kind = "sb3" if collector is None else ("async" if collector.lag else "workers")
+        collector = self._collector
         with (self.out / "metrics.jsonl").open("a") as metrics_file:
             while model.num_timesteps < cfg.total_steps:
                 t0 = time.perf_counter()
@@ -952,6 +957,7 @@ class Trainer:
             "rounds": self.round,
             "train_time_s": round(train_time, 3),
             "steps_per_s": round(self.model.num_timesteps / train_time, 1) if train_time > 0 else None,
+            "collector": self.collector_kind,
             **result.summary(),
             "eval_returns": result.returns,
             "eval_seeds": {"first": cfg.eval_first_seed, "count": cfg.eval_episodes},

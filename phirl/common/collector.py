@@ -206,6 +206,7 @@ class WorkerCollector:
         self.lag = lag
         self._round = 0
         self._in_flight = False
+        self._pending: list[dict[str, Any]] | None = None
 
     def _send(self) -> None:
         params = policy_params(self.model.policy)
@@ -219,19 +220,30 @@ class WorkerCollector:
         Returns and advantages are left to the caller, who relabels the rewards first. ``more``:
         whether another round follows (with ``lag=1`` its collection starts before this returns).
         """
-        if not self._in_flight:
-            self._send()
-        parts = self.venv.rollout_wait()
-        self._in_flight = False
+        if self._pending is not None:
+            parts, self._pending = self._pending, None
+        else:
+            if not self._in_flight:
+                self._send()
+            parts = self.venv.rollout_wait()
+            self._in_flight = False
         if self.lag == 1 and more:
             self._send()
         return self._fill(parts)
 
-    def close(self) -> None:
-        """Wait for a collection still under way (so the env processes can take other commands)."""
+    def drain(self) -> None:
+        """Receive a rollout still under way and keep it for the next :meth:`collect`.
+
+        The env processes can then take other commands (evaluation episodes) meanwhile.
+        """
         if self._in_flight:
-            self.venv.rollout_wait()
+            self._pending = self.venv.rollout_wait()
             self._in_flight = False
+
+    def close(self) -> None:
+        """Wait for a collection still under way and drop it."""
+        self.drain()
+        self._pending = None
 
     def _fill(self, parts: list[dict[str, Any]]) -> Collected:
         def cat(key: str) -> np.ndarray:

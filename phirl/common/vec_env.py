@@ -12,6 +12,8 @@ run on, capped by a cgroup CPU quota (``docker run --cpus``, compose ``cpus:``).
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
 import multiprocessing as mp
 import os
@@ -67,6 +69,8 @@ def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> Non
 
     parent_remote.close()
     envs = [_patch_env(fn()) for fn in env_fns.var]
+    trim_heap()
+    eval_env: Any = None  # an evaluation env of this process ("eval_*" commands, EpisodePool)
     # Each env's last observation, whether it starts an episode, its return so far: where a
     # rollout in this process (``rollout`` command) continues from.
     state: dict[str, Any] = {"obs": None, "starts": np.ones(len(envs), dtype=np.float32)}
@@ -103,6 +107,19 @@ def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> Non
         elif cmd == "rollout":
             params, n_steps, seed, gamma = data
             remote.send(rollout(envs, state, params, n_steps, seed, gamma))
+        elif cmd == "eval_env":
+            if eval_env is not None:
+                eval_env.close()
+            eval_env = data.var()
+            trim_heap()
+            remote.send(True)
+        elif cmd in ("eval_reset", "eval_step"):
+            remote.send(_episode_command(eval_env, cmd[5:], data))
+        elif cmd == "eval_close":
+            if eval_env is not None:
+                eval_env.close()
+                eval_env = None
+            remote.send(True)
         elif cmd == "close":
             for env in envs:
                 env.close()
@@ -269,22 +286,38 @@ class GroupedSubprocVecEnv(VecEnv):
         return self._ask("is_wrapped", indices, wrapper_class)
 
 
+def trim_heap() -> None:
+    """Give freed heap memory back to the system (glibc's ``malloc_trim``; elsewhere nothing).
+
+    Building a robosuite env compiles MJCF twice and decodes meshes; without this the process
+    keeps about 130 MB of freed memory resident.
+    """
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+
+
+def _episode_command(env: Any, cmd: str, data: Any) -> Any:
+    """An evaluation episode's ``reset`` (seed -> obs) or ``step`` (action -> obs, reward, ends, success)."""
+    if env is None:
+        raise RuntimeError("no evaluation env in this process (send 'eval_env' first)")
+    if cmd == "reset":
+        obs, _info = env.reset(seed=data)
+        return obs
+    obs, reward, terminated, truncated, info = env.step(data)
+    return obs, float(reward), bool(terminated), bool(truncated), bool(info.get("is_success", False))
+
+
 def _episode_worker(remote: Any, parent_remote: Any, env_fn: CloudpickleWrapper) -> None:
     parent_remote.close()
     env = env_fn.var()
+    trim_heap()
     while True:
         try:
             cmd, data = remote.recv()
         except (EOFError, KeyboardInterrupt):
             break
-        if cmd == "reset":
-            obs, _info = env.reset(seed=data)
-            remote.send(obs)
-        elif cmd == "step":
-            obs, reward, terminated, truncated, info = env.step(data)
-            remote.send(
-                (obs, float(reward), bool(terminated), bool(truncated), bool(info.get("is_success", False)))
-            )
+        if cmd in ("reset", "step"):
+            remote.send(_episode_command(env, cmd, data))
         elif cmd == "close":
             env.close()
             remote.close()
@@ -302,6 +335,29 @@ class EpisodePool:
     episode's numbers are the same as there; only the wall time differs. While one process steps,
     the main process computes the next action for another that has answered.
     """
+
+    #: Command prefix: "" for the pool's own processes, "eval_" in a vec env's (:meth:`sharing`).
+    _prefix = ""
+
+    @classmethod
+    def sharing(cls, venv: GroupedSubprocVecEnv, env_fn: Callable[[], gym.Env]) -> EpisodePool:
+        """A pool in ``venv``'s own processes, each building one more env for evaluation.
+
+        ``env_fn`` makes it, beside the process's training envs: no new processes, one env's
+        memory each.
+
+        The vec env must not be stepping or collecting while the pool runs episodes.
+        """
+        pool = cls.__new__(cls)
+        pool.remotes = venv.remotes
+        pool.processes = []
+        pool._prefix = "eval_"
+        for remote in venv.remotes:
+            remote.send(("eval_env", CloudpickleWrapper(env_fn)))
+        for remote in venv.remotes:
+            remote.recv()
+        pool.closed = False
+        return pool
 
     def __init__(
         self, env_fn: Callable[[], gym.Env], processes: int | None = None, start_method: str | None = None
@@ -341,7 +397,7 @@ class EpisodePool:
             index = next(todo, None)
             if index is not None:
                 busy[remote] = [index, 0.0, False, True]
-                remote.send(("reset", int(seeds[index])))
+                remote.send((f"{self._prefix}reset", int(seeds[index])))
 
         for remote in self.remotes:
             start(remote)
@@ -352,7 +408,7 @@ class EpisodePool:
                 answer = remote.recv()
                 if state[3]:  # the reset's first observation
                     state[3] = False
-                    remote.send(("step", policy(answer)))
+                    remote.send((f"{self._prefix}step", policy(answer)))
                     continue
                 obs, reward, terminated, truncated, success = answer
                 state[1] += reward
@@ -365,12 +421,19 @@ class EpisodePool:
                         on_episode(finished)
                     start(remote)
                 else:
-                    remote.send(("step", policy(obs)))
+                    remote.send((f"{self._prefix}step", policy(obs)))
         return [r for r in results if r is not None]
 
     def close(self) -> None:
         """Close the envs and join the processes."""
         if self.closed:
+            return
+        if self._prefix:  # in a vec env's processes: drop the evaluation envs, keep the processes
+            for remote in self.remotes:
+                remote.send(("eval_close", None))
+            for remote in self.remotes:
+                remote.recv()
+            self.closed = True
             return
         for remote in self.remotes:
             remote.send(("close", None))

@@ -141,6 +141,10 @@ class RobosuiteTaskEnv(gym.Env):
         self.env_kwargs = kwargs
         self.render_mode = "rgb_array" if render_camera is not None else None
         self._env = robosuite.make(env_name, **kwargs)
+        # robosuite compiles the robot's MJCF on its own once, to read its dimensions, and keeps
+        # that model (tens of MB of meshes per env) though nothing reads it afterwards.
+        for robot in self._env.robots:
+            robot.robot_model.mujoco_model = None
         # robomimic activates these observables when it records datasets; we store them too.
         for name in self._env.observation_names:
             if "joint_pos" in name or "eef_vel" in name:

@@ -93,6 +93,10 @@ def test_train_refuses_evaluation_seeds_in_the_demos_scenes(tmp_path: Path) -> N
     )
     refused = runner.invoke(app, [*args, "--eval-first-seed", "100", "--selection-first-seed", "90"])
     assert refused.exit_code == 2 and "selection seeds" in refused.output
+    refused = runner.invoke(app, [*args, "--collector", "fast"])
+    assert refused.exit_code == 2 and "collector must be one of" in refused.output
+    refused = runner.invoke(app, [*args, "--collector", "async"])  # fastlift: one process
+    assert refused.exit_code == 2 and "not a subprocess one" in " ".join(refused.output.split())
     assert not run.exists()  # refused before anything was written
 
 

@@ -406,7 +406,7 @@ def test_rollouts_collected_in_the_env_processes_train(tmp_path: Path, mh_files,
             summary = trainer.run()
         finally:
             trainer.close()
-        assert trainer.collector_kind == kind
+        assert summary["collector"] == kind
         assert summary["steps"] == 1024
         lines = [
             json.loads(x) for x in (tmp_path / f"{kind}-{name}" / "metrics.jsonl").read_text().splitlines()
@@ -421,9 +421,8 @@ def test_rollouts_collected_in_the_env_processes_train(tmp_path: Path, mh_files,
 
 def test_collector_choice_is_checked(tmp_path: Path, mh_files) -> None:
     with pytest.raises(ValueError, match="collector must be one of"):
-        Trainer(config(mh_files, collector="fast"), tmp_path / "a").run()
+        Trainer(config(mh_files, collector="fast"), tmp_path / "a")
     with pytest.raises(ValueError, match="not a subprocess one"):
-        Trainer(config(mh_files, collector="async", vec_env="dummy"), tmp_path / "b").run()
+        Trainer(config(mh_files, collector="async", vec_env="dummy"), tmp_path / "b")
     trainer = Trainer(config(mh_files, total_steps=512, vec_env="dummy"), tmp_path / "c")
-    trainer.run()  # "auto" on a dummy vec env: SB3's collector
-    assert trainer.collector_kind == "sb3"
+    assert trainer.run()["collector"] == "sb3"  # "auto" on a dummy vec env: SB3's collector
