@@ -51,7 +51,7 @@ from phirl.common.collector import supports as collector_supports
 from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
-from phirl.common.vec_env import EpisodePool, GroupedSubprocVecEnv
+from phirl.common.vec_env import EpisodePool, GroupedSubprocVecEnv, subproc_vec_env
 from phirl.demos.hdf5 import Demo, DemoDataset, read_dataset, write_dataset
 from phirl.evaluate import (
     FINAL_FIRST_SEED,
@@ -508,6 +508,10 @@ class Trainer:
             env = make_env(task, **kwargs)
             return DemoStateReset(env, states, prob) if states is not None else env
 
+        if cls is GroupedSubprocVecEnv:
+            return subproc_vec_env(
+                make, self.config.n_envs, self.config.seed, processes=self.config.vec_processes or None
+            )
         return make_vec_env(
             make, n_envs=self.config.n_envs, seed=self.config.seed, vec_env_cls=cls, vec_env_kwargs=vec_kwargs
         )

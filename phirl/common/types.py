@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:
+    import torch
 
 
 @dataclass
@@ -29,6 +32,8 @@ class Transitions:
 
     def tensors(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(obs, acts, next_obs, terminated)`` as float32 tensors."""
+        import torch  # here, so env processes that pass Transitions around never load torch
+
         return tuple(
             torch.as_tensor(x, dtype=torch.float32)
             for x in (  # type: ignore[return-value]

@@ -12,26 +12,29 @@ run on, capped by a cgroup CPU quota (``docker run --cpus``, compose ``cpus:``).
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import math
 import multiprocessing as mp
 import os
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import (
-    CloudpickleWrapper,
     VecEnv,
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
 )
-from stable_baselines3.common.vec_env.patch_gym import _patch_env
 from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
+
+# The env processes' side lives in a module that imports neither torch nor SB3 (about 180 MB
+# resident in each process otherwise).
+from phirl.common.env_worker import Pickled, seeded_env
+from phirl.common.env_worker import episode_worker as _episode_worker
+from phirl.common.env_worker import vec_worker as _worker
 
 
 def available_cores(cgroup_root: str | os.PathLike[str] = "/sys/fs/cgroup") -> int:
@@ -62,94 +65,19 @@ def _groups(n_envs: int, processes: int) -> list[list[int]]:
     return [list(range(g * n_envs // processes, (g + 1) * n_envs // processes)) for g in range(processes)]
 
 
-def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> None:
-    from stable_baselines3.common.env_util import is_wrapped
+def subproc_vec_env(
+    make: Callable[[], gym.Env], n_envs: int, seed: int | None = None, processes: int | None = None
+) -> GroupedSubprocVecEnv:
+    """SB3's ``make_vec_env(make, n_envs, seed, vec_env_cls=GroupedSubprocVecEnv)``, torch-free.
 
-    from phirl.common.collector import rollout
-
-    parent_remote.close()
-    envs = [_patch_env(fn()) for fn in env_fns.var]
-    trim_heap()
-    eval_env: Any = None  # an evaluation env of this process ("eval_*" commands, EpisodePool)
-    # Each env's last observation, whether it starts an episode, its return so far: where a
-    # rollout in this process (``rollout`` command) continues from.
-    state: dict[str, Any] = {"obs": None, "starts": np.ones(len(envs), dtype=np.float32)}
-    state["returns"] = np.zeros(len(envs))
-    while True:
-        try:
-            cmd, data = remote.recv()
-        except (EOFError, KeyboardInterrupt):
-            break
-        if cmd == "step":
-            out = []
-            for i, (env, action) in enumerate(zip(envs, data, strict=True)):
-                obs, reward, terminated, truncated, info = env.step(action)
-                done = terminated or truncated
-                info["TimeLimit.truncated"] = truncated and not terminated
-                reset_info: dict[str, Any] = {}
-                state["returns"][i] += reward
-                if done:
-                    info["terminal_observation"] = obs
-                    obs, reset_info = env.reset()
-                    state["returns"][i] = 0.0
-                out.append((obs, reward, done, info, reset_info))
-                state["starts"][i] = float(done)
-            state["obs"] = np.stack([np.asarray(o, dtype=np.float32) for o, *_ in out])
-            remote.send(out)
-        elif cmd == "reset":
-            out = []
-            for env, (seed, options) in zip(envs, data, strict=True):
-                out.append(env.reset(seed=seed, **({"options": options} if options else {})))
-            state["obs"] = np.stack([np.asarray(o, dtype=np.float32) for o, _ in out])
-            state["starts"][:] = 1.0
-            state["returns"][:] = 0.0
-            remote.send(out)
-        elif cmd == "rollout":
-            params, n_steps, seed, gamma = data
-            remote.send(rollout(envs, state, params, n_steps, seed, gamma))
-        elif cmd == "eval_env":
-            if eval_env is not None:
-                eval_env.close()
-            eval_env = data.var()
-            trim_heap()
-            remote.send(True)
-        elif cmd in ("eval_reset", "eval_step"):
-            remote.send(_episode_command(eval_env, cmd[5:], data))
-        elif cmd == "eval_close":
-            if eval_env is not None:
-                eval_env.close()
-                eval_env = None
-            remote.send(True)
-        elif cmd == "close":
-            for env in envs:
-                env.close()
-            remote.close()
-            break
-        elif cmd == "get_spaces":
-            remote.send((envs[0].observation_space, envs[0].action_space))
-        elif cmd == "env_method":
-            name, args, kwargs, local = data
-            remote.send([envs[i].get_wrapper_attr(name)(*args, **kwargs) for i in local])
-        elif cmd == "get_attr":
-            name, local = data
-            remote.send([envs[i].get_wrapper_attr(name) for i in local])
-        elif cmd == "has_attr":
-            try:
-                for env in envs:
-                    env.get_wrapper_attr(data)
-                remote.send(True)
-            except AttributeError:
-                remote.send(False)
-        elif cmd == "set_attr":
-            name, value, local = data
-            remote.send([setattr(envs[i], name, value) for i in local])
-        elif cmd == "is_wrapped":
-            cls, local = data
-            remote.send([is_wrapped(envs[i], cls) for i in local])
-        elif cmd == "render":
-            remote.send([env.render() for env in envs])
-        else:
-            raise NotImplementedError(f"{cmd!r} is not a command of the grouped env worker")
+    The same seeding (env ``i``'s first reset with ``seed + i``, its action space seeded with
+    ``seed + i``), without SB3's ``Monitor`` wrapper, whose episode statistics the trainer keeps
+    itself; SB3's env constructors would make every env process import torch and SB3.
+    """
+    fns = [partial(seeded_env, make, None if seed is None else seed + i) for i in range(n_envs)]
+    venv = GroupedSubprocVecEnv(fns, processes=processes)
+    venv.seed(seed)
+    return venv
 
 
 class GroupedSubprocVecEnv(VecEnv):
@@ -178,7 +106,7 @@ class GroupedSubprocVecEnv(VecEnv):
         self.remotes, work_remotes = zip(*[ctx.Pipe() for _ in range(processes)], strict=True)
         self.processes = []
         for work, remote, group in zip(work_remotes, self.remotes, self.groups, strict=True):
-            fns = CloudpickleWrapper([env_fns[i] for i in group])
+            fns = Pickled([env_fns[i] for i in group])
             process = ctx.Process(target=_worker, args=(work, remote, fns), daemon=True)  # type: ignore[attr-defined]
             process.start()
             self.processes.append(process)
@@ -286,46 +214,6 @@ class GroupedSubprocVecEnv(VecEnv):
         return self._ask("is_wrapped", indices, wrapper_class)
 
 
-def trim_heap() -> None:
-    """Give freed heap memory back to the system (glibc's ``malloc_trim``; elsewhere nothing).
-
-    Building a robosuite env compiles MJCF twice and decodes meshes; without this the process
-    keeps about 130 MB of freed memory resident.
-    """
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-
-
-def _episode_command(env: Any, cmd: str, data: Any) -> Any:
-    """An evaluation episode's ``reset`` (seed -> obs) or ``step`` (action -> obs, reward, ends, success)."""
-    if env is None:
-        raise RuntimeError("no evaluation env in this process (send 'eval_env' first)")
-    if cmd == "reset":
-        obs, _info = env.reset(seed=data)
-        return obs
-    obs, reward, terminated, truncated, info = env.step(data)
-    return obs, float(reward), bool(terminated), bool(truncated), bool(info.get("is_success", False))
-
-
-def _episode_worker(remote: Any, parent_remote: Any, env_fn: CloudpickleWrapper) -> None:
-    parent_remote.close()
-    env = env_fn.var()
-    trim_heap()
-    while True:
-        try:
-            cmd, data = remote.recv()
-        except (EOFError, KeyboardInterrupt):
-            break
-        if cmd in ("reset", "step"):
-            remote.send(_episode_command(env, cmd, data))
-        elif cmd == "close":
-            env.close()
-            remote.close()
-            break
-        else:
-            raise NotImplementedError(f"{cmd!r} is not a command of the episode worker")
-
-
 class EpisodePool:
     """Whole seeded episodes in subprocesses, one env each: evaluation on every core.
 
@@ -353,7 +241,7 @@ class EpisodePool:
         pool.processes = []
         pool._prefix = "eval_"
         for remote in venv.remotes:
-            remote.send(("eval_env", CloudpickleWrapper(env_fn)))
+            remote.send(("eval_env", Pickled(env_fn)))
         for remote in venv.remotes:
             remote.recv()
         pool.closed = False
@@ -369,9 +257,7 @@ class EpisodePool:
         self.remotes, work_remotes = zip(*[ctx.Pipe() for _ in range(processes)], strict=True)
         self.processes = []
         for work, remote in zip(work_remotes, self.remotes, strict=True):
-            process = ctx.Process(
-                target=_episode_worker, args=(work, remote, CloudpickleWrapper(env_fn)), daemon=True
-            )  # type: ignore[attr-defined]
+            process = ctx.Process(target=_episode_worker, args=(work, remote, Pickled(env_fn)), daemon=True)  # type: ignore[attr-defined]
             process.start()
             self.processes.append(process)
             work.close()

@@ -291,31 +291,6 @@ def osc_pose_torques(
 
 
 @njit(cache=True)
-def delta_goal(
-    scaled: np.ndarray,
-    rotation_error: np.ndarray,
-    ref_pos: np.ndarray,
-    ref_ori: np.ndarray,
-    origin_pos: np.ndarray,
-    origin_ori: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """OSC_POSE's goal for a delta action, robosuite's ``compute_goal_pos`` / ``compute_goal_ori``.
-
-    "Achieved" update mode in the arm base's frame: the goal position is the end effector's
-    position in the base frame plus the scaled position delta; the goal orientation is
-    ``rotation_error`` (the scaled axis-angle delta as a matrix) times the end effector's
-    orientation in the base frame. ``origin_*``: the base's pose in the world.
-    """
-    rt = np.ascontiguousarray(origin_ori.transpose())
-    t = -_matvec(rt, origin_pos)
-    goal_pos = np.empty(3)
-    for i in range(3):
-        goal_pos[i] = rt[i, 0] * ref_pos[0] + rt[i, 1] * ref_pos[1] + rt[i, 2] * ref_pos[2] + t[i] + scaled[i]
-    goal_ori = _matmul(rotation_error, _matmul(rt, ref_ori))
-    return goal_pos, goal_ori
-
-
-@njit(cache=True)
 def clip_into(
     ctrl: np.ndarray, index: np.ndarray, values: np.ndarray, low: np.ndarray, high: np.ndarray
 ) -> None:
@@ -646,7 +621,7 @@ class FastOSCStepper:
         which only robosuite's torque computation uses and the kernel computes itself. Other
         parts (the gripper) go through robosuite's ``set_goal`` unchanged.
         """
-        from robosuite.utils import transform_utils
+        from robosuite.utils import transform_utils as tu
 
         robot = self.env.robots[0]
         composite = robot.composite_controller
@@ -661,17 +636,17 @@ class FastOSCStepper:
             start, end = composite._action_split_indexes[part]
             part_action = action[start:end]
             if part == "right":
+                # robosuite's compute_goal_pos / compute_goal_ori ("achieved" mode, base frame)
+                # with the same transform_utils calls, so the same numbers to the bit, less the
+                # unused quaternion of mat2pose and the repeated pose inversions.
                 scaled = arm.scale_action(part_action)
-                # robosuite's own quaternion conversions (quat2mat rounds through float32).
-                rotation_error = transform_utils.quat2mat(transform_utils.axisangle2quat(scaled[3:6]))
-                arm.goal_pos, arm.goal_ori = delta_goal(
-                    scaled,
-                    np.asarray(rotation_error, dtype=np.float64),
-                    arm.ref_pos,
-                    arm.ref_ori_mat,
-                    origin_pos,
-                    origin_ori,
-                )
+                base_inv = tu.pose_inv(tu.make_pose(origin_pos, origin_ori))
+                world = np.eye(4)
+                world[:3, 3] = arm.ref_pos
+                arm.goal_pos = tu.pose_in_A_to_pose_in_B(world, base_inv)[:3, 3] + scaled[0:3]
+                eef_in_base = tu.pose_in_A_to_pose_in_B(tu.make_pose(arm.ref_pos, arm.ref_ori_mat), base_inv)
+                rotation_error = tu.quat2mat(tu.axisangle2quat(scaled[3:6]))
+                arm.goal_ori = np.dot(rotation_error, eef_in_base[:3, :3])
                 continue
             if part in composite.grippers:
                 part_action = composite.grippers[part].format_action(part_action)

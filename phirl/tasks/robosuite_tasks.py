@@ -297,10 +297,15 @@ class RobosuiteTaskEnv(gym.Env):
         if self._fast_obs_data is not data:  # robosuite rebuilt the sim (a scene from a file)
             from phirl.tasks.fast_observe import FastChecks, FastObserver
 
-            checks = FastChecks(self._env)
-            checks.install()
-            self._fast_obs = FastObserver(self._env, self.obs_keys)
+            FastChecks(self._env).install()
+            try:
+                self._fast_obs = FastObserver(self._env, self.obs_keys)
+            except ValueError as exc:
+                warnings.warn(f"robosuite's observables instead of the fast observation: {exc}", stacklevel=2)
+                self._fast_obs = None
             self._fast_obs_data = data
+        if self._fast_obs is None:
+            return self._flat(self._observe())
         return self._fast_obs.observe()
 
     def _flat(self, raw: dict[str, Any]) -> np.ndarray:

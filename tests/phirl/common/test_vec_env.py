@@ -57,6 +57,32 @@ def test_grouped_envs_give_one_process_per_env_s_numbers(processes: int) -> None
         grouped.close()
 
 
+def test_subproc_vec_env_seeds_as_make_vec_env_without_torch_in_the_env_processes() -> None:
+    from phirl.common.vec_env import subproc_vec_env
+
+    reference = make_vec_env(_fastlift, n_envs=4, seed=7, vec_env_cls=SubprocVecEnv)
+    ours = subproc_vec_env(_fastlift, 4, seed=7, processes=2)
+    try:
+        for (oa, ra, da, _), (ob, rb, db, _) in zip(
+            _roll(reference, 120, 1), _roll(ours, 120, 1), strict=True
+        ):
+            np.testing.assert_array_equal(oa, ob)
+            if ra is not None:
+                np.testing.assert_array_equal(ra, rb)
+                np.testing.assert_array_equal(da, db)
+        samples = ours.env_method("get_wrapper_attr", "action_space")
+        assert [s.sample().tolist() for s in samples] == [
+            s.sample().tolist() for s in reference.env_method("get_wrapper_attr", "action_space")
+        ]  # action spaces seeded seed + i, as SB3 seeds them
+        for process in ours.processes:  # nothing in an env process loaded torch (about 180 MB)
+            maps = Path(f"/proc/{process.pid}/maps")
+            if maps.exists():
+                assert "libtorch" not in maps.read_text()
+    finally:
+        reference.close()
+        ours.close()
+
+
 def test_groups_are_contiguous_and_even() -> None:
     assert _groups(8, 3) == [[0, 1], [2, 3, 4], [5, 6, 7]]
     assert _groups(2, 2) == [[0], [1]]

@@ -158,3 +158,59 @@ def test_unsupported_settings_fall_back_with_a_warning() -> None:
         env = make_env("lift")
         assert env.unwrapped._fast is not None
         env.close()
+
+
+@pytest.mark.parametrize("task", ["lift", "can"])
+def test_fast_observation_and_checks_are_robosuite_s(task: str) -> None:
+    """Along an operator's episode (reaching, grasping, lifting): the fast path's observation is
+    robosuite's observables' (two forced passes) to the bit, and the id-based grasp and distance
+    checks answer as robosuite's name-based ones, the grasp both ways at least once."""
+    env = make_env(task)
+    try:
+        inner = env.unwrapped
+        checks = inner.robosuite_env._check_grasp.__self__  # the FastChecks the fast path installed
+        rs = inner.robosuite_env
+        gripper = rs.robots[0].gripper
+        target = rs.cube if task == "lift" else rs.objects[rs.object_id]
+        env.reset(seed=5)
+        op = PickOperator(ARM_SKILLS["better"], np.random.default_rng(0))
+        grasped = set()
+        for _ in range(120):
+            obs, *_ = env.step(op.act(inner))
+            np.testing.assert_array_equal(obs, inner._flat(inner._observe()))
+            fast = checks.check_grasp(gripper, target)
+            assert fast == checks.slow_check_grasp(gripper, target)
+            grasped.add(fast)
+            body = target.root_body
+            assert checks.gripper_to_target(gripper, body, "body", True) == checks.slow_gripper_to_target(
+                gripper, body, "body", True
+            )
+        assert grasped == {True, False}
+    finally:
+        env.close()
+
+
+def test_the_arm_s_goal_is_robosuite_s_to_the_bit() -> None:
+    """The fast policy substep's goal (no controller update) equals robosuite's set_goal's."""
+    env = make_env("lift")
+    try:
+        env.reset(seed=2)
+        inner = env.unwrapped
+        fast = inner._fast
+        robot = inner.robosuite_env.robots[0]
+        arm = robot.part_controllers["right"]
+        rng = np.random.default_rng(4)
+        for _ in range(30):
+            env.step(rng.uniform(-1, 1, 7))
+            action = rng.uniform(-1.2, 1.2, 7)  # beyond the input range too: clipped
+            inner.sim.step1()
+            fast._set_goal(action)
+            ours = (arm.goal_pos.copy(), arm.goal_ori.copy())
+            arm.new_update = True
+            robot.composite_controller.update_state()
+            robot.composite_controller.set_goal(action)
+            np.testing.assert_array_equal(ours[0], arm.goal_pos)
+            np.testing.assert_array_equal(ours[1], arm.goal_ori)
+            arm.new_update = True
+    finally:
+        env.close()
