@@ -3,6 +3,7 @@
     phirl experiment run bench/specs/collector/sb3.yaml --workers 2
     phirl experiment run bench/specs/collector/async.yaml --workers 2
     python bench/collector_comparison.py [--root data/experiments] [--out results/collector-comparison.json]
+    python bench/collector_comparison.py --root results/collector   (from the kept per-run summaries)
 
 Issue 15's check of the asynchronous collector (``TrainConfig.collector="async"``, the default on
 subprocess vec envs; ``phirl.common.collector``): its runs cannot give the numbers SB3's
@@ -29,8 +30,18 @@ ARMS = ("collector-sb3", "collector-async")
 
 
 def load(folder: Path) -> dict[int, dict[str, Any]]:
-    """Per seed: the summary and the in-training evaluation curve (steps, return)."""
+    """Per seed: the summary and the in-training evaluation curve (steps, return).
+
+    ``folder``: an experiment's output folder, or its runs as ``bench/study_results.py export``
+    keeps them in ``results/`` (one ``seed<k>.json`` per run).
+    """
     runs = {}
+    for kept in sorted(folder.glob("*/*/seed*.json")):
+        data = json.loads(kept.read_text())
+        curve = [(ln["steps"], ln["eval_return"]) for ln in data["curve"] if "eval_return" in ln]
+        runs[int(data["summary"]["seed"])] = {"summary": data["summary"], "curve": curve}
+    if runs:
+        return runs
     for summary_file in sorted(folder.glob("*/*/seed*/summary.json")):
         summary = json.loads(summary_file.read_text())
         lines = [json.loads(x) for x in (summary_file.parent / "metrics.jsonl").read_text().splitlines() if x]

@@ -1,39 +1,73 @@
-"""Training throughput on robosuite Lift, robosuite's step and the fast control path, in one run.
+"""Training throughput on robosuite Lift (or PickPlaceCan) against the physics limit, in one run.
 
-    MUJOCO_GL=egl python bench/lift_throughput.py [--steps 8192] [--n-envs 8] [--budget 1280000]
+    MUJOCO_GL=egl python bench/lift_throughput.py [--task lift|can] [--steps 8192] [--n-envs 8]
+        [--budget 1280000] [--robosuite]
 
-For each path (``fast=False``: robosuite's own ``env.step``; ``fast=True``: the default,
-``phirl.tasks.fast_control``), with the same subprocess vec env (``n_envs`` envs in one process
-per core, as training builds it): raw stepping with random actions, then AIRL and PHIRL training
-(PPO rollouts, relabelling, PPO updates, discriminator and alignment steps) for ``--steps`` steps
-with the library's default PPO settings (10 MH demos; PHIRL: half of them labelled). Reports
-steps/s, the ratios to raw stepping (goal >= 0.85), and the wall time a ``--budget``-step PHIRL
-run with default settings needs: training at the measured rate, plus the in-training evaluations
-(20 episodes every 10 rounds) and the final one (100 episodes), at the time of one 256-step
-episode with random actions in one process (the policy's forward pass per step not counted).
-Writes ``bench/out/lift_throughput.json``.
+Measured in one run, in this order, so the ratios compare like with like on a machine whose speed
+drifts:
+
+- **physics**: raw MuJoCo on one core, ``mj_step`` as many times as a control step has substeps
+  (25), zero control, in one process; the **physics limit** is ``cores x`` that rate (the most
+  env steps/s any control path could reach with every core stepping physics and nothing else);
+- **raw env**: the training vec env (``n_envs`` envs in one process per core, the fast path) with
+  random actions;
+- **AIRL / PHIRL training** for ``--steps`` steps with the library's default settings (10 MH
+  demos; PHIRL: half of them labelled), the trainer's own steps/s;
+- **evaluation**: 20 episodes of the trained PHIRL policy as the trainer evaluates (on every core);
+- **memory**: the largest resident set of the training run, main process and env processes in all.
+
+With ``--robosuite`` the raw env and training rows are repeated on robosuite's own step
+(``fast=False``). Reports the wall time a ``--budget``-step PHIRL run with default settings needs
+(training at the measured rate, plus the default in-training evaluations, 20 episodes every 10
+rounds, and the final 100, at the measured evaluation rate). Writes
+``bench/out/lift_throughput.json``; the last line printed is ``training / physics limit: X``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import threading
 import time
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 OUT = Path(__file__).resolve().parent / "out"
 
 
-def raw_steps_per_s(n_envs: int, steps: int, fast: bool) -> float:
+def physics_steps_per_s(task: str, steps: int) -> tuple[float, int]:
+    """Raw physics: ``substeps x mj_step`` per control step, zero control, one process."""
+    import mujoco
+
+    from phirl.tasks import make_env
+
+    env = make_env(task, fast=False)
+    env.reset(seed=0)
+    inner = env.unwrapped.robosuite_env
+    model, data = inner.sim.model._model, inner.sim.data._data
+    substeps = round(inner.control_timestep / inner.model_timestep)
+    data.ctrl[:] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+    rate = steps / (time.perf_counter() - t0)
+    env.close()
+    return rate, substeps
+
+
+def raw_steps_per_s(task: str, n_envs: int, steps: int, fast: bool) -> float:
+    """The training vec env with random actions."""
     from stable_baselines3.common.env_util import make_vec_env
 
     from phirl.common.vec_env import GroupedSubprocVecEnv
     from phirl.tasks import make_env
 
-    venv = make_vec_env(partial(make_env, "lift", fast=fast), n_envs=n_envs, vec_env_cls=GroupedSubprocVecEnv)
+    venv = make_vec_env(partial(make_env, task, fast=fast), n_envs=n_envs, vec_env_cls=GroupedSubprocVecEnv)
     venv.reset()
     rng = np.random.default_rng(0)
     venv.step(rng.uniform(-1, 1, size=(n_envs, 7)))  # first step: compiled code loads
@@ -45,12 +79,60 @@ def raw_steps_per_s(n_envs: int, steps: int, fast: bool) -> float:
     return steps / dt
 
 
-def train_steps_per_s(algo: str, demos: str, labels: str, n_envs: int, steps: int, fast: bool) -> float:
+def _rss_mib(pid: int) -> float:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
+
+
+class PeakMemory:
+    """The largest resident set of this process plus every process it started, sampled each 0.5 s."""
+
+    def __init__(self) -> None:
+        self.peak = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+
+    def _children(self) -> list[int]:
+        found, todo = [], [os.getpid()]
+        while todo:
+            pid = todo.pop()
+            try:
+                kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+            except OSError:
+                continue
+            found += [int(k) for k in kids]
+            todo += [int(k) for k in kids]
+        return found
+
+    def _sample(self) -> None:
+        while not self._stop.is_set():
+            total = _rss_mib(os.getpid()) + sum(_rss_mib(p) for p in self._children())
+            self.peak = max(self.peak, total)
+            self._stop.wait(0.5)
+
+    def __enter__(self) -> PeakMemory:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def train_run(
+    algo: str, task: str, demos: str, labels: str, n_envs: int, steps: int, fast: bool, eval_episodes: int = 0
+) -> dict[str, float]:
+    """Steps/s of a training run (and, with ``eval_episodes``, one pooled evaluation's episodes/s)."""
     from phirl.train import TrainConfig, Trainer
 
     cfg = TrainConfig(
         algo=algo,
-        task="lift",
+        task=task,
         demos=demos,
         labels=labels if algo == "phirl" else None,
         annotated_fraction=0.5,
@@ -62,82 +144,106 @@ def train_steps_per_s(algo: str, demos: str, labels: str, n_envs: int, steps: in
         eval_episodes=1,
         checkpoint_every=0,
     )
-    trainer = Trainer(cfg, OUT / f"lift_throughput_{algo}_{'fast' if fast else 'robosuite'}")
-    summary = trainer.run()
-    trainer.venv.close()
-    return float(summary["steps_per_s"])
+    trainer = Trainer(cfg, OUT / f"throughput_{task}_{algo}_{'fast' if fast else 'robosuite'}")
+    out: dict[str, float] = {}
+    with PeakMemory() as memory:
+        summary = trainer.run()
+        out["steps_per_s"] = float(summary["steps_per_s"])
+        out["peak_rss_mib"] = round(memory.peak, 1)
+    if eval_episodes:
+        t0 = time.perf_counter()
+        trainer.evaluate(eval_episodes)
+        out["eval_episodes_per_s"] = eval_episodes / (time.perf_counter() - t0)
+    trainer.close()
+    return out
 
 
-def episode_s(fast: bool) -> float:
-    """One evaluation-sized episode (256 steps, random actions), single process."""
-    from phirl.tasks import make_env
-
-    env = make_env("lift", fast=fast)
-    env.reset(seed=1)
-    env.step(np.zeros(7))
-    t0 = time.perf_counter()
-    env.reset(seed=1)
-    rng = np.random.default_rng(0)
-    for _ in range(env.unwrapped.horizon):
-        env.step(rng.uniform(-1, 1, 7))
-    dt = time.perf_counter() - t0
-    env.close()
-    return dt
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--steps", type=int, default=8192)
-    ap.add_argument("--n-envs", type=int, default=8)
-    ap.add_argument("--demos", type=int, default=10)
-    ap.add_argument("--budget", type=int, default=1_280_000)
-    args = ap.parse_args()
-    from phirl.common.vec_env import available_cores
+def make_data(task: str, num: int) -> tuple[Path, Path]:
+    """``num`` MH demos of ``task`` and a simulated annotator's labels for them (kept in bench/out)."""
     from phirl.demos.generate import generate
     from phirl.demos.hdf5 import write_dataset
     from phirl.demos.replay import env_for_dataset, progress_oracle
     from phirl.labels.reference_json import write_labels
     from phirl.labels.simulated import SimulatedAnnotator
-    from phirl.train import PPOConfig, TrainConfig
 
-    OUT.mkdir(exist_ok=True)
-    ds = generate("lift", "mh", args.demos, seed=0)
-    demos = OUT / "lift_mh_small.hdf5"
+    demos, labels = OUT / f"{task}_mh_small.hdf5", OUT / f"{task}_mh_small_labels"
+    if demos.exists() and labels.exists():
+        return demos, labels
+    ds = generate(task, "mh", num, seed=0)
     write_dataset(demos, ds)
     env = env_for_dataset(ds)
     rng = np.random.default_rng(0)
     ann = SimulatedAnnotator(noise=3.0, rounding=5.0)
-    labels = OUT / "lift_mh_small_labels"
     write_labels(labels, [ann.annotate(d, progress_oracle(env, d), rng) for d in ds.demos])
     env.close()
+    return demos, labels
 
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--task", default="lift", choices=["lift", "can"])
+    ap.add_argument("--steps", type=int, default=8192)
+    ap.add_argument("--n-envs", type=int, default=8)
+    ap.add_argument("--demos", type=int, default=10)
+    ap.add_argument("--budget", type=int, default=1_280_000)
+    ap.add_argument("--eval-episodes", type=int, default=20)
+    ap.add_argument("--robosuite", action="store_true", help="also measure robosuite's own step")
+    args = ap.parse_args()
+    from phirl.common.vec_env import available_cores
+    from phirl.train import PPOConfig, TrainConfig
+
+    OUT.mkdir(exist_ok=True)
+    demos, labels = make_data(args.task, args.demos)
+    cores = available_cores()
+    physics, substeps = physics_steps_per_s(args.task, max(500, args.steps // 8))
+    limit = cores * physics
+    result: dict[str, Any] = {
+        "task": args.task,
+        "steps": args.steps,
+        "n_envs": args.n_envs,
+        "cores": cores,
+        "physics_steps_per_s_one_core": round(physics, 1),
+        "substeps": substeps,
+        "physics_limit_steps_per_s": round(limit, 1),
+        "paths": {},
+    }
+    print(
+        f"physics: {substeps} x mj_step, one core: {physics:.1f} steps/s; limit ({cores} cores) {limit:.1f}",
+        flush=True,
+    )
     defaults = TrainConfig()
     rounds = args.budget / (args.n_envs * PPOConfig().n_steps)
-    result: dict = {"steps": args.steps, "n_envs": args.n_envs, "cores": available_cores(), "paths": {}}
-    for fast in (False, True):
+    for fast in [False, True] if args.robosuite else [True]:
         name = "fast" if fast else "robosuite"
-        raw = raw_steps_per_s(args.n_envs, args.steps, fast)
-        airl = train_steps_per_s("airl", str(demos), str(labels), args.n_envs, args.steps, fast)
-        phirl = train_steps_per_s("phirl", str(demos), str(labels), args.n_envs, args.steps, fast)
-        episode = episode_s(fast)
-        evals = rounds / defaults.eval_every * defaults.eval_episodes_during + defaults.eval_episodes
-        budget_h = (args.budget / phirl + evals * episode) / 3600
-        result["paths"][name] = {
-            "raw_steps_per_s": round(raw, 1),
-            "airl_steps_per_s": airl,
-            "phirl_steps_per_s": phirl,
-            "airl_over_raw": round(airl / raw, 3),
-            "phirl_over_raw": round(phirl / raw, 3),
-            "eval_episode_s": round(episode, 2),
-            "phirl_budget_hours": round(budget_h, 2),
+        raw = raw_steps_per_s(args.task, args.n_envs, args.steps, fast)
+        airl = train_run("airl", args.task, str(demos), str(labels), args.n_envs, args.steps, fast)
+        phirl = train_run(
+            "phirl", args.task, str(demos), str(labels), args.n_envs, args.steps, fast, args.eval_episodes
+        )
+        eval_episodes = rounds / defaults.eval_every * defaults.eval_episodes_during + defaults.eval_episodes
+        budget_s = args.budget / phirl["steps_per_s"] + eval_episodes / phirl["eval_episodes_per_s"]
+        row = {
+            "raw_env_steps_per_s": round(raw, 1),
+            "airl_steps_per_s": airl["steps_per_s"],
+            "phirl_steps_per_s": phirl["steps_per_s"],
+            "airl_over_limit": round(airl["steps_per_s"] / limit, 3),
+            "phirl_over_limit": round(phirl["steps_per_s"] / limit, 3),
+            "raw_env_over_limit": round(raw / limit, 3),
+            "eval_episodes_per_s": round(phirl["eval_episodes_per_s"], 3),
+            "peak_rss_mib": max(airl["peak_rss_mib"], phirl["peak_rss_mib"]),
+            "phirl_budget_minutes": round(budget_s / 60, 1),
         }
-        print(json.dumps({name: result["paths"][name]}), flush=True)
-    r, f = result["paths"]["robosuite"], result["paths"]["fast"]
-    result["fast_over_robosuite"] = {
-        k: round(f[k] / r[k], 2) for k in ("raw_steps_per_s", "phirl_steps_per_s")
-    }
+        result["paths"][name] = row
+        print(json.dumps({name: row}), flush=True)
     (OUT / "lift_throughput.json").write_text(json.dumps(result, indent=2))
-    print(json.dumps(result, indent=2))
+    fast_row = result["paths"]["fast"]
+    print(
+        f"{args.task}: PHIRL {fast_row['phirl_steps_per_s']} steps/s, AIRL {fast_row['airl_steps_per_s']}, "
+        f"raw env {fast_row['raw_env_steps_per_s']}, physics limit {limit:.1f}; peak memory "
+        f"{fast_row['peak_rss_mib']:.0f} MiB; a {args.budget:,}-step PHIRL run with the default "
+        f"evaluations: {fast_row['phirl_budget_minutes']} min"
+    )
+    print(f"training / physics limit: {fast_row['phirl_over_limit']:.3f}")
 
 
 if __name__ == "__main__":

@@ -348,6 +348,8 @@ class Trainer:
             raise ValueError(f"unknown algo {config.algo!r}: use one of {ALGOS}")
         if not config.demos:
             raise ValueError("a demos file is required")
+        if config.collector not in COLLECTORS:
+            raise ValueError(f"collector must be one of {COLLECTORS}, got {config.collector!r}")
         self.config = config
         self.out = Path(out)
         torch.set_num_threads(max(1, config.torch_threads))
@@ -896,6 +898,8 @@ class Trainer:
         cfg, model = self.config, self.model
         callback = self._callback
         collector = self._collector
+        if collector is not None:
+            collector.start(model, self.round)
         with (self.out / "metrics.jsonl").open("a") as metrics_file:
             while model.num_timesteps < cfg.total_steps:
                 t0 = time.perf_counter()

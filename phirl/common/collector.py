@@ -23,6 +23,7 @@ env rewards, and the finished episodes' returns and successes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,10 +67,18 @@ class NumpyPolicy:
         """V(obs), shape ``(n,)``."""
         return (self._mlp(self.vf, obs) @ self.value_w.T + self.value_b)[:, 0]
 
-    def sample(self, obs: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Actions drawn from the policy and their log-probabilities (summed over dimensions)."""
+    def sample(
+        self, obs: np.ndarray, rng: np.random.Generator | Sequence[np.random.Generator]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Actions drawn from the policy and their log-probabilities (summed over dimensions).
+
+        ``rng``: one generator for all rows, or one per row (each env its own noise stream).
+        """
         mean = self.mean(obs)
-        noise = rng.standard_normal(mean.shape).astype(np.float32)
+        if isinstance(rng, np.random.Generator):
+            noise = rng.standard_normal(mean.shape).astype(np.float32)
+        else:
+            noise = np.stack([r.standard_normal(mean.shape[1]) for r in rng]).astype(np.float32)
         actions = mean + self.std * noise
         log_prob = (-0.5 * noise.astype(np.float64) ** 2 - self.log_std - 0.5 * LOG_2PI).sum(axis=1)
         return actions.astype(np.float32), log_prob.astype(np.float32)
@@ -110,17 +119,17 @@ def rollout(
     state: dict[str, Any],
     params: dict[str, np.ndarray],
     n_steps: int,
-    seed: Any,
+    seeds: Sequence[Any],
     gamma: float,
 ) -> dict[str, Any]:
     """``n_steps`` steps of each env in ``envs`` (one env process's share), as the worker runs them.
 
     ``state`` holds the envs' last observations (``obs``, ``(k, obs_dim)``), episode-start flags
     (``starts``) and running episode returns (``returns``) across calls; the envs auto-reset at an
-    episode's end as in a vec env.
+    episode's end as in a vec env. ``seeds``: one per env, seeding its action noise.
     """
     policy = NumpyPolicy(params)
-    rng = np.random.default_rng(seed)
+    rng = [np.random.default_rng(seed) for seed in seeds]
     k = len(envs)
     obs = state["obs"]
     low, high = envs[0].action_space.low, envs[0].action_space.high
@@ -133,12 +142,17 @@ def rollout(
     values = np.empty((n_steps, k), dtype=np.float32)
     log_probs = np.empty((n_steps, k), dtype=np.float32)
     terminated = np.zeros((n_steps, k), dtype=np.float32)
-    episodes: list[tuple[float, bool]] = []
+    episodes: list[tuple[int, int, float, bool]] = []  # (step, env in this process, return, success)
     for t in range(n_steps):
         out_obs[t] = obs
         starts[t] = state["starts"]
-        actions, log_probs[t] = policy.sample(obs, rng)
-        values[t] = policy.value(obs)
+        # One env's row at a time: a float32 product's rounding depends on the batch's shape, and
+        # each env's numbers must not depend on which envs share its process.
+        actions = np.empty((k, low.shape[0]), dtype=np.float32)
+        for i in range(k):
+            row = obs[i : i + 1]
+            actions[i : i + 1], log_probs[t, i : i + 1] = policy.sample(row, rng[i : i + 1])
+            values[t, i] = policy.value(row)[0]
         out_actions[t] = actions
         clipped = np.clip(actions, low, high)
         new_obs = np.empty_like(obs)
@@ -152,7 +166,7 @@ def rollout(
                 terminated[t, i] = 1.0 if term else 0.0
                 if trunc and not term:
                     bootstrap[t, i] = gamma * float(policy.value(np.asarray(o, dtype=np.float32)[None])[0])
-                episodes.append((float(state["returns"][i]), bool(info.get("is_success", False))))
+                episodes.append((t, i, float(state["returns"][i]), bool(info.get("is_success", False))))
                 state["returns"][i] = 0.0
                 o, _ = env.reset()
                 done_now[i] = 1.0
@@ -208,11 +222,21 @@ class WorkerCollector:
         self._in_flight = False
         self._pending: list[dict[str, Any]] | None = None
 
+    def start(self, model: Any, round_index: int) -> None:
+        """Collect for ``model`` from round ``round_index`` on.
+
+        ``model``: the run's PPO (a loaded checkpoint replaces it); a resumed run's noise streams
+        continue from its round instead of repeating.
+        """
+        self.close()
+        self.model = model
+        self._round = round_index
+
     def _send(self) -> None:
         params = policy_params(self.model.policy)
-        self.venv.rollout_async(params, self.n_steps, (self.seed, self._round), self.model.gamma)
-        self._round += 1
         self._in_flight = True
+        self._round += 1
+        self.venv.rollout_async(params, self.n_steps, (self.seed, self._round), self.model.gamma)
 
     def collect(self, more: bool) -> Collected:
         """The round's rollout, written into the model's rollout buffer.
@@ -225,8 +249,8 @@ class WorkerCollector:
         else:
             if not self._in_flight:
                 self._send()
+            self._in_flight = False  # received or broken: nothing to wait for afterwards
             parts = self.venv.rollout_wait()
-            self._in_flight = False
         if self.lag == 1 and more:
             self._send()
         return self._fill(parts)
@@ -237,8 +261,8 @@ class WorkerCollector:
         The env processes can then take other commands (evaluation episodes) meanwhile.
         """
         if self._in_flight:
-            self._pending = self.venv.rollout_wait()
             self._in_flight = False
+            self._pending = self.venv.rollout_wait()
 
     def close(self) -> None:
         """Wait for a collection still under way and drop it."""
@@ -273,5 +297,9 @@ class WorkerCollector:
             cat("terminated").reshape(-1),
             rewards.reshape(-1).astype(np.float64),
         )
-        episodes = [e for p in parts for e in p["episodes"]]
-        return Collected(flat, rewards, [r for r, _ in episodes], [s for _, s in episodes])
+        # In step order, then env order, as a vec env's recorder lists them (whatever the grouping).
+        offsets = np.cumsum([0] + [p["obs"].shape[1] for p in parts])
+        episodes = sorted(
+            (t, offsets[g] + i, r, s) for g, p in enumerate(parts) for t, i, r, s in p["episodes"]
+        )
+        return Collected(flat, rewards, [e[2] for e in episodes], [e[3] for e in episodes])

@@ -103,6 +103,7 @@ class GroupedSubprocVecEnv(VecEnv):
         ctx = mp.get_context(start_method)
         self.waiting = False
         self.closed = False
+        self._broken = False
         self.remotes, work_remotes = zip(*[ctx.Pipe() for _ in range(processes)], strict=True)
         self.processes = []
         for work, remote, group in zip(work_remotes, self.remotes, self.groups, strict=True):
@@ -133,17 +134,28 @@ class GroupedSubprocVecEnv(VecEnv):
     ) -> None:
         """Have every process collect ``n_steps`` steps of its envs with a NumPy copy of the policy.
 
-        See :func:`phirl.common.collector.rollout`; each process's RNG is seeded by ``seed`` and
-        the process's index.
+        See :func:`phirl.common.collector.rollout`; env ``i``'s action noise is seeded by
+        ``(*seed, i)``, so a run's numbers do not depend on how many processes there are.
         """
-        for g, remote in enumerate(self.remotes):
-            remote.send(("rollout", (params, n_steps, (*seed, g), gamma)))
+        for remote, group in zip(self.remotes, self.groups, strict=True):
+            remote.send(("rollout", (params, n_steps, [(*seed, i) for i in group], gamma)))
         self.waiting = True
 
     def rollout_wait(self) -> list[dict[str, Any]]:
-        """Each process's rollout, in process (so env) order."""
-        parts = [remote.recv() for remote in self.remotes]
-        self.waiting = False
+        """Each process's rollout, in process (so env) order.
+
+        If receiving fails part-way (a process died, the caller was interrupted), the pipes are
+        out of step: the vec env is marked broken and :meth:`close` terminates its processes.
+        """
+        parts = []
+        try:
+            for remote in self.remotes:
+                parts.append(remote.recv())
+        except BaseException:
+            self._broken = True
+            raise
+        finally:
+            self.waiting = False
         return parts
 
     def reset(self) -> VecEnvObs:
@@ -157,8 +169,16 @@ class GroupedSubprocVecEnv(VecEnv):
         return _stack_obs(obs, self.observation_space)
 
     def close(self) -> None:
-        """Close the envs and join the processes."""
+        """Close the envs and join the processes (terminated, if their pipes are out of step)."""
         if self.closed:
+            return
+        if self._broken:
+            for process in self.processes:
+                process.terminate()
+                process.join()
+            for remote in self.remotes:
+                remote.close()
+            self.closed = True
             return
         if self.waiting:
             for remote in self.remotes:
@@ -237,6 +257,7 @@ class EpisodePool:
         The vec env must not be stepping or collecting while the pool runs episodes.
         """
         pool = cls.__new__(cls)
+        pool._venv = venv
         pool.remotes = venv.remotes
         pool.processes = []
         pool._prefix = "eval_"
@@ -270,31 +291,60 @@ class EpisodePool:
         on_episode: Callable[[int], None] | None = None,
     ) -> list[tuple[float, bool]]:
         """``(return, ever succeeded)`` of one episode per seed, in the order of ``seeds``."""
-        from multiprocessing.connection import wait
-
         if self.closed:
             raise RuntimeError("the episode pool is closed")
         results: list[tuple[float, bool] | None] = [None] * len(seeds)
         todo = iter(range(len(seeds)))
         # Per busy remote: [episode index, return so far, succeeded yet, waiting for a reset]
         busy: dict[Any, list[Any]] = {}
+        owed: set[Any] = set()  # remotes sent a command whose answer is not read yet
 
         def start(remote: Any) -> None:
             index = next(todo, None)
             if index is not None:
                 busy[remote] = [index, 0.0, False, True]
                 remote.send((f"{self._prefix}reset", int(seeds[index])))
+                owed.add(remote)
 
-        for remote in self.remotes:
-            start(remote)
+        try:
+            for remote in self.remotes:
+                start(remote)
+            self._play(policy, busy, owed, results, start, on_episode)
+        finally:
+            self._settle(owed)
+        return [r for r in results if r is not None]
+
+    def _settle(self, owed: set[Any]) -> None:
+        """Read the answers still owed (a run stopped part-way), so the pipes stay in step."""
+        for remote in owed:
+            try:
+                remote.recv()
+            except (EOFError, OSError):
+                if self._prefix:
+                    self._venv._broken = True  # a process died: close() terminates the rest
+        owed.clear()
+
+    def _play(
+        self,
+        policy: Callable[[np.ndarray], np.ndarray],
+        busy: dict[Any, list[Any]],
+        owed: set[Any],
+        results: list[tuple[float, bool] | None],
+        start: Callable[[Any], None],
+        on_episode: Callable[[int], None] | None,
+    ) -> None:
+        from multiprocessing.connection import wait
+
         finished = 0
         while busy:
             for remote in wait(list(busy)):
                 state = busy[remote]
                 answer = remote.recv()
+                owed.discard(remote)
                 if state[3]:  # the reset's first observation
                     state[3] = False
                     remote.send((f"{self._prefix}step", policy(answer)))
+                    owed.add(remote)
                     continue
                 obs, reward, terminated, truncated, success = answer
                 state[1] += reward
@@ -308,13 +358,16 @@ class EpisodePool:
                     start(remote)
                 else:
                     remote.send((f"{self._prefix}step", policy(obs)))
-        return [r for r in results if r is not None]
+                    owed.add(remote)
 
     def close(self) -> None:
         """Close the envs and join the processes."""
         if self.closed:
             return
         if self._prefix:  # in a vec env's processes: drop the evaluation envs, keep the processes
+            if self._venv._broken or self._venv.closed:
+                self.closed = True
+                return
             for remote in self.remotes:
                 remote.send(("eval_close", None))
             for remote in self.remotes:

@@ -149,8 +149,9 @@ class FastChecks:
 
     def __init__(self, env: Any) -> None:
         self.env = env
-        self.slow_check_grasp = env._check_grasp
-        self.slow_gripper_to_target = env._gripper_to_target
+        # robosuite's own methods (from the class: the instance may carry fast ones already)
+        self.slow_check_grasp = type(env)._check_grasp.__get__(env)
+        self.slow_gripper_to_target = type(env)._gripper_to_target.__get__(env)
         self._grasp_cache: dict[Any, tuple[list[np.ndarray], np.ndarray]] = {}
         self._target_cache: dict[Any, tuple[int, int, str]] = {}
         self._model = env.sim.model._model
@@ -220,6 +221,8 @@ class FastChecks:
             return False
         g1 = data.contact.geom1[:n]
         g2 = data.contact.geom2[:n]
+        if (g1 < 0).any() or (g2 < 0).any():  # a flex contact has no geom: robosuite's way
+            return self.slow_check_grasp(gripper, object_geoms)
         in1_obj, in2_obj = obj[g1], obj[g2]
         return all(((group[g1] & in2_obj) | (group[g2] & in1_obj)).any() for group in groups)
 

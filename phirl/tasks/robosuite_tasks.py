@@ -297,7 +297,8 @@ class RobosuiteTaskEnv(gym.Env):
         if self._fast_obs_data is not data:  # robosuite rebuilt the sim (a scene from a file)
             from phirl.tasks.fast_observe import FastChecks, FastObserver
 
-            FastChecks(self._env).install()
+            if not isinstance(getattr(self._env._check_grasp, "__self__", None), FastChecks):
+                FastChecks(self._env).install()  # once: it follows rebuilt sims itself
             try:
                 self._fast_obs = FastObserver(self._env, self.obs_keys)
             except ValueError as exc:

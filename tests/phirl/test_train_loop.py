@@ -426,3 +426,49 @@ def test_collector_choice_is_checked(tmp_path: Path, mh_files) -> None:
         Trainer(config(mh_files, collector="async", vec_env="dummy"), tmp_path / "b")
     trainer = Trainer(config(mh_files, total_steps=512, vec_env="dummy"), tmp_path / "c")
     assert trainer.run()["collector"] == "sb3"  # "auto" on a dummy vec env: SB3's collector
+
+
+def test_async_collection_resumes_from_the_checkpoint_s_policy(tmp_path: Path, mh_files) -> None:
+    """A resumed run's collector samples from the loaded policy into the loaded model's buffer,
+    and its noise streams continue from the run's round."""
+    kw = dict(vec_env="subproc", vec_processes=2, collector="async", eval_every=0)
+    first = Trainer(config(mh_files, total_steps=1024, **kw), tmp_path)
+    try:
+        first.run()
+    finally:
+        first.close()
+    again = Trainer(config(mh_files, total_steps=2048, **kw), tmp_path)
+    try:
+        summary = again.run(resume=True)
+        assert again._collector.model is again.model and again._collector._round >= 4
+    finally:
+        again.close()
+    assert summary["steps"] == 2048 and summary["collector"] == "async"
+    rounds = [json.loads(x)["round"] for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert rounds == [1, 2, 3, 4]
+
+
+def test_worker_collection_does_not_depend_on_the_process_count(tmp_path: Path, mh_files) -> None:
+    """Each env's action noise has its own seeded stream: 1 or 2 env processes, the same run."""
+    runs = []
+    for processes in (1, 2):
+        trainer = Trainer(
+            config(
+                mh_files,
+                total_steps=1024,
+                eval_every=0,
+                vec_env="subproc",
+                vec_processes=processes,
+                collector="workers",
+            ),
+            tmp_path / str(processes),
+        )
+        try:
+            trainer.run()
+        finally:
+            trainer.close()
+        lines = [
+            json.loads(x) for x in (tmp_path / str(processes) / "metrics.jsonl").read_text().splitlines()
+        ]
+        runs.append([{k: v for k, v in ln.items() if k not in ("time_s", "fps")} for ln in lines])
+    assert runs[0] == runs[1]

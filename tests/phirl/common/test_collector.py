@@ -45,7 +45,8 @@ def test_rollout_replays_step_for_step_and_bootstraps_truncations() -> None:
     envs = [make_env("fastlift") for _ in range(2)]
     first = np.stack([env.reset(seed=10 + i)[0] for i, env in enumerate(envs)])
     state = {"obs": first.astype(np.float32), "starts": np.ones(2, dtype=np.float32), "returns": np.zeros(2)}
-    out = rollout(envs, state, params, 130, seed=(0, 0, 0), gamma=0.9)  # past the 100-step horizon
+    # past the 100-step horizon
+    out = rollout(envs, state, params, 130, seeds=[(0, 0, 0), (0, 0, 1)], gamma=0.9)
     replay = [make_env("fastlift") for _ in range(2)]
     obs = np.stack([env.reset(seed=10 + i)[0] for i, env in enumerate(replay)])
     ended = 0
@@ -54,7 +55,7 @@ def test_rollout_replays_step_for_step_and_bootstraps_truncations() -> None:
         np.testing.assert_array_equal(out["obs"][t], obs)
         assert list(out["starts"][t]) == starts
         starts = [0.0, 0.0]
-        np.testing.assert_allclose(out["values"][t], policy.value(obs), rtol=1e-6)
+        np.testing.assert_allclose(out["values"][t], policy.value(obs), atol=1e-6)
         clipped = np.clip(out["actions"][t], -1, 1)
         for i, env in enumerate(replay):
             o, r, term, trunc, _ = env.step(clipped[i])

@@ -127,3 +127,29 @@ def test_episode_pool_plays_the_same_episodes_as_one_env() -> None:
     assert again.returns == one.returns[:2]
     with pytest.raises(RuntimeError, match="closed"):
         pool.run(_tilted_policy, seeds)
+
+
+def test_episode_pool_stays_in_step_after_a_failing_policy() -> None:
+    from phirl.common.vec_env import EpisodePool
+
+    seeds = [2_000_000_000 + i for i in range(4)]
+    calls = {"n": 0}
+
+    def failing(obs: np.ndarray) -> np.ndarray:
+        calls["n"] += 1
+        if calls["n"] == 30:
+            raise RuntimeError("policy failed")
+        return _tilted_policy(obs)
+
+    pool = EpisodePool(_fastlift, processes=2)
+    try:
+        with pytest.raises(RuntimeError, match="policy failed"):
+            pool.run(failing, seeds)
+        again = pool.run(_tilted_policy, seeds)  # every owed answer was read: no stale replies
+    finally:
+        pool.close()
+    env = _fastlift()
+    from phirl.evaluate import evaluate
+
+    assert [r for r, _ in again] == evaluate(env, _tilted_policy, seeds).returns
+    env.close()
