@@ -51,6 +51,7 @@ def main() -> None:
     ap.add_argument("--old", type=Path, required=True, help="a worktree of the older commit")
     ap.add_argument("--task", default="lift", choices=["lift", "can"])
     ap.add_argument("--steps", type=int, default=4096)
+    ap.add_argument("--out", type=Path, default=None, help="also write the comparison as JSON here")
     args = ap.parse_args()
     sys.path.insert(0, str(HERE / "bench"))
     from lift_throughput import make_data
@@ -81,6 +82,25 @@ def main() -> None:
     print(f"final evaluation returns: old {old_returns}\n                          new {new_returns}")
     numbers = sum(len(x) for x in old_lines) + len(old_returns)
     print(f"{len(old_lines)} rounds compared, {numbers} numbers: {'the same' if same else 'DIFFERENT'}")
+    if args.out is not None:
+        old_commit = subprocess.run(
+            ["git", "-C", str(args.old), "rev-parse", "HEAD"], capture_output=True, text=True
+        ).stdout.strip()
+        args.out.write_text(
+            json.dumps(
+                {
+                    "task": args.task,
+                    "old_commit": old_commit,
+                    "config": config,
+                    "rounds": len(old_lines),
+                    "numbers": numbers,
+                    "same": same,
+                    "old": {"metrics": old_lines, "eval_returns": old_returns},
+                    "new": {"metrics": new_lines, "eval_returns": new_returns},
+                },
+                indent=1,
+            )
+        )
     sys.exit(0 if same else 1)
 
 

@@ -78,8 +78,8 @@ def train(
     collector: Annotated[
         str | None,
         typer.Option(
-            help="PPO rollouts: auto (async for subprocess envs), sb3 (SB3's, in this process), "
-            "workers (in the env processes) or async (workers, one policy update behind)."
+            help="PPO rollouts: auto (for now sb3), sb3 (SB3's, in this process), workers (in the "
+            "env processes) or async (workers, one policy update behind); the last two robosuite only."
         ),
     ] = None,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.")] = False,

@@ -207,10 +207,11 @@ class TrainConfig:
     torch_threads: int = 1
     #: How PPO's rollouts are collected (``phirl.common.collector``): "sb3" (SB3's
     #: ``collect_rollouts``, the policy in the main process at every step), "workers" (each env
-    #: process runs a whole rollout with a copy of the policy, then the update), "async" (as
-    #: "workers", with the next rollout collected while the current one is learned from: the
-    #: policy collecting is one update behind) or "auto": "async" for subprocess vec envs, "sb3"
-    #: otherwise (and wherever the NumPy policy copy does not cover the policy, e.g. gSDE).
+    #: process runs a whole rollout with a NumPy copy of the policy, then the update) or "async"
+    #: (as "workers", with the next rollout collected while the current one is learned from: the
+    #: policy collecting is one update behind); the last two need a subprocess vec env. "auto" is
+    #: "sb3" for now: a 5-seed fast-task comparison did not separate "async" from it (final return
+    #: 51.3 vs 67.8, paired p 0.10; docs/BENCHMARKS.md, issue 15) and so cannot call them the same.
     collector: str = "auto"
 
     def to_dict(self) -> dict[str, Any]:
@@ -574,16 +575,14 @@ class Trainer:
         kind = self.config.collector
         if kind not in COLLECTORS:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {kind!r}")
-        if kind == "sb3":
+        if kind in ("sb3", "auto"):
             return None
         inner = self.venv.venv
         reason = collector_supports(self.model)
         if not isinstance(inner, GroupedSubprocVecEnv):
             reason = reason or "the vec env is not a subprocess one (vec_env 'subproc')"
         if reason is not None:
-            if kind != "auto":
-                raise ValueError(f"collector {kind!r} cannot be used here: {reason}")
-            return None
+            raise ValueError(f"collector {kind!r} cannot be used here: {reason}")
         lag = 0 if kind == "workers" else 1
         return WorkerCollector(inner, self.model, self.config.ppo.n_steps, self.config.seed, lag=lag)
 

@@ -1,5 +1,5 @@
-# Issue 15: does collecting PPO's rollouts in the env processes, one update behind ("async", the
-# new default for subprocess vec envs), learn as SB3's synchronous collection ("sb3") does?
+# Issue 15: does collecting PPO's rollouts in the env processes, one update behind ("async"),
+# learn as SB3's synchronous collection ("sb3", the default) does?
 # Fast task, both arms on a subprocess vec env (8 envs, 2 processes) so only the collector
 # differs; validation seeds 0-4 and evaluation seeds from 2,000,000,000 (as the protocol
 # decisions); PHIRL with the library's defaults, 300k steps. Read with
