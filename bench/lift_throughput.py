@@ -1,7 +1,7 @@
 """Training throughput on robosuite Lift (or PickPlaceCan) against the physics limit, in one run.
 
     MUJOCO_GL=egl python bench/lift_throughput.py [--task lift|can] [--steps 8192] [--n-envs 8]
-        [--budget 1280000] [--robosuite]
+        [--budget 1280000] [--robosuite] [--collectors sb3,workers,async]
 
 Measured in one run, in this order, so the ratios compare like with like on a machine whose speed
 drifts:
@@ -12,7 +12,8 @@ drifts:
 - **raw env**: the training vec env (``n_envs`` envs in one process per core, the fast path) with
   random actions;
 - **AIRL / PHIRL training** for ``--steps`` steps with the library's default settings (10 MH
-  demos; PHIRL: half of them labelled), the trainer's own steps/s;
+  demos; PHIRL: half of them labelled), the trainer's own steps/s, once per rollout collector
+  (``--collectors``; the first, SB3's, is the default's and gives the last line);
 - **evaluation**: 20 episodes of the trained PHIRL policy as the trainer evaluates (on every core);
 - **memory**: the largest resident set of the training run, main process and env processes in all.
 
@@ -125,7 +126,15 @@ class PeakMemory:
 
 
 def train_run(
-    algo: str, task: str, demos: str, labels: str, n_envs: int, steps: int, fast: bool, eval_episodes: int = 0
+    algo: str,
+    task: str,
+    demos: str,
+    labels: str,
+    n_envs: int,
+    steps: int,
+    fast: bool,
+    eval_episodes: int = 0,
+    collector: str = "sb3",
 ) -> dict[str, float]:
     """Steps/s of a training run (and, with ``eval_episodes``, one pooled evaluation's episodes/s)."""
     from phirl.train import TrainConfig, Trainer
@@ -143,8 +152,9 @@ def train_run(
         eval_every=0,
         eval_episodes=1,
         checkpoint_every=0,
+        collector=collector,
     )
-    trainer = Trainer(cfg, OUT / f"throughput_{task}_{algo}_{'fast' if fast else 'robosuite'}")
+    trainer = Trainer(cfg, OUT / f"throughput_{task}_{algo}_{'fast' if fast else 'robosuite'}_{collector}")
     out: dict[str, float] = {}
     with PeakMemory() as memory:
         summary = trainer.run()
@@ -188,6 +198,11 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=1_280_000)
     ap.add_argument("--eval-episodes", type=int, default=20)
     ap.add_argument("--robosuite", action="store_true", help="also measure robosuite's own step")
+    ap.add_argument(
+        "--collectors",
+        default="sb3,workers,async",
+        help="rollout collectors to train with (the first is the default's)",
+    )
     args = ap.parse_args()
     from phirl.common.vec_env import available_cores
     from phirl.train import PPOConfig, TrainConfig
@@ -213,37 +228,61 @@ def main() -> None:
     )
     defaults = TrainConfig()
     rounds = args.budget / (args.n_envs * PPOConfig().n_steps)
+    collectors = args.collectors.split(",")
+    eval_episodes = rounds / defaults.eval_every * defaults.eval_episodes_during + defaults.eval_episodes
     for fast in [False, True] if args.robosuite else [True]:
         name = "fast" if fast else "robosuite"
         raw = raw_steps_per_s(args.task, args.n_envs, args.steps, fast)
-        airl = train_run("airl", args.task, str(demos), str(labels), args.n_envs, args.steps, fast)
-        phirl = train_run(
-            "phirl", args.task, str(demos), str(labels), args.n_envs, args.steps, fast, args.eval_episodes
-        )
-        eval_episodes = rounds / defaults.eval_every * defaults.eval_episodes_during + defaults.eval_episodes
-        budget_s = args.budget / phirl["steps_per_s"] + eval_episodes / phirl["eval_episodes_per_s"]
-        row = {
+        row: dict[str, Any] = {
             "raw_env_steps_per_s": round(raw, 1),
-            "airl_steps_per_s": airl["steps_per_s"],
-            "phirl_steps_per_s": phirl["steps_per_s"],
-            "airl_over_limit": round(airl["steps_per_s"] / limit, 3),
-            "phirl_over_limit": round(phirl["steps_per_s"] / limit, 3),
             "raw_env_over_limit": round(raw / limit, 3),
-            "eval_episodes_per_s": round(phirl["eval_episodes_per_s"], 3),
-            "peak_rss_mib": max(airl["peak_rss_mib"], phirl["peak_rss_mib"]),
-            "phirl_budget_minutes": round(budget_s / 60, 1),
         }
+        for collector in collectors if fast else ["sb3"]:
+            airl = train_run(
+                "airl", args.task, str(demos), str(labels), args.n_envs, args.steps, fast, 0, collector
+            )
+            phirl = train_run(
+                "phirl",
+                args.task,
+                str(demos),
+                str(labels),
+                args.n_envs,
+                args.steps,
+                fast,
+                args.eval_episodes,
+                collector,
+            )
+            budget_s = args.budget / phirl["steps_per_s"] + eval_episodes / phirl["eval_episodes_per_s"]
+            row[collector] = {
+                "airl_steps_per_s": airl["steps_per_s"],
+                "phirl_steps_per_s": phirl["steps_per_s"],
+                "airl_over_limit": round(airl["steps_per_s"] / limit, 3),
+                "phirl_over_limit": round(phirl["steps_per_s"] / limit, 3),
+                "eval_episodes_per_s": round(phirl["eval_episodes_per_s"], 3),
+                "peak_rss_mib": max(airl["peak_rss_mib"], phirl["peak_rss_mib"]),
+                "phirl_budget_minutes": round(budget_s / 60, 1),
+            }
+            print(
+                json.dumps(
+                    {name: {"raw_env_steps_per_s": row["raw_env_steps_per_s"], collector: row[collector]}}
+                ),
+                flush=True,
+            )
         result["paths"][name] = row
-        print(json.dumps({name: row}), flush=True)
     (OUT / "lift_throughput.json").write_text(json.dumps(result, indent=2))
     fast_row = result["paths"]["fast"]
-    print(
-        f"{args.task}: PHIRL {fast_row['phirl_steps_per_s']} steps/s, AIRL {fast_row['airl_steps_per_s']}, "
-        f"raw env {fast_row['raw_env_steps_per_s']}, physics limit {limit:.1f}; peak memory "
-        f"{fast_row['peak_rss_mib']:.0f} MiB; a {args.budget:,}-step PHIRL run with the default "
-        f"evaluations: {fast_row['phirl_budget_minutes']} min"
-    )
-    print(f"training / physics limit: {fast_row['phirl_over_limit']:.3f}")
+    for collector in collectors:
+        r = fast_row[collector]
+        print(
+            f"{args.task}, collector {collector}: PHIRL {r['phirl_steps_per_s']} steps/s "
+            f"({r['phirl_over_limit']:.3f} of the limit), AIRL {r['airl_steps_per_s']} "
+            f"({r['airl_over_limit']:.3f}); peak memory "
+            f"{r['peak_rss_mib']:.0f} MiB; a {args.budget:,}-step PHIRL run with the default evaluations: "
+            f"{r['phirl_budget_minutes']} min"
+        )
+    raw_env = fast_row["raw_env_steps_per_s"]
+    print(f"raw env {raw_env} steps/s, physics limit {limit:.1f} ({cores} x {physics:.1f})")
+    print(f"training / physics limit: {fast_row[collectors[0]]['phirl_over_limit']:.3f}")
 
 
 if __name__ == "__main__":

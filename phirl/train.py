@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib
 import json
 import random
 import shutil
@@ -28,6 +29,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import PPO
@@ -359,9 +361,7 @@ class Trainer:
         self.dataset = read_dataset(config.demos)
         self._check_seeds()
         self.env_kwargs = {**self.dataset.env_args.get("env_kwargs", {}), **config.env_kwargs}
-        probe = make_env(config.task, **self.env_kwargs)
-        self.obs_keys = obs_keys_for(probe, self.dataset)
-        probe.close()
+        self.obs_keys = self._obs_keys()
         frames = demo_frames(self.dataset, self.obs_keys)
         self.frames = frames
         terminal_at_end = config.expert_terminal_at_end
@@ -467,6 +467,24 @@ class Trainer:
                         f"online rollouts' env seeds {online.start}..{online.stop - 1} reach the {what} "
                         f"seeds {seeds.start}..{seeds.stop - 1}: use a smaller seed (< 99,900) or move them"
                     )
+
+    def _obs_keys(self) -> tuple[str, ...]:
+        """The flat observation's keys: the env class's ``obs_keys`` where it declares them.
+
+        Otherwise from a probe env. The robosuite tasks declare theirs, so the main process of a
+        subprocess run never builds a robosuite env (about 450 MB it would keep).
+        """
+        entry = gym.spec(resolve_task(self.config.task).env_id).entry_point
+        if isinstance(entry, str) and ":" in entry:
+            module, name = entry.split(":")
+            keys = getattr(getattr(importlib.import_module(module), name, None), "obs_keys", None)
+            if keys:
+                return tuple(keys)
+        probe = make_env(self.config.task, **self.env_kwargs)
+        try:
+            return obs_keys_for(probe, self.dataset)
+        finally:
+            probe.close()
 
     def make_learner(self) -> RewardLearner:
         """The reward learner for ``config.algo`` (override to add a method)."""

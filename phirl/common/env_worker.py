@@ -46,6 +46,10 @@ def seeded_env(make: Any, action_seed: int | None) -> gym.Env:
     return env
 
 
+class EnvBuildError(Exception):
+    """An env process could not build its envs; the message says why."""
+
+
 def _patch_env(env: Any) -> gym.Env:
     if isinstance(env, gym.Env):
         return env
@@ -121,7 +125,13 @@ def vec_worker(remote: Any, parent_remote: Any, env_fns: Any) -> None:
     from phirl.common.collector import rollout
 
     parent_remote.close()
-    envs = [_patch_env(fn()) for fn in env_fns.var]
+    try:
+        envs = [_patch_env(fn()) for fn in env_fns.var]
+    except Exception as exc:  # say why to the main process instead of dying silently
+        remote.recv()
+        remote.send(EnvBuildError(f"{type(exc).__name__}: {exc}"))
+        remote.close()
+        return
     trim_heap()
     eval_env: Any = None  # an evaluation env of this process ("eval_*" commands, EpisodePool)
     # Each env's last observation, whether it starts an episode, its return so far: where a

@@ -32,7 +32,7 @@ from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
 
 # The env processes' side lives in a module that imports neither torch nor SB3 (about 180 MB
 # resident in each process otherwise).
-from phirl.common.env_worker import Pickled, seeded_env
+from phirl.common.env_worker import EnvBuildError, Pickled, seeded_env
 from phirl.common.env_worker import episode_worker as _episode_worker
 from phirl.common.env_worker import vec_worker as _worker
 
@@ -112,8 +112,17 @@ class GroupedSubprocVecEnv(VecEnv):
             process.start()
             self.processes.append(process)
             work.close()
-        self.remotes[0].send(("get_spaces", None))
-        observation_space, action_space = self.remotes[0].recv()
+        for remote in self.remotes:
+            remote.send(("get_spaces", None))
+        answers = [remote.recv() for remote in self.remotes]
+        failed = [a for a in answers if isinstance(a, EnvBuildError)]
+        if failed:
+            for process in self.processes:
+                process.join(timeout=5)
+                if process.is_alive():
+                    process.terminate()
+            raise ValueError(f"an env process could not build its envs: {failed[0]}")
+        observation_space, action_space = answers[0]
         super().__init__(n_envs, observation_space, action_space)
 
     def step_async(self, actions: np.ndarray) -> None:

@@ -153,3 +153,9 @@ def test_episode_pool_stays_in_step_after_a_failing_policy() -> None:
 
     assert [r for r, _ in again] == evaluate(env, _tilted_policy, seeds).returns
     env.close()
+
+
+def test_an_env_that_cannot_be_built_is_a_clear_error() -> None:
+    bad = partial(make_env, "fastlift", no_such_option=1)
+    with pytest.raises(ValueError, match="could not build its envs: TypeError: .*no_such_option"):
+        GroupedSubprocVecEnv([_fastlift, bad, _fastlift], processes=3)
