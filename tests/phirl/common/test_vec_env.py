@@ -157,5 +157,5 @@ def test_episode_pool_stays_in_step_after_a_failing_policy() -> None:
 
 def test_an_env_that_cannot_be_built_is_a_clear_error() -> None:
     bad = partial(make_env, "fastlift", no_such_option=1)
-    with pytest.raises(ValueError, match="could not build its envs: TypeError: .*no_such_option"):
+    with pytest.raises(ValueError, match=r"could not build its envs: TypeError: .*no_such_option"):
         GroupedSubprocVecEnv([_fastlift, bad, _fastlift], processes=3)
