@@ -11,8 +11,9 @@ forward pass in float32), and sends back the rollout in one message.
 With ``lag=1`` (asynchronous collection) the next rollout is sent off before the current one is
 learned from, so the env processes step while the main process updates: the rollout a round
 learns from was collected by the policy of one update before (PPO's importance ratio and clipping
-see the true behaviour log-probabilities, which the rollout carries). ``lag=0`` keeps SB3's order:
-collect with the current policy, then update.
+see the true behaviour log-probabilities, which the rollout carries; GAE uses the collecting
+policy's values, bootstrapped at the rollout's end by the newer policy's value). ``lag=0`` keeps
+SB3's order: collect with the current policy, then update.
 
 What a rollout fills is what SB3's ``collect_rollouts`` fills: the rollout buffer (observations,
 unclipped actions, rewards with the time-limit bootstrap ``gamma * V(terminal observation)``,
