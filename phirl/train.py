@@ -1006,5 +1006,12 @@ def train(
     resume: bool = False,
     on_round: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
-    """Build a :class:`Trainer` and run it; see the module docstring for what lands in ``out``."""
-    return Trainer(config, out).run(resume=resume, on_round=on_round)
+    """Build a :class:`Trainer`, run it and stop its env processes.
+
+    See the module docstring for what lands in ``out``.
+    """
+    trainer = Trainer(config, out)
+    try:
+        return trainer.run(resume=resume, on_round=on_round)
+    finally:
+        trainer.close()
