@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import threading
 import time
 from functools import partial
@@ -38,27 +39,21 @@ from typing import Any
 import numpy as np
 
 OUT = Path(__file__).resolve().parent / "out"
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_speed, a sibling script
 
 
 def physics_steps_per_s(task: str, steps: int) -> tuple[float, int]:
-    """Raw physics: ``substeps x mj_step`` per control step, zero control, one process."""
-    import mujoco
+    """Raw physics: ``substeps x mj_step`` per control step, zero control, one process
+    (``bench/env_speed.py``'s measurement)."""
+    from env_speed import raw_physics
 
     from phirl.tasks import make_env
 
     env = make_env(task, fast=False)
-    env.reset(seed=0)
-    inner = env.unwrapped.robosuite_env
-    model, data = inner.sim.model._model, inner.sim.data._data
-    substeps = round(inner.control_timestep / inner.model_timestep)
-    data.ctrl[:] = 0.0
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        for _ in range(substeps):
-            mujoco.mj_step(model, data)
-    rate = steps / (time.perf_counter() - t0)
-    env.close()
-    return rate, substeps
+    try:
+        return raw_physics(env, steps)
+    finally:
+        env.close()
 
 
 def raw_steps_per_s(task: str, n_envs: int, steps: int, fast: bool) -> float:

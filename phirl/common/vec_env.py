@@ -65,6 +65,16 @@ def _groups(n_envs: int, processes: int) -> list[list[int]]:
     return [list(range(g * n_envs // processes, (g + 1) * n_envs // processes)) for g in range(processes)]
 
 
+def _shut_down(remotes: Sequence[Any], processes: Sequence[Any]) -> None:
+    """Ask each env process to close its envs, join it, close the pipes."""
+    for remote in remotes:
+        remote.send(("close", None))
+    for process in processes:
+        process.join()
+    for remote in remotes:
+        remote.close()
+
+
 def subproc_vec_env(
     make: Callable[[], gym.Env], n_envs: int, seed: int | None = None, processes: int | None = None
 ) -> GroupedSubprocVecEnv:
@@ -192,12 +202,7 @@ class GroupedSubprocVecEnv(VecEnv):
         if self.waiting:
             for remote in self.remotes:
                 remote.recv()
-        for remote in self.remotes:
-            remote.send(("close", None))
-        for process in self.processes:
-            process.join()
-        for remote in self.remotes:
-            remote.close()
+        _shut_down(self.remotes, self.processes)
         self.closed = True
 
     def get_images(self) -> Sequence[np.ndarray | None]:
@@ -383,10 +388,5 @@ class EpisodePool:
                 remote.recv()
             self.closed = True
             return
-        for remote in self.remotes:
-            remote.send(("close", None))
-        for process in self.processes:
-            process.join()
-        for remote in self.remotes:
-            remote.close()
+        _shut_down(self.remotes, self.processes)
         self.closed = True
