@@ -199,6 +199,21 @@ def evaluate_in_pool(
     return EvalResult([r for r, _ in played], [s for _, s in played], [int(s) for s in seeds])
 
 
+def evaluate_in_workers(
+    pool: EpisodePool,
+    params: dict[str, np.ndarray],
+    seeds: Sequence[int],
+    on_episode: Callable[[int], None] | None = None,
+) -> EvalResult:
+    """:func:`evaluate_in_pool` with each episode played inside a pool process.
+
+    The policy acts there as a NumPy copy (``params``: :func:`phirl.common.collector.policy_params`;
+    see :meth:`~phirl.common.vec_env.EpisodePool.run_in_workers`), with no pipe round trip per step.
+    """
+    played = pool.run_in_workers(params, [int(s) for s in seeds], on_episode=on_episode)
+    return EvalResult([r for r, _ in played], [s for _, s in played], [int(s) for s in seeds])
+
+
 #: The policies a training run leaves: the last one, and the best in-training one (``keep_best``).
 POLICY_FILES = {"final": "policy.zip", "best": "policy_best.zip"}
 

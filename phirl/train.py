@@ -48,7 +48,7 @@ from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlig
 from phirl.algos.preference import AIRLPref, Pref, PrefConfig, PreferenceSet
 from phirl.algos.rank2reward import Rank2Reward, Rank2RewardConfig
 from phirl.common import streams
-from phirl.common.collector import WorkerCollector
+from phirl.common.collector import WorkerCollector, policy_params
 from phirl.common.collector import supports as collector_supports
 from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
@@ -65,6 +65,7 @@ from phirl.evaluate import (
     check_seeds,
     evaluate,
     evaluate_in_pool,
+    evaluate_in_workers,
     seed_range,
 )
 from phirl.labels.preferences import PreferenceLabel, read_preferences
@@ -211,7 +212,8 @@ class TrainConfig:
     #: ``collect_rollouts``, the policy in the main process at every step), "workers" (each env
     #: process runs a whole rollout with a NumPy copy of the policy, then the update) or "async"
     #: (as "workers", with the next rollout collected while the current one is learned from: the
-    #: policy collecting is one update behind); the last two need a subprocess vec env. "auto" is
+    #: policy collecting is one update behind); the last two need a subprocess vec env, and their
+    #: evaluation episodes are played in the env processes by the same NumPy copy. "auto" is
     #: "sb3" for now: a 5-seed fast-task comparison did not separate "async" from it (final return
     #: 51.3 vs 67.8, paired p 0.10; docs/BENCHMARKS.md, issue 15) and so cannot call them the same.
     collector: str = "auto"
@@ -581,6 +583,10 @@ class Trainer:
                 self._eval_pool = EpisodePool.sharing(
                     inner, partial(make_env, self.config.task, **self.env_kwargs)
                 )
+            if self._collector is not None:
+                # The collector's NumPy copy of the policy, which already acts in these processes,
+                # plays whole episodes there: no round trip per step.
+                return evaluate_in_workers(self._eval_pool, policy_params(self.model.policy), seeds)
             return evaluate_in_pool(self._eval_pool, self.policy_fn(), seeds)
         env = make_env(self.config.task, **self.env_kwargs)
         try:

@@ -83,10 +83,39 @@ def trim_heap() -> None:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
 
 
+def local_episode(env: Any, params: dict[str, np.ndarray], seed: int) -> tuple[float, bool]:
+    """One seeded evaluation episode played here by the policy's deterministic action.
+
+    ``params``: :func:`phirl.common.collector.policy_params` of the policy; its NumPy copy
+    (:class:`~phirl.common.collector.NumpyPolicy`) acts, as SB3's ``predict(deterministic=True)``
+    does: the Gaussian's mean, clipped to the action space. Returns ``(return, ever succeeded)``.
+    """
+    from phirl.common.collector import NumpyPolicy
+
+    policy = NumpyPolicy(params)
+    low, high = env.action_space.low, env.action_space.high
+    obs, _info = env.reset(seed=seed)
+    total, ever, done = 0.0, False, False
+    while not done:
+        action = np.clip(policy.mean(np.asarray(obs, dtype=np.float32)[None])[0], low, high)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
+        ever = ever or bool(info.get("is_success", False))
+        done = terminated or truncated
+    return total, ever
+
+
 def _episode_command(env: Any, cmd: str, data: Any) -> Any:
-    """An evaluation episode's ``reset`` (seed -> obs) or ``step`` (action -> obs, reward, ends, success)."""
+    """An evaluation episode's command, as an episode pool sends it.
+
+    ``reset`` (seed -> obs), ``step`` (action -> obs, reward, ends, success) or a whole
+    ``episode`` ((policy params, seed) -> return, success: :func:`local_episode`).
+    """
     if env is None:
         raise RuntimeError("no evaluation env in this process (send 'eval_env' first)")
+    if cmd == "episode":
+        params, seed = data
+        return local_episode(env, params, seed)
     if cmd == "reset":
         obs, _info = env.reset(seed=data)
         return obs
@@ -104,7 +133,7 @@ def episode_worker(remote: Any, parent_remote: Any, env_fn: Any) -> None:
             cmd, data = remote.recv()
         except (EOFError, KeyboardInterrupt):
             break
-        if cmd in ("reset", "step"):
+        if cmd in ("reset", "step", "episode"):
             remote.send(_episode_command(env, cmd, data))
         elif cmd == "close":
             env.close()
@@ -119,8 +148,8 @@ def vec_worker(remote: Any, parent_remote: Any, env_fns: Any) -> None:
 
     Commands as SB3's ``SubprocVecEnv`` worker's, plus ``rollout`` (a whole PPO rollout with a
     NumPy copy of the policy, :func:`phirl.common.collector.rollout`) and ``eval_env`` /
-    ``eval_reset`` / ``eval_step`` / ``eval_close`` (an evaluation env of its own, for
-    :class:`~phirl.common.vec_env.EpisodePool`).
+    ``eval_reset`` / ``eval_step`` / ``eval_episode`` / ``eval_close`` (an evaluation env of its
+    own, for :class:`~phirl.common.vec_env.EpisodePool`).
     """
     from phirl.common.collector import rollout
 
@@ -176,7 +205,7 @@ def vec_worker(remote: Any, parent_remote: Any, env_fns: Any) -> None:
             eval_env = data.var()
             trim_heap()
             remote.send(True)
-        elif cmd in ("eval_reset", "eval_step"):
+        elif cmd in ("eval_reset", "eval_step", "eval_episode"):
             remote.send(_episode_command(eval_env, cmd[5:], data))
         elif cmd == "eval_close":
             if eval_env is not None:

@@ -328,6 +328,54 @@ class EpisodePool:
             self._settle(owed)
         return [r for r in results if r is not None]
 
+    def run_in_workers(
+        self,
+        params: dict[str, np.ndarray],
+        seeds: Sequence[int],
+        on_episode: Callable[[int], None] | None = None,
+    ) -> list[tuple[float, bool]]:
+        """As :meth:`run`, each episode played inside a process by a NumPy copy of the policy.
+
+        ``params``: :func:`phirl.common.collector.policy_params` of an SB3 policy that
+        :func:`phirl.common.collector.supports`; it acts deterministically (the Gaussian's mean,
+        clipped), as ``predict(deterministic=True)`` does, in float32 like torch but not to the
+        bit. No pipe round trip per step: a process gets a seed, sends back the episode's
+        ``(return, ever succeeded)``. Each episode's numbers depend only on its seed and
+        ``params``, not on the number of processes.
+        """
+        from multiprocessing.connection import wait
+
+        if self.closed:
+            raise RuntimeError("the episode pool is closed")
+        results: list[tuple[float, bool] | None] = [None] * len(seeds)
+        todo = iter(range(len(seeds)))
+        busy: dict[Any, int] = {}  # remote -> index of the episode it plays
+        owed: set[Any] = set()
+
+        def start(remote: Any) -> None:
+            index = next(todo, None)
+            if index is not None:
+                busy[remote] = index
+                remote.send((f"{self._prefix}episode", (params, int(seeds[index]))))
+                owed.add(remote)
+
+        try:
+            for remote in self.remotes:
+                start(remote)
+            finished = 0
+            while busy:
+                for remote in wait(list(busy)):
+                    answer = remote.recv()
+                    owed.discard(remote)
+                    results[busy.pop(remote)] = (float(answer[0]), bool(answer[1]))
+                    finished += 1
+                    if on_episode is not None:
+                        on_episode(finished)
+                    start(remote)
+        finally:
+            self._settle(owed)
+        return [r for r in results if r is not None]
+
     def _settle(self, owed: set[Any]) -> None:
         """Read the answers still owed (a run stopped part-way), so the pipes stay in step."""
         for remote in owed:

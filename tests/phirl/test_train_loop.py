@@ -419,6 +419,45 @@ def test_rollouts_collected_in_the_env_processes_train(tmp_path: Path, mh_files,
         assert runs[0] == runs[1]
 
 
+def test_worker_collector_runs_evaluate_inside_the_env_processes(tmp_path: Path, mh_files) -> None:
+    """With a worker collector, evaluation episodes are played in the env processes by the NumPy
+    copy of the policy: the numbers of one episode after another with that copy, and within float32
+    rounding of SB3's own predict."""
+    from phirl.common.collector import NumpyPolicy, policy_params
+    from phirl.evaluate import evaluate, seed_range
+    from phirl.tasks import make_env
+
+    trainer = Trainer(
+        config(
+            mh_files,
+            total_steps=1024,
+            eval_every=1,
+            eval_episodes=4,
+            vec_env="subproc",
+            vec_processes=2,
+            collector="workers",
+        ),
+        tmp_path / "run",
+    )
+    try:
+        summary = trainer.run()
+        policy = NumpyPolicy(policy_params(trainer.model.policy))
+        env = make_env("fastlift")
+        low, high = env.action_space.low, env.action_space.high
+        seeds = seed_range(FINAL_FIRST_SEED, 4)
+        numpy_one = evaluate(env, lambda o: np.clip(policy.mean(o[None])[0], low, high), seeds)
+        torch_one = evaluate(env, trainer.policy_fn(), seeds)
+        env.close()
+    finally:
+        trainer.close()
+    assert summary["eval_returns"] == numpy_one.returns
+    np.testing.assert_allclose(summary["eval_returns"], torch_one.returns, rtol=1e-3, atol=1e-3)
+    lines = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [ln["eval_episodes"] for ln in lines if "eval_episodes" in ln] == [
+        trainer.config.eval_episodes_during
+    ] * 2
+
+
 def test_collector_choice_is_checked(tmp_path: Path, mh_files) -> None:
     with pytest.raises(ValueError, match="collector must be one of"):
         Trainer(config(mh_files, collector="fast"), tmp_path / "a")

@@ -155,6 +155,60 @@ def test_episode_pool_stays_in_step_after_a_failing_policy() -> None:
     env.close()
 
 
+def _numpy_params(obs_dim: int, act_dim: int, seed: int = 3) -> dict[str, np.ndarray]:
+    """An SB3 MlpPolicy's weights (64-64 tanh), random but fixed."""
+    rng = np.random.default_rng(seed)
+    shapes = {
+        "mlp_extractor.policy_net.0": (64, obs_dim),
+        "mlp_extractor.policy_net.2": (64, 64),
+        "mlp_extractor.value_net.0": (64, obs_dim),
+        "mlp_extractor.value_net.2": (64, 64),
+        "action_net": (act_dim, 64),
+        "value_net": (1, 64),
+    }
+    params = {}
+    for name, shape in shapes.items():
+        params[f"{name}.weight"] = rng.normal(0, 0.5, shape).astype(np.float32)
+        params[f"{name}.bias"] = rng.normal(0, 0.1, shape[0]).astype(np.float32)
+    params["log_std"] = np.full(act_dim, -0.5, dtype=np.float32)
+    return params
+
+
+@pytest.mark.parametrize("processes", [1, 3])
+def test_episodes_played_inside_the_pool_are_one_env_s_episodes(processes: int) -> None:
+    """``run_in_workers``: each process plays whole episodes with the NumPy policy's mean action;
+    the per-seed numbers are a sequential evaluation's with that policy, for any process count."""
+    from phirl.common.collector import NumpyPolicy
+    from phirl.common.vec_env import EpisodePool
+    from phirl.evaluate import evaluate, evaluate_in_workers
+
+    env = _fastlift()
+    low, high = env.action_space.low, env.action_space.high
+    params = _numpy_params(env.observation_space.shape[0], low.shape[0])
+    policy = NumpyPolicy(params)
+    seeds = [2_000_000_000 + i for i in range(5)]
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return np.clip(policy.mean(np.asarray(obs, np.float32)[None])[0], low, high)
+
+    one = evaluate(env, act, seeds)
+    env.close()
+    pool = EpisodePool(_fastlift, processes=processes)
+    finished: list[int] = []
+    try:
+        inside = evaluate_in_workers(pool, params, seeds, on_episode=finished.append)
+        stepped = pool.run(act, seeds)
+    finally:
+        pool.close()
+    assert inside.returns == one.returns and inside.successes == one.successes
+    assert inside.seeds == seeds
+    assert [r for r, _ in stepped] == one.returns  # the pool is in step after in-process episodes
+    assert len(set(one.returns)) > 1
+    assert finished == [1, 2, 3, 4, 5]
+    with pytest.raises(RuntimeError, match="closed"):
+        pool.run_in_workers(params, seeds)
+
+
 def test_an_env_that_cannot_be_built_is_a_clear_error() -> None:
     bad = partial(make_env, "fastlift", no_such_option=1)
     with pytest.raises(ValueError, match=r"could not build its envs: TypeError: .*no_such_option"):
