@@ -54,7 +54,7 @@ from phirl.common.demo_reset import DemoStateReset
 from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
 from phirl.common.vec_env import EpisodePool, GroupedSubprocVecEnv, subproc_vec_env
-from phirl.demos.hdf5 import Demo, DemoDataset, read_dataset, write_dataset
+from phirl.demos.hdf5 import DemoDataset, read_dataset
 from phirl.evaluate import (
     FINAL_FIRST_SEED,
     SELECTION_EPISODES,
@@ -69,11 +69,9 @@ from phirl.evaluate import (
     seed_range,
 )
 from phirl.labels.preferences import PreferenceLabel, read_preferences
-from phirl.labels.progress import AnnotatorError, DemoProgress
-from phirl.labels.progress_model import ProgressModel, ProgressModelAnnotator
-from phirl.labels.queue import FolderLabelQueue, LabelQueue
-from phirl.labels.reference_json import read_labels, to_payload, write_labels
-from phirl.labels.vlm import VLMAnnotator, VLMConfig
+from phirl.labels.progress import DemoProgress
+from phirl.labels.reference_json import read_labels, to_payload
+from phirl.online import OnlineConfig, OnlineLabelling
 from phirl.rewards.net import RewardNet
 from phirl.tasks import make_env, resolve_task
 
@@ -104,27 +102,6 @@ class PPOConfig:
     sde_sample_freq: int = -1
     #: Initial log std of the Gaussian policy.
     log_std_init: float = -0.5
-
-
-@dataclass
-class OnlineConfig:
-    """Online PHIRL (Algorithm 1, step 7): label the policy's own trajectories as training goes."""
-
-    #: Every n rounds roll out, label and add trajectories to the alignment set (0: off). PHIRL only.
-    every: int = 0
-    #: Trajectories per time (the current stochastic policy on a fresh env, seeded by run and round).
-    trajectories: int = 4
-    #: At most this many trajectories in all (0: no limit): an annotation budget, for people above all.
-    limit: int = 0
-    #: Equal segments per trajectory, one label at each end.
-    segments: int = 10
-    #: Annotator plugin: "progress_model" (``phirl.labels.progress_model``, fit on the run's
-    #: annotated demos), "vlm" (``phirl.labels.vlm``; needs ``Trainer.vlm``, which the service's
-    #: worker sets from ``PHIRL_VLM_*``, so no endpoint or key is written into config.json) or
-    #: "human" (``phirl.labels.queue``: trajectories go out to people, and each round the ones
-    #: labelled so far join the alignment set; ``Trainer.label_queue``, by default a
-    #: :class:`~phirl.labels.queue.FolderLabelQueue` in ``out/online/inbox``).
-    annotator: str = "progress_model"
 
 
 @dataclass
@@ -382,24 +359,11 @@ class Trainer:
         self.labels: dict[str, DemoProgress] = {}
         #: The preference judgements a pref / airlpref run trains on.
         self.preferences: list[PreferenceLabel] = []
-        #: Online PHIRL's labelled trajectories so far (names ``online_r<round>_<i>``).
-        self.online_demos: dict[str, Demo] = {}
-        self.online_labels: dict[str, DemoProgress] = {}
-        #: Called after each online round with its trajectories (a dataset) and their labels; the
-        #: worker stores them in the database here.
-        self.on_online: Callable[[int, DemoDataset, list[DemoProgress]], None] | None = None
-        self._annotator: Any = None
-        #: Where the "vlm" online annotator is served (set by the caller, never saved).
-        self.vlm: VLMConfig | None = None
-        #: Where the "human" online annotator's trajectories go and labels come from (set by the
-        #: caller; None: a folder queue in ``out/online/inbox``).
-        self.label_queue: LabelQueue | None = None
-        #: Human online trajectories handed out and not labelled yet.
-        self.online_pending: dict[str, Demo] = {}
-        self._render_env: Any = None
         if config.online.every and config.algo != "phirl":
             raise ValueError("online labelling (online.every > 0) is a PHIRL option")
         self.learner = self.make_learner()
+        #: Online PHIRL's rounds (``config.online.every > 0``; :mod:`phirl.online`), else None.
+        self.online: OnlineLabelling | None = self.make_online() if config.online.every else None
 
         p = config.ppo
         self.model = PPO(
@@ -438,7 +402,7 @@ class Trainer:
         Final (``eval_first_seed``) and selection (``selection_first_seed``, used only when the run
         evaluates during training) seeds are checked against the dataset's reset seeds (when it
         records them) and each other. Online rounds roll out on training scenes, env seeds
-        ``1_000_000 + seed * 10_000 + round * trajectories + i`` (``_online_round``): below
+        ``1_000_000 + seed * 10_000 + round * trajectories + i`` (``OnlineLabelling.label_round``): below
         :data:`SELECTION_FIRST_SEED` for seeds < 99,900 while ``(rounds + 1) * trajectories`` stays
         within 10,000; checked here for the run's actual budget.
         """
@@ -515,6 +479,24 @@ class Trainer:
             return EnvReward(net)
         return AIRL(net, expert, cfg.airl, seed=cfg.seed)
 
+    def make_online(self) -> OnlineLabelling:
+        """Online PHIRL's rounds for this run (override to change how trajectories are labelled)."""
+        assert isinstance(self.learner, PHIRL)
+        cfg = self.config
+        return OnlineLabelling(
+            cfg.online,
+            cfg.align,
+            self.learner,
+            task=cfg.task,
+            env_kwargs=self.env_kwargs,
+            dataset=self.dataset,
+            obs_keys=self.obs_keys,
+            frames=self.frames,
+            annotated=self.labels,
+            out=self.out,
+            seed=cfg.seed,
+        )
+
     def _make_venv(self) -> Any:
         kind = self.config.vec_env
         if kind == "auto":
@@ -560,6 +542,10 @@ class Trainer:
             last_values = self.model.policy.predict_values(obs_as_tensor(self.model._last_obs, "cpu"))
         buf.compute_returns_and_advantage(last_values=last_values, dones=self.model._last_episode_starts)
         return float(learned.mean())
+
+    def _explore(self, obs: np.ndarray) -> np.ndarray:
+        """The current stochastic policy's action (online rounds roll out with it)."""
+        return self.model.predict(obs, deterministic=False)[0]
 
     def policy_fn(self) -> Callable[[np.ndarray], np.ndarray]:
         """The deterministic policy, for evaluation."""
@@ -612,6 +598,8 @@ class Trainer:
 
     def close(self) -> None:
         """Stop the env processes."""
+        if self.online is not None:
+            self.online.close()
         if self._collector is not None:
             self._collector.close()
         if self._eval_pool is not None:
@@ -671,8 +659,8 @@ class Trainer:
         stats = self.reward_stats
         stats.mean, stats.var, stats.count = state.get("reward_stats", (stats.mean, stats.var, stats.count))
         self.best_eval = state.get("best_eval")
-        if self.config.online.every:
-            self._load_online()
+        if self.online is not None:
+            self.online.load(self.round)
         random.setstate(state["rng"]["python"])
         np.random.set_state(state["rng"]["numpy"])
         torch.set_rng_state(state["rng"]["torch"])
@@ -693,188 +681,6 @@ class Trainer:
         line["time_s"] = round(self.elapsed, 3)
         with (self.out / "metrics.jsonl").open("a") as f:
             f.write(json.dumps(line) + "\n")
-
-    # -- online PHIRL ----------------------------------------------------------------------------
-    def make_annotator(self, kind: str) -> Any:
-        """The online annotator plugin for ``kind``.
-
-        Anything with ``annotate(demo, frames)``, or a :class:`~phirl.labels.queue.LabelQueue`
-        (``submit`` / ``collect``) for labels that come back later. Override (or wrap) to add
-        plugins; the core knows ``progress_model``, ``vlm`` and ``human``.
-        """
-        if kind == "human":
-            return self.label_queue or FolderLabelQueue(self.out / "online" / "inbox")
-        if kind == "vlm":
-            if self.vlm is None:
-                raise ValueError("the vlm annotator needs Trainer.vlm (a VLMConfig: endpoint URL and model)")
-            return VLMAnnotator(self.vlm, self._render_state, self.config.online.segments)
-        if kind != "progress_model":
-            raise ValueError(f"unknown online annotator {kind!r}: use 'progress_model', 'vlm' or 'human'")
-        model = ProgressModel(self.expert.obs.shape[1], seed=self.config.seed)
-        model.fit(self.frames, self.labels)
-        return ProgressModelAnnotator(model, self.config.online.segments)
-
-    def _render_state(self, state: np.ndarray, size: int) -> np.ndarray:
-        """A simulator state drawn as an image (the task's own renderer), for the VLM."""
-        if self._render_env is None:
-            self._render_env = make_env(self.config.task, **self.env_kwargs)
-            self._render_env.reset(seed=0)
-        env = self._render_env.unwrapped
-        env.set_sim_state(state)
-        return env.render_frame(camera="agentview", size=size)
-
-    def rollout_trajectories(self, num: int, seed: int) -> list[Demo]:
-        """``num`` episodes of the current stochastic policy on a fresh env, recorded as demos."""
-        env = make_env(self.config.task, **self.env_kwargs)
-        dims = {k: int(np.prod(self.dataset.demos[0].obs[k].shape[1:])) for k in self.obs_keys}
-        get_state = getattr(env.unwrapped, "get_state", None)
-        demos = []
-        try:
-            for i in range(num):
-                obs, _ = env.reset(seed=seed + i)
-                frames, states, actions, rewards = [obs], [], [], []
-                done = False
-                while not done:
-                    states.append(get_state() if get_state is not None else np.zeros(0))
-                    action, _ = self.model.predict(obs, deterministic=False)
-                    obs, reward, terminated, truncated, _ = env.step(action)
-                    frames.append(obs)
-                    actions.append(action)
-                    rewards.append(reward)
-                    done = terminated or truncated
-                flat = np.asarray(frames, dtype=np.float64).reshape(len(frames), -1)
-                split, start = {}, 0
-                for k in self.obs_keys:
-                    split[k] = flat[:, start : start + dims[k]]
-                    start += dims[k]
-                demos.append(
-                    Demo.from_episode(
-                        f"online_r{self.round}_{i}",
-                        states,
-                        actions,
-                        rewards,
-                        split,
-                        operator="policy",
-                        reset_seed=seed + i,
-                    )
-                )
-        finally:
-            env.close()
-        return demos
-
-    def _online_round(self) -> dict[str, float]:
-        """Roll out, label, add to the alignment set (never to the expert demos), save, report."""
-        cfg = self.config
-        if self._annotator is None:
-            self._annotator = self.make_annotator(cfg.online.annotator)
-        num = cfg.online.trajectories
-        if cfg.online.limit:
-            num = min(num, cfg.online.limit - len(self.online_demos) - len(self.online_pending))
-            if num <= 0:
-                return {}
-        seed = 1_000_000 + cfg.seed * 10_000 + self.round * cfg.online.trajectories
-        rolled = self.rollout_trajectories(num, seed)
-        if isinstance(self._annotator, LabelQueue):
-            return self._hand_out(rolled)
-        demos, labels = [], []
-        for demo in rolled:
-            try:
-                labels.append(self._annotator.annotate(demo, demo.flat_obs(self.obs_keys)))
-            except AnnotatorError as exc:  # an endpoint down for a while must not end the run
-                warnings.warn(f"online round {self.round}: {demo.name} not labelled: {exc}", stacklevel=2)
-                continue
-            demos.append(demo)
-        failed = {"online_failed": float(len(rolled) - len(demos))}
-        if not demos:
-            return failed
-        self._add_online(demos, labels)
-        dataset = DemoDataset(env_args=self.dataset.env_args, demos=demos)
-        folder = self.out / "online"
-        folder.mkdir(parents=True, exist_ok=True)
-        write_dataset(folder / f"round_{self.round:05d}.hdf5", dataset)
-        write_labels(folder / f"labels_round_{self.round:05d}", labels)
-        if self.on_online is not None:
-            self.on_online(self.round, dataset, labels)
-        return {
-            "online_trajectories": float(len(self.online_demos)),
-            "online_progress": float(np.mean([lab.final_progress for lab in labels])),
-            **failed,
-        }
-
-    def _hand_out(self, rolled: list[Demo]) -> dict[str, float]:
-        """A human round: keep the trajectories (for a resume) and give them to the label queue."""
-        dataset = DemoDataset(env_args=self.dataset.env_args, demos=rolled)
-        folder = self.out / "online"
-        folder.mkdir(parents=True, exist_ok=True)
-        write_dataset(folder / f"round_{self.round:05d}.hdf5", dataset)
-        self._annotator.submit(self.round, dataset)
-        self.online_pending.update({d.name: d for d in rolled})
-        return {"online_handed_out": float(len(rolled))}
-
-    def _collect_online(self) -> dict[str, float]:
-        """Every round of a human online run: take the labels that came back since the last round.
-
-        New and changed labels join the alignment set (rebuilt only then) and are written beside
-        their round's trajectories; labels that do not fit their trajectory are skipped with a
-        warning, and asked for again next round.
-        """
-        if self._annotator is None:
-            self._annotator = self.make_annotator(self.config.online.annotator)
-        known = {**self.online_pending, **self.online_demos}
-        fresh: list[tuple[Demo, DemoProgress]] = []
-        for name, lab in self._annotator.collect().items():
-            demo = known.get(name)
-            if demo is None or self.online_labels.get(name) == lab:
-                continue
-            frames = len(demo) + 1  # observations 0..N
-            if not lab.segments or any(s.end_step >= frames for s in lab.segments):
-                warnings.warn(f"online labels of {name} do not fit its {frames} frames", stacklevel=2)
-                continue
-            fresh.append((demo, lab))
-        if fresh:
-            self._add_online([d for d, _ in fresh], [lab for _, lab in fresh])
-            for demo, lab in fresh:
-                self.online_pending.pop(demo.name, None)
-                rnd = int(demo.name.split("_")[1].lstrip("r"))
-                write_labels(self.out / "online" / f"labels_round_{rnd:05d}", [lab])
-        return {
-            "online_trajectories": float(len(self.online_demos)),
-            "online_pending": float(len(self.online_pending)),
-            "online_new": float(len(fresh)),
-        }
-
-    def _add_online(self, demos: list[Demo], labels: list[DemoProgress]) -> None:
-        """Grow the alignment set by labelled trajectories and rebuild PHIRL's alignment over it."""
-        for demo, lab in zip(demos, labels, strict=True):
-            self.online_demos[demo.name] = demo
-            self.online_labels[demo.name] = lab
-        frames = {**self.frames, **{n: d.flat_obs(self.obs_keys) for n, d in self.online_demos.items()}}
-        align = self.config.align
-        data = AlignmentSet.build(
-            frames, {**self.labels, **self.online_labels}, align.granularity, align.fail_threshold
-        )
-        assert isinstance(self.learner, PHIRL)
-        self.learner.alignment = ProgressAlignment(data, align, num_dataset_demos=len(self.dataset.demos))
-
-    def _load_online(self) -> None:
-        """After a resume: the online rounds up to the checkpoint's, from ``out/online``."""
-        folder = self.out / "online"
-        if not folder.is_dir():
-            return
-        for path in sorted(folder.glob("round_*.hdf5")):
-            rnd = int(path.stem.split("_")[1])
-            if rnd > self.round:
-                continue
-            demos = read_dataset(path).demos
-            labels_dir = folder / f"labels_round_{rnd:05d}"
-            labels = (
-                read_labels(labels_dir)[0] if labels_dir.is_dir() and any(labels_dir.glob("*.json")) else {}
-            )
-            # A human round's trajectories may be labelled in part, or not yet.
-            self.online_pending.update({d.name: d for d in demos if d.name not in labels})
-            done = [d for d in demos if d.name in labels]
-            if done:
-                self._add_online(done, [labels[d.name] for d in done])
 
     def _keep_if_best(self, line: dict[str, Any]) -> None:
         """Save the policy as ``policy_best.zip`` when this evaluation beats every earlier one."""
@@ -942,10 +748,8 @@ class Trainer:
                 model.train()
                 learner_metrics = self.learner.update(generated, self.log_pi)
                 self.round += 1
-                if cfg.online.every and self.round % cfg.online.every == 0:
-                    learner_metrics.update(self._online_round())
-                if cfg.online.every and cfg.online.annotator == "human":
-                    learner_metrics.update(self._collect_online())
+                if self.online is not None:
+                    learner_metrics.update(self.online.after_round(self.round, self._explore))
                 line: dict[str, Any] = {
                     "round": self.round,
                     "steps": int(model.num_timesteps),
@@ -971,9 +775,8 @@ class Trainer:
         """Final evaluation and artefacts."""
         cfg = self.config
         train_time = self.elapsed
-        if self._render_env is not None:
-            self._render_env.close()
-            self._render_env = None
+        if self.online is not None:
+            self.online.close()
         result = self.evaluate(cfg.eval_episodes, cfg.eval_first_seed)
         if self._eval_pool is not None:
             self._eval_pool.close()

@@ -193,10 +193,12 @@ class JobRunner:
             }
         )
         trainer = Trainer(config, out)
-        trainer.vlm = self.settings.vlm_config()
+        online = trainer.online
+        if online is not None:
+            online.vlm = self.settings.vlm_config()
         annotator = config.online.annotator
         queue: CampaignLabelQueue | None = None
-        if config.online.every and annotator == "human":
+        if online is not None and annotator == "human":
             size, camera = self._clip_look(spec["dataset_id"])
             queue = CampaignLabelQueue(
                 self.factory,
@@ -207,9 +209,9 @@ class JobRunner:
                 render_size=size,
                 camera=camera,
             )
-            trainer.label_queue = queue  # the queue stores the rounds and reads their labels itself
-        else:
-            trainer.on_online = lambda rnd, dataset, labels: store_online_round(
+            online.label_queue = queue  # the queue stores the rounds and reads their labels itself
+        elif online is not None:
+            online.on_round = lambda rnd, dataset, labels: store_online_round(
                 self.factory, job_id, out, rnd, dataset, labels, annotator
             )
         started = time.monotonic()
@@ -233,7 +235,7 @@ class JobRunner:
             result["preference_label_ids"] = pref_ids
         if queue is not None:
             result["online_label_ids"] = sorted(queue.label_ids)
-            result["online_labelled"] = sorted(trainer.online_labels)
+            result["online_labelled"] = sorted(online.labels) if online is not None else []
         return result
 
     def _clip_look(self, dataset_id: int) -> tuple[int, str]:

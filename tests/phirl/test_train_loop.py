@@ -235,7 +235,7 @@ def test_online_rounds_label_the_policy_s_trajectories_into_the_alignment_set(
     cfg = config(mh_files, online=OnlineConfig(every=2, trajectories=2))
     trainer = Trainer(cfg, tmp_path)
     seen = []
-    trainer.on_online = lambda rnd, ds, labels: seen.append((rnd, [d.name for d in ds.demos], labels))
+    trainer.online.on_round = lambda rnd, ds, labels: seen.append((rnd, [d.name for d in ds.demos], labels))
     trainer.run()
     names = ["online_r2_0", "online_r2_1", "online_r4_0", "online_r4_1"]
     assert [(r, n) for r, n, _ in seen] == [(2, names[:2]), (4, names[2:])]
@@ -262,7 +262,7 @@ def test_online_labels_come_back_on_resume(tmp_path: Path, mh_files) -> None:
     Trainer(config(mh_files, total_steps=1024, online=online), tmp_path).run()  # rounds 1-2, checkpoint
     resumed = Trainer(config(mh_files, total_steps=2048, online=online), tmp_path)
     resumed.run(resume=True)
-    assert sorted(resumed.online_labels) == ["online_r2_0", "online_r4_0"]
+    assert sorted(resumed.online.labels) == ["online_r2_0", "online_r4_0"]
     assert resumed.learner.alignment.data.num_demos == 7 + 2
 
 
@@ -302,7 +302,7 @@ def test_human_online_labels_join_as_they_arrive(tmp_path: Path, mh_files) -> No
     cfg = config(mh_files, total_steps=3072, online=OnlineConfig(every=2, trajectories=2, annotator="human"))
     trainer = Trainer(cfg, tmp_path)
     people = _SlowPeople(delay=2)
-    trainer.label_queue = people
+    trainer.online.label_queue = people
     trainer.run()  # 6 rounds: out at 2, 4, 6; one labelled per round from round 3
     assert people.handed == [
         (2, ["online_r2_0", "online_r2_1"]),
@@ -321,8 +321,8 @@ def test_human_online_labels_join_as_they_arrive(tmp_path: Path, mh_files) -> No
     # A resume keeps the labelled ones and goes on waiting for the rest.
     resumed = Trainer(config(mh_files, total_steps=3072, online=cfg.online), tmp_path)
     resumed.load_checkpoint()
-    assert sorted(resumed.online_labels) == ["online_r2_0", "online_r2_1", "online_r4_0", "online_r4_1"]
-    assert sorted(resumed.online_pending) == ["online_r6_0", "online_r6_1"]
+    assert sorted(resumed.online.labels) == ["online_r2_0", "online_r2_1", "online_r4_0", "online_r4_1"]
+    assert sorted(resumed.online.pending) == ["online_r6_0", "online_r6_1"]
 
     # An edited label replaces the old one; a label that does not fit its trajectory is refused.
     people.queue = []
@@ -333,8 +333,8 @@ def test_human_online_labels_join_as_they_arrive(tmp_path: Path, mh_files) -> No
     too_long = people.done["online_r4_1"]
     people.done["online_r4_1"] = DemoProgress(too_long.demo, [Segment(0, 10_000, 0.0, 50.0)])
     with pytest.warns(UserWarning, match="online_r4_1 do not fit"):
-        got = trainer._collect_online()
-    assert got["online_new"] == 1.0 and trainer.online_labels["online_r2_0"].final_progress == 99.0
+        got = trainer.online.collect()
+    assert got["online_new"] == 1.0 and trainer.online.labels["online_r2_0"].final_progress == 99.0
 
 
 def test_folder_label_queue_reads_what_people_drop_in(tmp_path: Path, mh_files) -> None:
@@ -347,15 +347,15 @@ def test_folder_label_queue_reads_what_people_drop_in(tmp_path: Path, mh_files) 
     trainer.run()
     inbox = tmp_path / "online" / "inbox"
     assert sorted(p.name for p in inbox.glob("*.hdf5")) == ["round_00001.hdf5", "round_00002.hdf5"]  # limit
-    assert trainer._collect_online() == {"online_trajectories": 0.0, "online_pending": 2.0, "online_new": 0.0}
-    queue = trainer._annotator
+    assert trainer.online.collect() == {"online_trajectories": 0.0, "online_pending": 2.0, "online_new": 0.0}
+    queue = trainer.online.annotator
     assert isinstance(queue, FolderLabelQueue)
     (inbox / "labels" / "online_r1_0.json").write_text("[{")  # half written
-    n = len(trainer.online_pending["online_r2_0"])
+    n = len(trainer.online.pending["online_r2_0"])
     write_labels(inbox / "labels", [DemoProgress("online_r2_0", [Segment(0, n - 1, 0.0, 40.0)])])
-    assert trainer._collect_online()["online_new"] == 1.0
+    assert trainer.online.collect()["online_new"] == 1.0
     assert "not valid JSON" in queue.errors["online_r1_0.json"]
-    assert sorted(trainer.online_pending) == ["online_r1_0"]
+    assert sorted(trainer.online.pending) == ["online_r1_0"]
 
 
 def test_subprocess_runs_evaluate_on_every_core_with_the_same_numbers(tmp_path: Path, mh_files) -> None:

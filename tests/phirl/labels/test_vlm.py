@@ -66,12 +66,12 @@ def test_online_rounds_with_the_vlm_skip_what_it_cannot_label(tmp_path, mh_files
     online = OnlineConfig(every=1, trajectories=2, annotator="vlm")
     cfg = tiny_config(mh_files, total_steps=1024, eval_every=0, checkpoint_every=0, online=online)
     trainer = Trainer(cfg, tmp_path)
-    with pytest.raises(ValueError, match=r"Trainer\.vlm"):
-        trainer.make_annotator("vlm")
+    with pytest.raises(ValueError, match=r"Trainer\.online\.vlm"):
+        trainer.online.make_annotator("vlm")
     # round 1: both answered; round 2: the first answered, the second never
     with serve(FakeVLM(["{values}", "{values}", "{values}", "no idea"])) as fake:
-        trainer.vlm = VLMConfig(url=fake.url, model="m", api_key="sk-test", image_size=32, retries=0)
+        trainer.online.vlm = VLMConfig(url=fake.url, model="m", api_key="sk-test", image_size=32, retries=0)
         with pytest.warns(UserWarning, match="online_r2_1 not labelled"):
             trainer.run()
-    assert sorted(trainer.online_labels) == ["online_r1_0", "online_r1_1", "online_r2_0"]
-    assert all(lab.meta["source"] == "vlm" for lab in trainer.online_labels.values())
+    assert sorted(trainer.online.labels) == ["online_r1_0", "online_r1_1", "online_r2_0"]
+    assert all(lab.meta["source"] == "vlm" for lab in trainer.online.labels.values())
