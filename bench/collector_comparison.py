@@ -1,20 +1,23 @@
-"""Do rollouts collected in the env processes, one update behind, learn as SB3's collection does?
+"""Do rollouts collected in the env processes learn as SB3's own collection does?
 
     phirl experiment run bench/specs/collector/sb3.yaml --workers 2
+    phirl experiment run bench/specs/collector/workers.yaml --workers 2
     phirl experiment run bench/specs/collector/async.yaml --workers 2
-    python bench/collector_comparison.py [--root data/experiments] [--out results/collector-comparison.json]
+    python bench/collector_comparison.py [--root data/experiments] [--arms workers,async]
     python bench/collector_comparison.py --root results/collector   (from the kept per-run summaries)
 
-Issue 15's check of the asynchronous collector (``TrainConfig.collector="async"``, the default on
-subprocess vec envs; ``phirl.common.collector``): its runs cannot give the numbers SB3's
-synchronous ``collect_rollouts`` gives (other action noise, and the policy collecting is one
-update behind), so the two are compared over 5 seeds of the fast task with everything else equal.
-Primary: the final policy's return and success (100 episodes from env seed 2,000,000,000), paired
-by seed, Welch's t beside. Learning curves: the in-training evaluations' return (every 10 rounds,
-10 episodes) at each point, and each run's mean over its curve (area under it), compared the same
-way. With 5 seeds only a large difference would show; "statistically the same" here means no
-difference at that power, and the seeds a difference of the observed size would need are given.
-Writes the JSON summary and ``docs/img/collector_curves.png``.
+Issue 15's check of the collectors that run PPO's rollouts in the env processes with a NumPy copy
+of the policy (``TrainConfig.collector``, ``phirl.common.collector``): "workers" (SB3's order,
+other action noise streams) and "async" (also one update behind). Their runs cannot give the
+numbers SB3's synchronous ``collect_rollouts`` gives, so each is compared with it over the same
+seeds (10) of the fast task with everything else equal. Primary: the final policy's return and
+success (100 episodes from env seed 2,000,000,000), paired by seed, Welch's t beside. Learning
+curves: the in-training evaluations' return (every 10 rounds, 10 episodes) at each point, and each
+run's mean over its curve (area under it), compared the same way. With 10 seeds only a large
+difference would show; "statistically the same" here means no difference at that power, and the
+seeds a difference of the observed size would need are given. ``--root`` may be given more than
+once (kept results and new runs together; a seed found in an earlier root is kept). Writes the
+JSON summary and ``docs/img/collector_curves.png``.
 """
 
 from __future__ import annotations
@@ -25,8 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-ARMS = ("collector-sb3", "collector-async")
 
 
 def load(folder: Path) -> dict[int, dict[str, Any]]:
@@ -50,18 +51,27 @@ def load(folder: Path) -> dict[int, dict[str, Any]]:
     return runs
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--root", type=Path, default=Path("data/experiments"))
-    ap.add_argument("--out", type=Path, default=Path("results/collector-comparison.json"))
-    ap.add_argument("--figure", type=Path, default=Path("docs/img/collector_curves.png"))
-    args = ap.parse_args()
+LABELS = {
+    "collector-sb3": ("SB3 collect_rollouts (sync)", "tab:blue"),
+    "collector-workers": ("env processes, NumPy policy (workers)", "tab:green"),
+    "collector-async": ("env processes, one update behind (async)", "tab:orange"),
+}
+
+
+def load_arm(roots: list[Path], arm: str) -> dict[int, dict[str, Any]]:
+    """An arm's runs from every root; a seed found in an earlier root is kept."""
+    runs: dict[int, dict[str, Any]] = {}
+    for root in roots:
+        for seed, run in load(root / arm).items():
+            runs.setdefault(seed, run)
+    return runs
+
+
+def compare_arm(fast: dict[int, dict[str, Any]], sb3: dict[int, dict[str, Any]], name: str) -> dict[str, Any]:
+    """One collector against SB3's, paired by seed: final return and success, curve mean, time."""
     from phirl.common.stats import compare, paired, seeds_needed
 
-    sb3, fast = (load(args.root / arm) for arm in ARMS)
     seeds = sorted(set(sb3) & set(fast))
-    if not seeds:
-        raise SystemExit(f"no finished runs in both {args.root / ARMS[0]} and {args.root / ARMS[1]}")
 
     def metric(runs: dict[int, dict[str, Any]], key: str) -> list[float]:
         return [float(runs[s]["summary"][key]) for s in seeds]
@@ -70,16 +80,15 @@ def main() -> None:
         return [float(np.mean([r for _, r in runs[s]["curve"]])) for s in seeds]
 
     rows: dict[str, Any] = {}
-    for name, a, b in (
+    for metric_name, a, b in (
         ("final_return", metric(fast, "eval_return"), metric(sb3, "eval_return")),
         ("final_success", metric(fast, "eval_success"), metric(sb3, "eval_success")),
         ("curve_mean_return", auc(fast), auc(sb3)),
-        ("train_time_s", metric(fast, "train_time_s"), metric(sb3, "train_time_s")),
     ):
         welch = compare(a, b)
         d = welch.get("hedges_g")
-        rows[name] = {
-            "async": a,
+        rows[metric_name] = {
+            name: a,
             "sb3": b,
             "welch": welch,
             "paired": paired(a, b),
@@ -94,28 +103,49 @@ def main() -> None:
         b = [r for s in seeds for x, r in sb3[s]["curve"] if x == st]
         if len(a) == len(b) == len(seeds):
             c = compare(a, b)
-            per_point.append({"steps": st, "async": float(np.mean(a)), "sb3": float(np.mean(b)), "p": c["p"]})
-    result = {
-        "seeds": seeds,
-        "arms": dict(zip(("sb3", "async"), ARMS, strict=True)),
-        "metrics": rows,
-        "curve": per_point,
-    }
+            per_point.append({"steps": st, name: float(np.mean(a)), "sb3": float(np.mean(b)), "p": c["p"]})
+    return {"seeds": seeds, "metrics": rows, "curve": per_point}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument(
+        "--root",
+        type=Path,
+        action="append",
+        help="experiment folders or kept results, each holding collector-<arm>/ (repeatable; "
+        "default data/experiments)",
+    )
+    ap.add_argument("--arms", default="workers,async", help="collectors to compare with sb3")
+    ap.add_argument("--out", type=Path, default=Path("results/collector-comparison.json"))
+    ap.add_argument("--figure", type=Path, default=Path("docs/img/collector_curves.png"))
+    args = ap.parse_args()
+    roots = args.root or [Path("data/experiments")]
+    sb3 = load_arm(roots, "collector-sb3")
+    arms = {name: load_arm(roots, f"collector-{name}") for name in args.arms.split(",")}
+    result: dict[str, Any] = {"reference": "sb3", "comparisons": {}}
+    for name, runs in arms.items():
+        if not set(sb3) & set(runs):
+            raise SystemExit(f"no seeds finished in both collector-sb3 and collector-{name} under {roots}")
+        row = compare_arm(runs, sb3, name)
+        result["comparisons"][name] = row
+        print(f"{name} vs sb3, seeds {row['seeds']}:")
+        for metric_name, m in row["metrics"].items():
+            w, p = m["welch"], m["paired"]
+            print(
+                f"  {metric_name:18s} {name} {w['mean_a']:8.3f} +- {w['std_a'] or 0:7.3f}   sb3 "
+                f"{w['mean_b']:8.3f} +- {w['std_b'] or 0:7.3f}   diff {w['diff']:+8.3f} CI "
+                f"[{w['ci_low']:+.3f}, {w['ci_high']:+.3f}]  Welch t {w['t']:+.2f} p {w['p']:.3f}  "
+                f"paired p {p['p']:.3f}  g {w['hedges_g']:+.2f}  seeds for that effect "
+                f"{m['seeds_for_observed_effect']}"
+            )
+        low = [pt for pt in row["curve"] if pt["p"] is not None and pt["p"] < 0.05]
+        print(
+            f"  curve points with Welch p < 0.05: {len(low)} of {len(row['curve'])} "
+            f"(about {0.05 * len(row['curve']):.1f} by chance)"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
-    for name, row in rows.items():
-        w, p = row["welch"], row["paired"]
-        print(
-            f"{name:18s} async {w['mean_a']:9.3f} +- {w['std_a'] or 0:7.3f}   sb3 {w['mean_b']:9.3f} +- "
-            f"{w['std_b'] or 0:7.3f}   diff {w['diff']:+8.3f} CI [{w['ci_low']:+.3f}, {w['ci_high']:+.3f}]  "
-            f"Welch t {w['t']:+.2f} p {w['p']:.3f}  paired p {p['p']:.3f}  g {w['hedges_g']:+.2f}  "
-            f"seeds for that effect {row['seeds_for_observed_effect']}"
-        )
-    low = [pt for pt in per_point if pt["p"] is not None and pt["p"] < 0.05]
-    print(
-        f"curve points with Welch p < 0.05: {len(low)} of {len(per_point)} "
-        f"(about {0.05 * len(per_point):.1f} by chance)"
-    )
 
     import matplotlib
 
@@ -123,13 +153,13 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    for runs, label, colour in (
-        (sb3, "SB3 collect_rollouts (sync)", "tab:blue"),
-        (fast, "env processes, one update behind (async)", "tab:orange"),
-    ):
+    for arm, runs in (("collector-sb3", sb3), *((f"collector-{n}", r) for n, r in arms.items())):
+        label, colour = LABELS.get(arm, (arm, None))
+        seeds = sorted(runs)
+        points = sorted({st for s in seeds for st, _ in runs[s]["curve"]})
         for s in seeds:
             xs, ys = zip(*runs[s]["curve"], strict=True)
-            ax.plot(xs, ys, color=colour, alpha=0.25, lw=1)
+            ax.plot(xs, ys, color=colour, alpha=0.15, lw=1)
         mean = [np.mean([r for s in seeds for x, r in runs[s]["curve"] if x == st]) for st in points]
         ax.plot(points, mean, color=colour, lw=2.5, label=f"{label}, mean of {len(seeds)} seeds")
     ax.set_xlabel("env steps")

@@ -14,7 +14,8 @@ drifts:
 - **AIRL / PHIRL training** for ``--steps`` steps with the library's default settings (10 MH
   demos; PHIRL: half of them labelled), the trainer's own steps/s, once per rollout collector
   (``--collectors``; the first, SB3's, is the default's and gives the last line);
-- **evaluation**: 20 episodes of the trained PHIRL policy as the trainer evaluates (on every core);
+- **evaluation**: 20 episodes of the trained PHIRL policy as the trainer evaluates (on every core;
+  with a worker collector, whole episodes in the env processes), once its evaluation envs exist;
 - **memory**: the largest resident set of the training run, main process and env processes in all.
 
 With ``--robosuite`` the raw env and training rows are repeated on robosuite's own step
@@ -156,6 +157,7 @@ def train_run(
         out["steps_per_s"] = float(summary["steps_per_s"])
         out["peak_rss_mib"] = round(memory.peak, 1)
     if eval_episodes:
+        trainer.evaluate(2)  # builds the evaluation envs, once a run: not part of the rate
         t0 = time.perf_counter()
         trainer.evaluate(eval_episodes)
         out["eval_episodes_per_s"] = eval_episodes / (time.perf_counter() - t0)

@@ -78,8 +78,9 @@ def train(
     collector: Annotated[
         str | None,
         typer.Option(
-            help="PPO rollouts: auto (for now sb3), sb3 (SB3's, in this process), workers (in the "
-            "env processes) or async (workers, one policy update behind); the last two robosuite only."
+            help="PPO rollouts: auto (workers where it can, else sb3), sb3 (SB3's, in this "
+            "process), workers (in the env processes) or async (workers, one policy update "
+            "behind); the last two need a subprocess vec env (robosuite tasks)."
         ),
     ] = None,
     resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.")] = False,

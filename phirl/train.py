@@ -190,9 +190,11 @@ class TrainConfig:
     #: process runs a whole rollout with a NumPy copy of the policy, then the update) or "async"
     #: (as "workers", with the next rollout collected while the current one is learned from: the
     #: policy collecting is one update behind); the last two need a subprocess vec env, and their
-    #: evaluation episodes are played in the env processes by the same NumPy copy. "auto" is
-    #: "sb3" for now: a 5-seed fast-task comparison did not separate "async" from it (final return
-    #: 51.3 vs 67.8, paired p 0.10; docs/BENCHMARKS.md, issue 15) and so cannot call them the same.
+    #: evaluation episodes are played in the env processes by the same NumPy copy. "auto":
+    #: "workers" on a subprocess vec env with a policy it supports (an MLP Gaussian, no gSDE),
+    #: else "sb3". Over 10 paired seeds of the fast task no difference from "sb3" was detected
+    #: (docs/BENCHMARKS.md, "Training at the physics limit"); set "sb3" to repeat a run made before
+    #: 2026-12-18, when "auto" meant "sb3" (summary.json records the collector a run used).
     collector: str = "auto"
 
     def to_dict(self) -> dict[str, Any]:
@@ -390,7 +392,11 @@ class Trainer:
         self.best_eval: dict[str, Any] | None = None
         #: Evaluation episodes' processes (subprocess tasks), made at the first evaluation.
         self._eval_pool: EpisodePool | None = None
-        self._collector = self._make_collector()
+        try:
+            self._collector = self._make_collector()
+        except ValueError:
+            self.venv.close()  # a refused collector leaves no env processes behind
+            raise
         #: The rollout collector in use: "sb3", "workers" or "async" (``TrainConfig.collector``).
         self.collector_kind = (
             "sb3" if self._collector is None else ("async" if self._collector.lag else "workers")
@@ -585,12 +591,16 @@ class Trainer:
         kind = self.config.collector
         if kind not in COLLECTORS:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {kind!r}")
-        if kind in ("sb3", "auto"):
+        if kind == "sb3":
             return None
         inner = self.venv.venv
         reason = collector_supports(self.model)
         if not isinstance(inner, GroupedSubprocVecEnv):
             reason = reason or "the vec env is not a subprocess one (vec_env 'subproc')"
+        if kind == "auto":
+            if reason is not None:
+                return None
+            kind = "workers"
         if reason is not None:
             raise ValueError(f"collector {kind!r} cannot be used here: {reason}")
         lag = 0 if kind == "workers" else 1

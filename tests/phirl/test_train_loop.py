@@ -365,7 +365,15 @@ def test_subprocess_runs_evaluate_on_every_core_with_the_same_numbers(tmp_path: 
     from phirl.tasks import make_env
 
     trainer = Trainer(
-        config(mh_files, total_steps=512, eval_every=1, eval_episodes=4, vec_env="subproc", vec_processes=2),
+        config(
+            mh_files,
+            total_steps=512,
+            eval_every=1,
+            eval_episodes=4,
+            vec_env="subproc",
+            vec_processes=2,
+            collector="sb3",
+        ),
         tmp_path / "run",
     )
     pools: list[bool] = []
@@ -465,6 +473,27 @@ def test_collector_choice_is_checked(tmp_path: Path, mh_files) -> None:
         Trainer(config(mh_files, collector="async", vec_env="dummy"), tmp_path / "b")
     trainer = Trainer(config(mh_files, total_steps=512, vec_env="dummy"), tmp_path / "c")
     assert trainer.run()["collector"] == "sb3"  # "auto" on a dummy vec env: SB3's collector
+    trainer.close()
+    trainer = Trainer(config(mh_files, total_steps=512, vec_env="subproc", vec_processes=2), tmp_path / "d")
+    try:
+        assert trainer.run()["collector"] == "workers"  # "auto" on a subprocess vec env
+    finally:
+        trainer.close()
+    sde = Trainer(
+        config(mh_files, vec_env="subproc", vec_processes=2, ppo=PPOConfig(n_steps=256, use_sde=True)),
+        tmp_path / "e",
+    )
+    try:
+        assert sde.collector_kind == "sb3"  # gSDE: only SB3's collector knows it
+    finally:
+        sde.close()
+    with pytest.raises(ValueError, match="gSDE"):
+        Trainer(
+            config(
+                mh_files, vec_env="subproc", ppo=PPOConfig(n_steps=256, use_sde=True), collector="workers"
+            ),
+            tmp_path / "f",
+        )
 
 
 def test_async_collection_resumes_from_the_checkpoint_s_policy(tmp_path: Path, mh_files) -> None:

@@ -1,12 +1,12 @@
-# Issue 15: does collecting PPO's rollouts in the env processes, one update behind ("async"),
-# learn as SB3's synchronous collection ("sb3", the default) does?
-# Fast task, both arms on a subprocess vec env (8 envs, 2 processes) so only the collector
-# differs; validation seeds 0-4 and evaluation seeds from 2,000,000,000 (as the protocol
+# Issue 15: the reference arm of the collector comparison: SB3's synchronous collect_rollouts
+# ("sb3"; the default before 2026-12-18).
+# Fast task, every arm on a subprocess vec env (8 envs, 2 processes) so only the collector
+# differs; validation seeds 0-9 and evaluation seeds from 2,000,000,000 (as the protocol
 # decisions); PHIRL with the library's defaults, 300k steps. Read with
 # python bench/collector_comparison.py.  Data: python bench/fastlift_grid_data.py
 name: collector-sb3
 task: fastlift
-seeds: [0, 1, 2, 3, 4]
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 annotated_fractions: [0.2]
 datasets:
   rl-mh:

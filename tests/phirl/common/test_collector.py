@@ -79,3 +79,61 @@ def test_rollout_replays_step_for_step_and_bootstraps_truncations() -> None:
     assert list(out["last_starts"]) == starts
     np.testing.assert_array_equal(out["last_obs"], obs)
     np.testing.assert_array_equal(state["obs"], obs)  # the next rollout continues from here
+
+
+def test_worker_rollouts_fill_the_buffer_as_sb3_s_collect_rollouts_does() -> None:
+    """The "workers" collector is SB3's collection moved into the env processes: with the action
+    noise made negligible (std e^-12), both fill PPO's buffer with the same observations, actions,
+    rewards (time-limit bootstrap included), episode starts and values, log-probabilities of the
+    same law, and leave the same last observations: only the noise draws differ between them."""
+    from phirl.common.collector import WorkerCollector
+    from phirl.common.vec_env import subproc_vec_env
+
+    def model(venv: object) -> PPO:
+        return PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=130,  # past fastlift's 100-step horizon: truncations and resets
+            batch_size=130,
+            policy_kwargs={"net_arch": [64, 64], "log_std_init": -12.0},
+            device="cpu",
+            seed=0,
+        )
+
+    def fastlift() -> object:
+        return make_env("fastlift")
+
+    venvs = [subproc_vec_env(fastlift, 4, seed=3, processes=2) for _ in range(2)]
+    try:
+        sb3, ours = model(venvs[0]), model(venvs[1])
+        ours.policy.load_state_dict(sb3.policy.state_dict())
+        _, callback = sb3._setup_learn(130 * 4, callback=None)
+        sb3.collect_rollouts(sb3.env, callback, sb3.rollout_buffer, n_rollout_steps=130)
+        ours._setup_learn(130 * 4, callback=None)
+        collector = WorkerCollector(venvs[1], ours, n_steps=130, seed=0, lag=0)
+        collector.start(ours, 0)
+        got = collector.collect(more=False)
+    finally:
+        for venv in venvs:
+            venv.close()
+    a, b = sb3.rollout_buffer, ours.rollout_buffer
+    np.testing.assert_allclose(b.observations, a.observations, atol=1e-4)
+    np.testing.assert_allclose(b.actions, a.actions, atol=1e-4)
+    np.testing.assert_allclose(b.rewards, a.rewards, atol=1e-4)
+    np.testing.assert_array_equal(b.episode_starts, a.episode_starts)
+    assert b.episode_starts[1:].sum() == 4  # each env's episode ended once, at step 100
+    np.testing.assert_allclose(b.values, a.values, atol=1e-4)
+    # A log-probability holds its own noise draw: -0.5 |z|^2 - sum(log std) - k/2 log(2 pi) for
+    # k action dimensions, whose mean over draws is k (12 - 0.5 log(2 pi)) - k/2 (|z|^2 is
+    # chi-squared with k degrees).
+    k = a.actions.shape[-1]
+    top = k * (12.0 - 0.5 * np.log(2 * np.pi))
+    for log_probs in (a.log_probs, b.log_probs):
+        assert log_probs.max() <= top + 1e-3
+        assert abs(log_probs.mean() - (top - k / 2)) < 0.3
+    np.testing.assert_allclose(ours._last_obs, sb3._last_obs, atol=1e-4)
+    np.testing.assert_array_equal(ours._last_episode_starts, sb3._last_episode_starts)
+    assert ours.num_timesteps == sb3.num_timesteps == 520
+    assert len(got.episode_returns) == 4
+    bootstrap = b.rewards.reshape(-1) - got.transitions.env_rewards
+    assert np.count_nonzero(np.abs(bootstrap) > 1e-4) == 4  # gamma V(terminal obs), at the 4 truncations
