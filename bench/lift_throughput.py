@@ -1,7 +1,7 @@
 """Training throughput on robosuite Lift (or PickPlaceCan) against the physics limit, in one run.
 
     MUJOCO_GL=egl python bench/lift_throughput.py [--task lift|can] [--steps 8192] [--n-envs 8]
-        [--budget 1280000] [--robosuite] [--collectors sb3,workers,async]
+        [--budget 1280000] [--robosuite] [--collectors workers,sb3,async]
 
 Measured in one run, in this order, so the ratios compare like with like on a machine whose speed
 drifts:
@@ -13,7 +13,8 @@ drifts:
   random actions;
 - **AIRL / PHIRL training** for ``--steps`` steps with the library's default settings (10 MH
   demos; PHIRL: half of them labelled), the trainer's own steps/s, once per rollout collector
-  (``--collectors``; the first, SB3's, is the default's and gives the last line);
+  (``--collectors``; the first, "workers", is what the default "auto" picks here and gives the
+  last line);
 - **evaluation**: 20 episodes of the trained PHIRL policy as the trainer evaluates (on every core;
   with a worker collector, whole episodes in the env processes), once its evaluation envs exist;
 - **memory**: the largest resident set of the training run, main process and env processes in all.
@@ -197,8 +198,8 @@ def main() -> None:
     ap.add_argument("--robosuite", action="store_true", help="also measure robosuite's own step")
     ap.add_argument(
         "--collectors",
-        default="sb3,workers,async",
-        help="rollout collectors to train with (the first is the default's)",
+        default="workers,sb3,async",
+        help="rollout collectors to train with (the first gives the last line: the default's)",
     )
     args = ap.parse_args()
     from phirl.common.vec_env import available_cores

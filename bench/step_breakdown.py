@@ -1,0 +1,117 @@
+"""Where a fast robosuite step's time goes, part by part, against raw physics (issue 15).
+
+    MUJOCO_GL=egl python bench/step_breakdown.py [--task lift|can] [--steps 2000]
+
+One process, one env as training builds it (``phirl.tasks.make_env``, the fast path), uniform
+random actions, resetting at the horizon. Each part of a step is timed with ``perf_counter``
+around it (the wrappers add about a microsecond a call):
+
+- **kernel substeps**: the compiled loop of physics substeps with the arm's OSC torques;
+- **first substep's step1**: MuJoCo's ``mj_step1`` before the policy substep reads the state;
+- **policy substep**: the arm's goal from the action and the gripper's command;
+- **reward**: robosuite's ``_post_action`` (its ``reward()``: grasp and distance checks);
+- **forward after step**: the ``mj_forward`` that makes the observation a function of the state;
+- **observation**, **is_success**; **rest**: the wrapper, clipping, the random actions, resets.
+
+Then raw physics on the same simulator (25 x ``mj_step``, zero control) for as many steps. Writes
+``bench/out/step_breakdown_<task>.json`` and prints microseconds and shares per part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+OUT = Path(__file__).resolve().parent / "out"
+
+
+def _timed(obj: Any, name: str, key: str, acc: collections.Counter[str]) -> None:
+    """Replace ``obj.name`` by a wrapper that adds its wall time to ``acc[key]``."""
+    fn = getattr(obj, name)
+
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            acc[key] += time.perf_counter() - t0
+
+    setattr(obj, name, wrapper)
+
+
+def breakdown(task: str, steps: int) -> dict[str, Any]:
+    """Per-part seconds of ``steps`` fast steps, and raw physics for as many."""
+    import mujoco
+
+    from phirl.tasks import make_env
+
+    env = make_env(task)
+    outer = env.unwrapped
+    fast, inner = outer._fast, outer._env
+    if fast is None:
+        raise SystemExit(f"the fast path is off for {task}")
+    acc: collections.Counter[str] = collections.Counter()
+    _timed(fast, "_run_substeps", "kernel substeps", acc)
+    _timed(inner.sim, "step1", "first substep's step1", acc)
+    _timed(fast, "_policy_substep", "policy substep (goal, gripper)", acc)
+    _timed(inner, "_post_action", "reward", acc)
+    _timed(inner.sim, "forward", "forward after step", acc)
+    _timed(outer, "_flat_obs", "observation", acc)
+    _timed(outer, "is_success", "is_success", acc)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    for _ in range(20):  # compiled code loads, caches warm
+        env.step(rng.uniform(-1, 1, 7))
+    acc.clear()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 7))
+        if terminated or truncated:
+            env.reset()
+    total = time.perf_counter() - t0
+    model, data = inner.sim.model._model, inner.sim.data._data
+    substeps = round(inner.control_timestep / inner.model_timestep)
+    data.ctrl[:] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+    raw = time.perf_counter() - t0
+    env.close()
+    parts = {k: v / steps * 1e6 for k, v in acc.most_common()}
+    parts["rest (wrapper, clip, actions, resets)"] = (total - sum(acc.values())) / steps * 1e6
+    return {
+        "task": task,
+        "steps": steps,
+        "step_us": total / steps * 1e6,
+        "raw_physics_us": raw / steps * 1e6,
+        "raw_over_step": raw / total,
+        "parts_us": {k: round(v, 1) for k, v in parts.items()},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--task", default="lift", choices=["lift", "can"])
+    ap.add_argument("--steps", type=int, default=2000)
+    args = ap.parse_args()
+    OUT.mkdir(exist_ok=True)
+    result = breakdown(args.task, args.steps)
+    step = result["step_us"]
+    print(
+        f"{args.task}: step {step:.0f} us; raw {result['raw_physics_us']:.0f} us "
+        f"({result['raw_over_step']:.3f} of the step)"
+    )
+    for name, us in result["parts_us"].items():
+        print(f"  {name:38s} {us:7.1f} us  {us / step:6.1%}")
+    (OUT / f"step_breakdown_{args.task}.json").write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
