@@ -68,10 +68,17 @@ def load_arm(roots: list[Path], arm: str) -> dict[int, dict[str, Any]]:
 
 
 def compare_arm(fast: dict[int, dict[str, Any]], sb3: dict[int, dict[str, Any]], name: str) -> dict[str, Any]:
-    """One collector against SB3's, paired by seed: final return and success, curve mean, time."""
+    """One collector against SB3's, paired by seed: final return and success, curve mean."""
     from phirl.common.stats import compare, paired, seeds_needed
 
     seeds = sorted(set(sb3) & set(fast))
+    for seed in seeds:  # a pair is the same run but for the collector: same labels, same demos
+        a, b = fast[seed]["summary"], sb3[seed]["summary"]
+        for key in ("label_hash", "demo_seeds", "annotated_demos", "steps"):
+            if a.get(key) != b.get(key):
+                raise SystemExit(
+                    f"seed {seed}: {name} and sb3 differ in {key}: not a pair (rerun one of them)"
+                )
 
     def metric(runs: dict[int, dict[str, Any]], key: str) -> list[float]:
         return [float(runs[s]["summary"][key]) for s in seeds]
@@ -136,7 +143,8 @@ def main() -> None:
                 f"  {metric_name:18s} {name} {w['mean_a']:8.3f} +- {w['std_a'] or 0:7.3f}   sb3 "
                 f"{w['mean_b']:8.3f} +- {w['std_b'] or 0:7.3f}   diff {w['diff']:+8.3f} CI "
                 f"[{w['ci_low']:+.3f}, {w['ci_high']:+.3f}]  Welch t {w['t']:+.2f} p {w['p']:.3f}  "
-                f"paired p {p['p']:.3f}  g {w['hedges_g']:+.2f}  seeds for that effect "
+                f"paired {p['diff']:+.3f} CI [{p['ci_low']:+.3f}, {p['ci_high']:+.3f}] p {p['p']:.3f}  "
+                f"g {w['hedges_g']:+.2f}  seeds for that effect "
                 f"{m['seeds_for_observed_effect']}"
             )
         low = [pt for pt in row["curve"] if pt["p"] is not None and pt["p"] < 0.05]

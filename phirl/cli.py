@@ -43,12 +43,17 @@ def _fail(message: str) -> typer.Exit:
 
 @app.command()
 def train(
-    demos: Annotated[Path, typer.Option(help="Demonstrations (robomimic-layout HDF5).")],
     out: Annotated[Path, typer.Option(help="Output folder.")],
+    demos: Annotated[
+        Path | None, typer.Option(help="Demonstrations (robomimic-layout HDF5); or the config's.")
+    ] = None,
     algo: Annotated[
-        str, typer.Option(help="phirl, or a baseline: airl, pref, airlpref, rank2reward, ppo (env reward).")
-    ] = "phirl",
-    task: Annotated[str, typer.Option(help="Task alias (fastlift) or gymnasium id.")] = "fastlift",
+        str | None,
+        typer.Option(
+            help="phirl (default), or a baseline: airl, pref, airlpref, rank2reward, ppo (env reward)."
+        ),
+    ] = None,
+    task: Annotated[str | None, typer.Option(help="Task alias (default fastlift) or gymnasium id.")] = None,
     labels: Annotated[
         Path | None, typer.Option(help="Progress labels: reference JSON file or folder.")
     ] = None,
@@ -56,11 +61,15 @@ def train(
         Path | None,
         typer.Option(help="Segment preferences (JSON, `phirl labels simulate-preferences`): pref, airlpref."),
     ] = None,
-    annotated_fraction: Annotated[float, typer.Option(help="Fraction of demos whose labels are used.")] = 0.2,
-    steps: Annotated[int, typer.Option(help="Env steps of training.")] = 200_000,
-    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
-    n_envs: Annotated[int, typer.Option(help="Parallel envs.")] = 8,
-    eval_episodes: Annotated[int, typer.Option(help="Episodes of the final evaluation.")] = 100,
+    annotated_fraction: Annotated[
+        float | None, typer.Option(help="Fraction of demos whose labels are used (default 0.2).")
+    ] = None,
+    steps: Annotated[int | None, typer.Option(help="Env steps of training (default 200000).")] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed (default 0).")] = None,
+    n_envs: Annotated[int | None, typer.Option(help="Parallel envs (default 8).")] = None,
+    eval_episodes: Annotated[
+        int | None, typer.Option(help="Episodes of the final evaluation (default 100).")
+    ] = None,
     eval_first_seed: Annotated[
         int | None,
         typer.Option(help="First env seed of the final evaluation (default 2000000000); no demo's."),
@@ -70,7 +79,11 @@ def train(
         typer.Option(help="First env seed of in-training evaluations (keep_best; default 1000000000)."),
     ] = None,
     config: Annotated[
-        Path | None, typer.Option(help="JSON with any TrainConfig fields (overridden by flags).")
+        Path | None,
+        typer.Option(
+            help="JSON with any TrainConfig fields (`phirl tune`'s best_config.json); the flags given "
+            "override it, the flags not given leave it as it is."
+        ),
     ] = None,
     bc_epochs: Annotated[
         int | None, typer.Option(help="Behaviour-cloning warm start epochs (default 0: none).")
@@ -94,29 +107,35 @@ def train(
     from phirl.labels.reference_json import LabelFormatError
     from phirl.train import TrainConfig, Trainer
 
-    base: dict[str, Any] = json.loads(config.read_text()) if config else {}
+    base: dict[str, Any] = {}
+    if config is not None:
+        try:
+            base = json.loads(config.read_text())
+        except (OSError, ValueError) as exc:
+            raise _fail(f"--config {config}: {exc}") from exc
+        if not isinstance(base, dict):
+            raise _fail(f"--config {config}: a JSON object of TrainConfig fields")
     if resume and (out / "config.json").exists():
         base = json.loads((out / "config.json").read_text())
-    base.update(
-        algo=algo,
-        task=task,
-        demos=str(demos),
-        labels=str(labels) if labels else None,
-        preferences=str(preferences) if preferences else None,
-        annotated_fraction=annotated_fraction,
-        total_steps=steps,
-        seed=seed,
-        n_envs=n_envs,
-        eval_episodes=eval_episodes,
-    )
-    if bc_epochs is not None:
-        base["bc_epochs"] = bc_epochs
-    if collector is not None:
-        base["collector"] = collector
-    if eval_first_seed is not None:
-        base["eval_first_seed"] = eval_first_seed
-    if selection_first_seed is not None:
-        base["selection_first_seed"] = selection_first_seed
+    given = {
+        "algo": algo,
+        "task": task,
+        "demos": str(demos) if demos else None,
+        "labels": str(labels) if labels else None,
+        "preferences": str(preferences) if preferences else None,
+        "annotated_fraction": annotated_fraction,
+        "total_steps": steps,
+        "seed": seed,
+        "n_envs": n_envs,
+        "eval_episodes": eval_episodes,
+        "bc_epochs": bc_epochs,
+        "collector": collector,
+        "eval_first_seed": eval_first_seed,
+        "selection_first_seed": selection_first_seed,
+    }
+    base.update({k: v for k, v in given.items() if v is not None})
+    if not base.get("demos"):
+        raise _fail("a demos file is required: --demos, or demos in the --config file")
     try:
         cfg = TrainConfig.from_dict(base)
         trainer = Trainer(cfg, out)
@@ -133,20 +152,79 @@ def train(
             post["eval"] = f"{line['eval_return']:.1f}"
         bar.set_postfix(post)
 
-    summary = trainer.run(resume=resume, on_round=on_round)
-    bar.close()
+    try:
+        summary = trainer.run(resume=resume, on_round=on_round)
+    finally:
+        trainer.close()
+        bar.close()
     _print_summary(summary, out)
+
+
+@app.command()
+def tune(
+    spec: Annotated[Path, typer.Argument(help="Tuning spec (YAML or JSON; see phirl.tune).")],
+    out: Annotated[Path | None, typer.Option(help="Output folder (default data/tunes/NAME).")] = None,
+    storage: Annotated[
+        str | None,
+        typer.Option(
+            help="Optuna storage URL shared by every worker (default sqlite:///OUT/study.db); "
+            "postgresql+psycopg://... for several machines (its own database or schema)."
+        ),
+    ] = None,
+    workers: Annotated[int, typer.Option(help="Trials training at once, one process each.")] = 1,
+) -> None:
+    """Search a method's settings on one dataset (Optuna TPE, pruning on in-training evaluations).
+
+    Trials are scored on selection seeds only; the best trial's full config is written to
+    OUT/best_config.json for `phirl train --config` and experiment specs. A stopped study goes on
+    where it was: run the same command again.
+    """
+    from phirl.tune import TuneSpecError, load_spec, run_tune, write_best
+
+    if workers < 1:
+        raise _fail("--workers: at least 1")
+    try:
+        parsed = load_spec(spec)
+    except (TuneSpecError, OSError) as exc:
+        raise _fail(str(exc)) from exc
+    folder = out or Path("data/tunes") / parsed.name
+    console.print(
+        f"tuning {parsed.method} on {Path(parsed.files['demos']).name}: {parsed.trials} trials, "
+        f"{len(parsed.params)} settings, {workers} worker(s); trials in {folder}"
+    )
+    study = run_tune(parsed, folder, storage, workers)
+    result = write_best(parsed, study, folder)
+    table = Table(title=f"study {parsed.name}")
+    for col in ("trial", "state", "validation return", *[p.name for p in parsed.params]):
+        table.add_column(col, justify="right")
+    for trial in result["trials"]:
+        value = "-" if trial["value"] is None else f"{trial['value']:.2f}"
+        table.add_row(
+            str(trial["number"]),
+            trial["state"],
+            value,
+            *[str(trial["params"].get(p.name)) for p in parsed.params],
+        )
+    console.print(table)
+    if "best" in result:
+        console.print(f"best: trial {result['best']['number']}, config in {folder / 'best_config.json'}")
+    else:
+        console.print("[yellow]no trial finished[/yellow]")
 
 
 def _print_summary(summary: dict[str, Any], out: Path) -> None:
     table = Table(title=f"{summary['algo']} on {summary['task']} (seed {summary['seed']})")
     for col in ("steps", "eval return", "std", "success", "steps/s"):
         table.add_column(col, justify="right")
+
+    def num(key: str, fmt: str) -> str:
+        return "-" if summary.get(key) is None else format(summary[key], fmt)
+
     table.add_row(
         str(summary["steps"]),
-        f"{summary['eval_return']:.2f}",
-        f"{summary['eval_return_std']:.2f}",
-        f"{summary['eval_success']:.0%}",
+        num("eval_return", ".2f"),
+        num("eval_return_std", ".2f"),
+        num("eval_success", ".0%"),
         str(summary.get("steps_per_s")),
     )
     console.print(table)

@@ -21,7 +21,7 @@ import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -260,6 +260,24 @@ def run_eval_seeds(run_dir: str | Path, episodes: int, first_seed: int | None = 
     return seeds
 
 
+def _sb3_policy(model: Any) -> Policy:
+    """SB3's deterministic ``predict``."""
+    return lambda obs: model.predict(obs, deterministic=True)[0]
+
+
+def _numpy_policy(model: Any) -> Policy:
+    """The NumPy copy of the policy a worker-collector run evaluated with.
+
+    The Gaussian's mean, clipped: the same copy gives that run's numbers again, where torch's
+    ``predict`` differs in float32 rounding.
+    """
+    from phirl.common.collector import NumpyPolicy, policy_params
+
+    copy = NumpyPolicy(policy_params(model.policy))
+    low, high = model.action_space.low, model.action_space.high
+    return lambda obs: np.clip(copy.mean(np.asarray(obs, dtype=np.float32)[None])[0], low, high)
+
+
 def evaluate_run(
     run_dir: str | Path,
     episodes: int = 100,
@@ -273,8 +291,10 @@ def evaluate_run(
     in training; episodes use env seeds ``first_seed .. first_seed + episodes - 1``, by default
     (None) the run's own final seeds (``eval_first_seed`` of its config), checked by
     :func:`run_eval_seeds` (:class:`SeedOverlapError` when they overlap the demos' reset seeds or
-    the run's selection seeds). Raises ``FileNotFoundError`` naming what is missing when the folder
-    is not a finished run.
+    the run's selection seeds). The policy acts as it did in the run's own evaluations: SB3's
+    ``predict``, or for a run whose summary names a worker collector, the NumPy copy it evaluated
+    with, so the run's numbers come back exactly. Raises ``FileNotFoundError`` naming what is
+    missing when the folder is not a finished run.
     """
     from stable_baselines3 import PPO
 
@@ -293,8 +313,11 @@ def evaluate_run(
     dataset = read_dataset(config["demos"], load_obs=False)
     env_kwargs = {**dataset.env_args.get("env_kwargs", {}), **config.get("env_kwargs", {})}
     model = PPO.load(path, device="cpu")
+    summary_file = run_dir / "summary.json"
+    collector = json.loads(summary_file.read_text()).get("collector") if summary_file.is_file() else None
+    act = _numpy_policy(model) if collector in ("workers", "async") else _sb3_policy(model)
     env = make_env(config["task"], **env_kwargs)
     try:
-        return evaluate(env, lambda o: model.predict(o, deterministic=True)[0], seeds, on_episode=on_episode)
+        return evaluate(env, act, seeds, on_episode=on_episode)
     finally:
         env.close()

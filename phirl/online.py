@@ -102,7 +102,7 @@ class OnlineLabelling:
         self.pending: dict[str, Demo] = {}
         #: Called after each labelled round with its trajectories (a dataset) and their labels;
         #: the service's worker stores them in the database here.
-        self.on_round: Callable[[int, DemoDataset, list[DemoProgress]], None] | None = None
+        self.on_labelled: Callable[[int, DemoDataset, list[DemoProgress]], None] | None = None
         #: Where the "vlm" annotator is served (set by the caller, never saved).
         self.vlm: VLMConfig | None = None
         #: Where the "human" annotator's trajectories go and labels come from (set by the caller;
@@ -260,8 +260,8 @@ class OnlineLabelling:
         folder.mkdir(parents=True, exist_ok=True)
         write_dataset(folder / f"round_{round_index:05d}.hdf5", dataset)
         write_labels(folder / f"labels_round_{round_index:05d}", labels)
-        if self.on_round is not None:
-            self.on_round(round_index, dataset, labels)
+        if self.on_labelled is not None:
+            self.on_labelled(round_index, dataset, labels)
         return {
             "online_trajectories": float(len(self.demos)),
             "online_progress": float(np.mean([lab.final_progress for lab in labels])),

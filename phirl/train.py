@@ -162,7 +162,8 @@ class TrainConfig:
     eval_every: int = 10
     #: Episodes per evaluation during training (env seeds from ``selection_first_seed``).
     eval_episodes_during: int = SELECTION_EPISODES
-    #: Episodes of the final evaluation (env seeds from ``eval_first_seed``; the paper uses 100).
+    #: Episodes of the final evaluation (env seeds from ``eval_first_seed``; the paper uses 100;
+    #: 0: none, as in a tuning trial, which is judged on selection seeds only).
     eval_episodes: int = 100
     #: First env seed of the final evaluation (seeds ``eval_first_seed .. + eval_episodes - 1``).
     #: None of them may be a demo's reset seed (the policy would start in a demonstrated scene) or a
@@ -351,23 +352,31 @@ class Trainer:
         expert = expert_transitions(self.dataset, frames, terminal_at_end)
         self.expert = expert
 
+        if config.online.every and config.algo != "phirl":
+            raise ValueError("online labelling (online.every > 0) is a PHIRL option")
         self.venv = TransitionRecorder(self._make_venv())
+        try:
+            self._build()
+        except BaseException:  # a run that cannot start leaves no env processes behind
+            self.venv.close()
+            raise
+
+    def _build(self) -> None:
+        """Everything after the vec env: reward net, learner, online rounds, PPO, collector."""
         obs_dim = int(np.prod(self.venv.observation_space.shape))
-        if expert.obs.shape[1] != obs_dim:
-            raise ValueError(f"demos have {expert.obs.shape[1]}-d observations, the env {obs_dim}-d")
-        self.reward_net = RewardNet(obs_dim, gamma=config.gamma, hidden=config.airl.hidden)
-        self.reward_net.fit_normalizer(expert.obs)
+        if self.expert.obs.shape[1] != obs_dim:
+            raise ValueError(f"demos have {self.expert.obs.shape[1]}-d observations, the env {obs_dim}-d")
+        self.reward_net = RewardNet(obs_dim, gamma=self.config.gamma, hidden=self.config.airl.hidden)
+        self.reward_net.fit_normalizer(self.expert.obs)
 
         self.labels: dict[str, DemoProgress] = {}
         #: The preference judgements a pref / airlpref run trains on.
         self.preferences: list[PreferenceLabel] = []
-        if config.online.every and config.algo != "phirl":
-            raise ValueError("online labelling (online.every > 0) is a PHIRL option")
         self.learner = self.make_learner()
         #: Online PHIRL's rounds (``config.online.every > 0``; :mod:`phirl.online`), else None.
-        self.online: OnlineLabelling | None = self.make_online() if config.online.every else None
+        self.online: OnlineLabelling | None = self.make_online() if self.config.online.every else None
 
-        p = config.ppo
+        p = self.config.ppo
         self.model = PPO(
             "MlpPolicy",
             self.venv,
@@ -375,14 +384,14 @@ class Trainer:
             batch_size=p.batch_size,
             n_epochs=p.n_epochs,
             learning_rate=p.learning_rate,
-            gamma=config.gamma,
+            gamma=self.config.gamma,
             gae_lambda=p.gae_lambda,
             clip_range=p.clip_range,
             ent_coef=p.ent_coef,
             use_sde=p.use_sde,
             sde_sample_freq=p.sde_sample_freq,
             policy_kwargs={"net_arch": list(p.net_arch), "log_std_init": p.log_std_init},
-            seed=config.seed,
+            seed=self.config.seed,
             device="cpu",
             verbose=0,
         )
@@ -392,11 +401,7 @@ class Trainer:
         self.best_eval: dict[str, Any] | None = None
         #: Evaluation episodes' processes (subprocess tasks), made at the first evaluation.
         self._eval_pool: EpisodePool | None = None
-        try:
-            self._collector = self._make_collector()
-        except ValueError:
-            self.venv.close()  # a refused collector leaves no env processes behind
-            raise
+        self._collector = self._make_collector()
         #: The rollout collector in use: "sb3", "workers" or "async" (``TrainConfig.collector``).
         self.collector_kind = (
             "sb3" if self._collector is None else ("async" if self._collector.lag else "workers")
@@ -586,9 +591,9 @@ class Trainer:
         finally:
             env.close()
 
-    def _make_collector(self) -> WorkerCollector | None:
-        """The collector ``config.collector`` asks for (None: SB3's own ``collect_rollouts``)."""
-        kind = self.config.collector
+    def _make_collector(self, kind: str | None = None) -> WorkerCollector | None:
+        """The collector ``kind`` (default ``config.collector``) asks for (None: SB3's own)."""
+        kind = self.config.collector if kind is None else kind
         if kind not in COLLECTORS:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {kind!r}")
         if kind == "sb3":
@@ -641,6 +646,7 @@ class Trainer:
                 "elapsed": self.elapsed,
                 "reward_stats": (self.reward_stats.mean, self.reward_stats.var, self.reward_stats.count),
                 "best_eval": self.best_eval,
+                "collector": self.collector_kind,
                 "rng": {
                     "python": random.getstate(),
                     "numpy": np.random.get_state(),
@@ -669,6 +675,16 @@ class Trainer:
         stats = self.reward_stats
         stats.mean, stats.var, stats.count = state.get("reward_stats", (stats.mean, stats.var, stats.count))
         self.best_eval = state.get("best_eval")
+        # A run goes on with the collector it started with, whatever "auto" resolves to today
+        # (checkpoints that do not say were made when "auto" meant SB3's).
+        saved = state.get("collector") or (
+            self.config.collector if self.config.collector != "auto" else "sb3"
+        )
+        if saved != self.collector_kind:
+            if self._collector is not None:
+                self._collector.close()
+            self._collector = self._make_collector(saved)
+            self.collector_kind = saved
         if self.online is not None:
             self.online.load(self.round)
         random.setstate(state["rng"]["python"])
@@ -787,7 +803,8 @@ class Trainer:
         train_time = self.elapsed
         if self.online is not None:
             self.online.close()
-        result = self.evaluate(cfg.eval_episodes, cfg.eval_first_seed)
+        # eval_episodes 0: no final evaluation (a tuning trial never plays the final seeds)
+        result = self.evaluate(cfg.eval_episodes, cfg.eval_first_seed) if cfg.eval_episodes > 0 else None
         if self._eval_pool is not None:
             self._eval_pool.close()
             self._eval_pool = None
@@ -802,8 +819,12 @@ class Trainer:
             "train_time_s": round(train_time, 3),
             "steps_per_s": round(self.model.num_timesteps / train_time, 1) if train_time > 0 else None,
             "collector": self.collector_kind,
-            **result.summary(),
-            "eval_returns": result.returns,
+            **(
+                result.summary()
+                if result is not None
+                else {"eval_return": None, "eval_return_std": None, "eval_success": None, "eval_episodes": 0}
+            ),
+            "eval_returns": result.returns if result is not None else [],
             "eval_seeds": {"first": cfg.eval_first_seed, "count": cfg.eval_episodes},
             "selection_seeds": {"first": cfg.selection_first_seed, "count": len(self.selection_seeds)},
             "demo_seeds": self.demo_seeds,

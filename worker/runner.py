@@ -211,7 +211,7 @@ class JobRunner:
             )
             online.label_queue = queue  # the queue stores the rounds and reads their labels itself
         elif online is not None:
-            online.on_round = lambda rnd, dataset, labels: store_online_round(
+            online.on_labelled = lambda rnd, dataset, labels: store_online_round(
                 self.factory, job_id, out, rnd, dataset, labels, annotator
             )
         started = time.monotonic()
@@ -235,7 +235,8 @@ class JobRunner:
             result["preference_label_ids"] = pref_ids
         if queue is not None:
             result["online_label_ids"] = sorted(queue.label_ids)
-            result["online_labelled"] = sorted(online.labels) if online is not None else []
+            assert online is not None  # a label queue is an online run's
+            result["online_labelled"] = sorted(online.labels)
         return result
 
     def _clip_look(self, dataset_id: int) -> tuple[int, str]:

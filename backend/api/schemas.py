@@ -324,7 +324,7 @@ class Rank2RewardParams(_Strict):
 
 
 class OnlineParams(_Strict):
-    """Online PHIRL; see ``phirl.train.OnlineConfig``. ``vlm`` needs the server's ``PHIRL_VLM_*``.
+    """Online PHIRL; see ``phirl.online.OnlineConfig``. ``vlm`` needs the server's ``PHIRL_VLM_*``.
 
     ``human``: each round's clips become a campaign for the people of the job's campaign, and the
     trajectories they finish labelling join training as they arrive (``worker.online``).

@@ -17,3 +17,5 @@ base:
   eval_episodes_during: 5
   eval_episodes: 50
   checkpoint_every: 5
+  # its results were made with SB3's collection (the default then): rerun them alike
+  collector: sb3

@@ -235,7 +235,9 @@ def test_online_rounds_label_the_policy_s_trajectories_into_the_alignment_set(
     cfg = config(mh_files, online=OnlineConfig(every=2, trajectories=2))
     trainer = Trainer(cfg, tmp_path)
     seen = []
-    trainer.online.on_round = lambda rnd, ds, labels: seen.append((rnd, [d.name for d in ds.demos], labels))
+    trainer.online.on_labelled = lambda rnd, ds, labels: seen.append(
+        (rnd, [d.name for d in ds.demos], labels)
+    )
     trainer.run()
     names = ["online_r2_0", "online_r2_1", "online_r4_0", "online_r4_1"]
     assert [(r, n) for r, n, _ in seen] == [(2, names[:2]), (4, names[2:])]
@@ -460,6 +462,9 @@ def test_worker_collector_runs_evaluate_inside_the_env_processes(tmp_path: Path,
         trainer.close()
     assert summary["eval_returns"] == numpy_one.returns
     np.testing.assert_allclose(summary["eval_returns"], torch_one.returns, rtol=1e-3, atol=1e-3)
+    from phirl.evaluate import evaluate_run
+
+    assert evaluate_run(tmp_path / "run", episodes=4).returns == summary["eval_returns"]  # phirl evaluate
     lines = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     assert [ln["eval_episodes"] for ln in lines if "eval_episodes" in ln] == [
         trainer.config.eval_episodes_during
@@ -514,6 +519,33 @@ def test_async_collection_resumes_from_the_checkpoint_s_policy(tmp_path: Path, m
     assert summary["steps"] == 2048 and summary["collector"] == "async"
     rounds = [json.loads(x)["round"] for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     assert rounds == [1, 2, 3, 4]
+
+
+def test_a_resumed_run_goes_on_with_the_collector_it_started_with(tmp_path: Path, mh_files) -> None:
+    """The checkpoint records the collector; one made before it did (when "auto" meant SB3's)
+    resumes with SB3's collection, whatever "auto" resolves to now."""
+    kw = dict(vec_env="subproc", vec_processes=2, eval_every=0)
+    first = Trainer(config(mh_files, total_steps=1024, **kw), tmp_path)
+    try:
+        assert first.run()["collector"] == "workers"
+    finally:
+        first.close()
+    state_file = tmp_path / "checkpoint" / "learner.pt"
+    assert torch.load(state_file, weights_only=False)["collector"] == "workers"
+    again = Trainer(config(mh_files, total_steps=1536, **kw), tmp_path)
+    try:
+        assert again.run(resume=True)["collector"] == "workers"
+    finally:
+        again.close()
+    state = torch.load(state_file, weights_only=False)
+    del state["collector"]  # as a checkpoint written before 2026-12-18
+    torch.save(state, state_file)
+    old = Trainer(config(mh_files, total_steps=2048, **kw), tmp_path)
+    try:
+        assert old.run(resume=True)["collector"] == "sb3"
+        assert old._collector is None
+    finally:
+        old.close()
 
 
 def test_worker_collection_does_not_depend_on_the_process_count(tmp_path: Path, mh_files) -> None:

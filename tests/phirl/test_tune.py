@@ -1,0 +1,189 @@
+"""Hyperparameter search (``phirl tune``): refused specs, a study that picks the better setting,
+resuming after a killed worker, and two workers sharing one study on Postgres."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import optuna
+import pytest
+from typer.testing import CliRunner
+
+from phirl.cli import app
+from phirl.train import TrainConfig
+from phirl.tune import TuneSpec, TuneSpecError, _work, load_spec, open_study, run_tune, write_best
+
+GOOD_LR, SMALL_LR = 3e-4, 3e-5  # the library's learning rate, and one 10x too small
+
+# 2 envs x 256 steps a round, 8 rounds; an evaluation every 2 rounds (the pruner's reports)
+BASE: dict[str, Any] = {
+    "n_envs": 2,
+    "total_steps": 4096,
+    "eval_every": 2,
+    "eval_episodes_during": 3,
+    "checkpoint_every": 0,
+    "ppo": {"n_steps": 256, "batch_size": 128, "n_epochs": 2},
+    "airl": {"disc_batch_size": 128},
+}
+
+
+def _spec(files: tuple[Path, Path], **kw: Any) -> dict[str, Any]:
+    demos, labels = files
+    return {
+        "name": "lr",
+        "method": "phirl",
+        "dataset": {"demos": str(demos), "labels": str(labels)},
+        "trials": 4,
+        "validation_episodes": 5,
+        "base": BASE,
+        "params": {"ppo.learning_rate": {"choices": [SMALL_LR, GOOD_LR]}},
+        "pruner": None,
+        **kw,
+    }
+
+
+def _states(study: Any) -> list[str]:
+    return [t.state.name for t in study.get_trials(deepcopy=False)]
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"colour": "red"}, "unknown spec keys"),
+        ({"method": "magic"}, "unknown method"),
+        ({"params": {}}, "params: name at least one"),
+        ({"params": {"ppo.learning_rate": {"low": 1e-3, "high": 1e-4}}}, "low must be below high"),
+        ({"params": {"ppo.learning_rate": {"low": 0.0, "high": 1e-3, "log": True}}}, "log range"),
+        ({"params": {"ppo.learning_rate": {"choices": []}}}, "non-empty list"),
+        ({"params": {"ppo.no_such_setting": {"choices": [1]}}}, "no_such_setting"),
+        ({"trials": 0}, "trials"),
+        ({"base": {**BASE, "eval_every": 0}}, "eval_every"),
+        ({"pruner": {"patience": 3}}, "pruner"),
+    ],
+)
+def test_a_spec_that_cannot_run_is_refused_before_any_trial(mh_files, change: dict, message: str) -> None:
+    with pytest.raises(TuneSpecError, match=message):
+        TuneSpec.parse(_spec(mh_files, **change))
+
+
+def test_a_spec_needs_its_files_and_the_method_s_labels(tmp_path: Path, mh_files) -> None:
+    demos, _ = mh_files
+    with pytest.raises(TuneSpecError, match="phirl needs labels"):
+        TuneSpec.parse({**_spec(mh_files), "dataset": {"demos": str(demos)}})
+    with pytest.raises(TuneSpecError, match="does not exist"):
+        TuneSpec.parse({**_spec(mh_files), "dataset": {"demos": str(tmp_path / "none.hdf5")}})
+    (tmp_path / "bad.yaml").write_text("name: [unclosed\n")
+    with pytest.raises(TuneSpecError, match="not YAML"):
+        load_spec(tmp_path / "bad.yaml")
+
+
+def test_a_tiny_study_does_not_choose_a_learning_rate_ten_times_too_small(tmp_path: Path, mh_files) -> None:
+    """Four PHIRL trials on the fast task (TPE over two learning rates): both are tried, the
+    library's one scores higher on the validation seeds, and the best config trains as it is."""
+    spec = TuneSpec.parse(_spec(mh_files))
+    study = run_tune(spec, tmp_path / "tune")
+    result = write_best(spec, study, tmp_path / "tune")
+    assert _states(study) == ["COMPLETE"] * 4
+    scores: dict[float, set[float]] = {}
+    for trial in result["trials"]:
+        scores.setdefault(trial["params"]["ppo.learning_rate"], set()).add(round(trial["value"], 9))
+    assert set(scores) == {SMALL_LR, GOOD_LR}  # both tried
+    assert all(len(v) == 1 for v in scores.values())  # same settings and seed, same score
+    assert max(scores[GOOD_LR]) > max(scores[SMALL_LR])
+    assert result["best"]["params"] == {"ppo.learning_rate": GOOD_LR}
+    for trial_dir in sorted((tmp_path / "tune").glob("trial[0-9]*")):
+        summary = json.loads((trial_dir / "summary.json").read_text())
+        assert summary["eval_seeds"]["count"] == 0 and summary["eval_return"] is None  # no final seeds
+        lines = [json.loads(x) for x in (trial_dir / "metrics.jsonl").read_text().splitlines()]
+        assert [ln["round"] for ln in lines if "eval_return" in ln] == [2, 4, 6, 8]
+
+    best = json.loads((tmp_path / "tune" / "best_config.json").read_text())
+    cfg = TrainConfig.from_dict(best)
+    assert cfg.ppo.learning_rate == GOOD_LR and cfg.eval_episodes == 100 and cfg.total_steps == 4096
+    run = tmp_path / "again"
+    out = CliRunner().invoke(
+        app,
+        [
+            "train",
+            "--config",
+            str(tmp_path / "tune" / "best_config.json"),
+            "--out",
+            str(run),
+            "--steps",
+            "512",
+        ],
+    )
+    assert out.exit_code == 0, out.output
+    used = json.loads((run / "config.json").read_text())
+    assert used["ppo"]["learning_rate"] == GOOD_LR and used["total_steps"] == 512  # the flag given wins
+    assert used["n_envs"] == 2 and used["eval_every"] == 2  # the flags not given leave the config
+
+
+def test_a_killed_worker_s_trial_is_failed_and_run_again_when_the_study_goes_on(
+    tmp_path: Path, mh_files
+) -> None:
+    spec = TuneSpec.parse(_spec(mh_files, trials=2, base={**BASE, "total_steps": 8192}))
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    open_study(spec, url, heartbeat_s=1)
+    worker = multiprocessing.get_context("spawn").Process(
+        target=_work, args=(spec, str(tmp_path / "tune"), url, 0, 1)
+    )
+    worker.start()
+    deadline = time.monotonic() + 120
+    while "RUNNING" not in _states(open_study(spec, url, heartbeat_s=1)):
+        assert time.monotonic() < deadline and worker.is_alive(), "no trial started"
+        time.sleep(0.5)
+    time.sleep(2)  # a heartbeat or two
+    os.kill(worker.pid, signal.SIGKILL)
+    worker.join()
+    killed = next(t for t in open_study(spec, url, heartbeat_s=1).get_trials() if t.state.name == "RUNNING")
+    time.sleep(2.5)  # past the grace period (two heartbeats)
+
+    study = run_tune(spec, tmp_path / "tune", url, heartbeat_s=1)  # the same command again
+    trials = study.get_trials()
+    assert trials[killed.number].state.name == "FAIL"  # marked, not lost
+    retried = [
+        t
+        for t in trials
+        if optuna.storages.RetryHeartbeatStaleTrialCallback.retried_trial_number(t) == killed.number
+    ]
+    assert len(retried) == 1 and retried[0].state.name == "COMPLETE"
+    assert retried[0].params == killed.params  # run again with the same values
+    assert sum(t.state.name == "COMPLETE" for t in trials) == 2
+
+
+@pytest.mark.postgres
+def test_two_workers_share_one_study_on_postgres(tmp_path: Path, mh_files) -> None:
+    from tests.backend.conftest import postgres_schema_url
+
+    schema = postgres_schema_url()
+    url = next(schema)
+    try:
+        spec = TuneSpec.parse(_spec(mh_files, trials=2))
+        study = run_tune(spec, tmp_path / "tune", url, workers=2)
+        done = [t for t in study.get_trials() if t.state.name == "COMPLETE"]
+        assert len(done) >= 2  # a worker may start one more before it sees the count reached
+        assert len({t.user_attrs["worker_pid"] for t in done}) == 2  # both workers ran trials
+        assert len({t.number for t in done}) == len(done)
+    finally:
+        schema.close()
+
+
+def test_the_tune_command_reports_and_refuses_clearly(tmp_path: Path, mh_files) -> None:
+    spec = _spec(mh_files, trials=1, base={**BASE, "total_steps": 1024})
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    runner = CliRunner()
+    out = runner.invoke(app, ["tune", str(tmp_path / "spec.json"), "--out", str(tmp_path / "t")])
+    assert out.exit_code == 0, out.output
+    assert "best: trial 0" in out.output and (tmp_path / "t" / "best_config.json").exists()
+    (tmp_path / "bad.json").write_text(json.dumps({**spec, "trials": -1}))
+    refused = runner.invoke(app, ["tune", str(tmp_path / "bad.json")])
+    assert refused.exit_code == 2 and "trials" in refused.output
+    refused = runner.invoke(app, ["tune", str(tmp_path / "spec.json"), "--workers", "0"])
+    assert refused.exit_code == 2 and "--workers" in refused.output
