@@ -13,7 +13,10 @@ around it (the wrappers add about a microsecond a call):
 - **forward after step**: the ``mj_forward`` that makes the observation a function of the state;
 - **observation**, **is_success**; **rest**: the wrapper, clipping, the random actions, resets.
 
-Then raw physics on the same simulator (25 x ``mj_step``, zero control) for as many steps. Writes
+Then raw physics on the same simulator (25 x ``mj_step``) for as many steps, twice: with the last
+step's torques held (the arm keeps moving) and with zero control after a reset (what
+``bench/env_speed.py`` and the physics limit use: the arm sags onto the table, and its contacts
+cost more); and the worker collector's NumPy policy (sample and value of one row). Writes
 ``bench/out/step_breakdown_<task>.json`` and prints microseconds and shares per part.
 """
 
@@ -43,6 +46,32 @@ def _timed(obj: Any, name: str, key: str, acc: collections.Counter[str]) -> None
             acc[key] += time.perf_counter() - t0
 
     setattr(obj, name, wrapper)
+
+
+def _numpy_policy_us(obs_dim: int, act_dim: int, calls: int = 5000) -> float:
+    """What the worker collector adds per env step: the NumPy policy's sample and value on a row."""
+    from phirl.common.collector import NumpyPolicy
+
+    rng = np.random.default_rng(0)
+    shapes = {
+        "mlp_extractor.policy_net.0": (64, obs_dim),
+        "mlp_extractor.policy_net.2": (64, 64),
+        "mlp_extractor.value_net.0": (64, obs_dim),
+        "mlp_extractor.value_net.2": (64, 64),
+        "action_net": (act_dim, 64),
+        "value_net": (1, 64),
+    }
+    params = {f"{k}.weight": rng.normal(0, 0.3, v).astype(np.float32) for k, v in shapes.items()}
+    params.update({f"{k}.bias": np.zeros(v[0], dtype=np.float32) for k, v in shapes.items()})
+    params["log_std"] = np.full(act_dim, -0.5, dtype=np.float32)
+    policy = NumpyPolicy(params)
+    row = rng.normal(size=(1, obs_dim)).astype(np.float32)
+    noise = [np.random.default_rng(1)]
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        policy.sample(row, noise)
+        policy.value(row)
+    return (time.perf_counter() - t0) / calls * 1e6
 
 
 def breakdown(task: str, steps: int) -> dict[str, Any]:
@@ -77,12 +106,19 @@ def breakdown(task: str, steps: int) -> dict[str, Any]:
     total = time.perf_counter() - t0
     model, data = inner.sim.model._model, inner.sim.data._data
     substeps = round(inner.control_timestep / inner.model_timestep)
+
+    def raw_physics() -> float:
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            for _ in range(substeps):
+                mujoco.mj_step(model, data)
+        return time.perf_counter() - t0
+
+    held = raw_physics()  # the last step's torques held: the arm keeps moving
+    env.reset(seed=0)
     data.ctrl[:] = 0.0
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        for _ in range(substeps):
-            mujoco.mj_step(model, data)
-    raw = time.perf_counter() - t0
+    raw = raw_physics()  # zero control after a reset, as bench/env_speed.py: the arm sags
+    policy_us = _numpy_policy_us(int(outer.observation_space.shape[0]), int(outer.action_space.shape[0]))
     env.close()
     parts = {k: v / steps * 1e6 for k, v in acc.most_common()}
     parts["rest (wrapper, clip, actions, resets)"] = (total - sum(acc.values())) / steps * 1e6
@@ -92,6 +128,8 @@ def breakdown(task: str, steps: int) -> dict[str, Any]:
         "step_us": total / steps * 1e6,
         "raw_physics_us": raw / steps * 1e6,
         "raw_over_step": raw / total,
+        "raw_physics_torques_held_us": held / steps * 1e6,
+        "numpy_policy_us_per_env_step": policy_us,
         "parts_us": {k: round(v, 1) for k, v in parts.items()},
     }
 
@@ -105,8 +143,10 @@ def main() -> None:
     result = breakdown(args.task, args.steps)
     step = result["step_us"]
     print(
-        f"{args.task}: step {step:.0f} us; raw {result['raw_physics_us']:.0f} us "
-        f"({result['raw_over_step']:.3f} of the step)"
+        f"{args.task}: step {step:.0f} us; raw physics, zero control {result['raw_physics_us']:.0f} us "
+        f"({result['raw_over_step']:.3f} of the step), last torques held "
+        f"{result['raw_physics_torques_held_us']:.0f} us; NumPy policy "
+        f"{result['numpy_policy_us_per_env_step']:.0f} us per env step"
     )
     for name, us in result["parts_us"].items():
         print(f"  {name:38s} {us:7.1f} us  {us / step:6.1%}")
