@@ -179,7 +179,7 @@ def tune(
     OUT/best_config.json for `phirl train --config` and experiment specs. A stopped study goes on
     where it was: run the same command again.
     """
-    from phirl.tune import TuneSpecError, load_spec, run_tune, write_best
+    from phirl.tune import TuneSpecError, load_spec, open_study, run_tune, write_best
 
     if workers < 1:
         raise _fail("--workers: at least 1")
@@ -188,28 +188,46 @@ def tune(
     except (TuneSpecError, OSError) as exc:
         raise _fail(str(exc)) from exc
     folder = out or Path("data/tunes") / parsed.name
+    url = storage or f"sqlite:///{(folder / 'study.db').resolve()}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        open_study(parsed, url)  # the storage reachable, the study this spec's
+    except TuneSpecError as exc:
+        raise _fail(str(exc)) from exc
+    except Exception as exc:  # a bad URL, no server, no driver: say so, not a traceback
+        raise _fail(f"--storage {url}: {type(exc).__name__}: {exc}") from exc
     console.print(
         f"tuning {parsed.method} on {Path(parsed.files['demos']).name}: {parsed.trials} trials, "
         f"{len(parsed.params)} settings, {workers} worker(s); trials in {folder}"
     )
-    study = run_tune(parsed, folder, storage, workers)
-    result = write_best(parsed, study, folder)
-    table = Table(title=f"study {parsed.name}")
+    bar = tqdm(total=parsed.trials, unit="trial", desc=f"study {parsed.name}", dynamic_ncols=True)
+    stopped: Exception | None = None
+    try:
+        run_tune(parsed, folder, url, workers, on_progress=lambda n: bar.update(min(n, bar.total) - bar.n))
+    except (RuntimeError, KeyboardInterrupt) as exc:
+        stopped = RuntimeError(str(exc) or "interrupted")
+    finally:
+        bar.close()
+    result = write_best(parsed, open_study(parsed, url), folder)  # whatever finished, kept
+    table = Table(title=f"study {parsed.name}: validation return of each trial")
     for col in ("trial", "state", "validation return", *[p.name for p in parsed.params]):
         table.add_column(col, justify="right")
     for trial in result["trials"]:
         value = "-" if trial["value"] is None else f"{trial['value']:.2f}"
-        table.add_row(
-            str(trial["number"]),
-            trial["state"],
-            value,
-            *[str(trial["params"].get(p.name)) for p in parsed.params],
-        )
+        values = [str(trial["params"].get(p.name)) for p in parsed.params]
+        table.add_row(str(trial["number"]), trial["state"], value, *values)
     console.print(table)
+    failed = [t for t in result["trials"] if t["state"] == "FAIL" and "error" in t]
+    for trial in failed[-3:]:
+        console.print(f"[yellow]trial {trial['number']} failed:[/yellow] {trial['error']}")
     if "best" in result:
         console.print(f"best: trial {result['best']['number']}, config in {folder / 'best_config.json'}")
     else:
         console.print("[yellow]no trial finished[/yellow]")
+    if stopped is not None:
+        raise _fail(f"the study stopped early: {stopped}; run the same command to go on")
+    if "best" not in result:
+        raise typer.Exit(code=1)
 
 
 def _print_summary(summary: dict[str, Any], out: Path) -> None:

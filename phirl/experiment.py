@@ -259,6 +259,8 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
                 train_config = TrainConfig.from_dict(cfg)
             except (TypeError, ValueError) as exc:
                 raise SpecError(f"{name}/{method}: {exc}") from exc
+            if train_config.eval_episodes < 1:  # the report is of the final evaluation
+                raise SpecError(f"{name}/{method}: eval_episodes must be at least 1")
             in_training = train_config.eval_every or train_config.bc_epochs
             try:
                 check_seeds(

@@ -206,18 +206,22 @@ class TrainConfig:
     def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
         """Rebuild from :meth:`to_dict`; unknown keys raise ``ValueError`` naming them."""
         data = dict(data)
-        nested = {
-            "ppo": PPOConfig,
-            "airl": AIRLConfig,
-            "align": AlignmentConfig,
-            "pref": PrefConfig,
-            "rank2reward": Rank2RewardConfig,
-            "online": OnlineConfig,
-        }
-        for key, typ in nested.items():
+        for key, typ in nested_configs().items():
             if key in data and isinstance(data[key], Mapping):
                 data[key] = _build(typ, data[key], key)
         return _build(cls, data, "config")
+
+
+def nested_configs() -> dict[str, type]:
+    """``TrainConfig``'s groups of settings: field name -> its dataclass."""
+    return {
+        "ppo": PPOConfig,
+        "airl": AIRLConfig,
+        "align": AlignmentConfig,
+        "pref": PrefConfig,
+        "rank2reward": Rank2RewardConfig,
+        "online": OnlineConfig,
+    }
 
 
 #: ``TrainConfig.collector`` values.
@@ -335,6 +339,8 @@ class Trainer:
             raise ValueError("a demos file is required")
         if config.collector not in COLLECTORS:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {config.collector!r}")
+        if config.eval_episodes < 0:
+            raise ValueError(f"eval_episodes must be >= 0 (0: none), got {config.eval_episodes}")
         self.config = config
         self.out = Path(out)
         torch.set_num_threads(max(1, config.torch_threads))

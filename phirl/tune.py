@@ -2,44 +2,64 @@
 
 A spec (YAML or JSON)::
 
-    name: fastlift-phirl
+    name: fastlift-phirl          # the study's name (default: the spec file's name)
     task: fastlift
     method: phirl
     dataset: {demos: data/mh.hdf5, labels: data/mh-labels}   # relative to the spec's folder
     seed: 0                       # every trial trains with this seed
-    trials: 20                    # trials in all (finished or pruned), over every worker
+    trials: 20                    # finished or pruned trials to reach, over every worker
     base: {total_steps: 100000, eval_every: 5, eval_episodes_during: 10}   # TrainConfig fields
     params:                       # any TrainConfig field, nested ones dotted
       ppo.learning_rate: {low: 1.0e-5, high: 1.0e-3, log: true}
       gamma: {low: 0.95, high: 0.999}
+      ppo.n_steps: {low: 128, high: 1024, log: true}    # an int field: integers are drawn
       ppo.clip_range: {choices: [0.1, 0.2, 0.3]}
       airl.disc_batch_size: {choices: [128, 256, 512]}
     validation_episodes: 20       # the final policy's evaluation that scores a trial
     sampler_seed: 0
     pruner: {startup_trials: 5, warmup_evaluations: 1}          # MedianPruner; null: none
 
-Each trial trains one run with the base settings and its sampled values. It is scored on
-**validation** episodes only: its in-training evaluations (reported to the pruner, which stops a
-trial whose evaluation falls below the median of earlier trials at the same round) and, at the
-end, ``validation_episodes`` episodes of its final policy, all on the selection seeds (from
-``selection_first_seed``, 1,000,000,000 by default), which the trainer checks are apart from the
-demos' reset seeds. A trial plays no final-evaluation episode (``eval_episodes`` 0): the final
-seeds stay for the study that uses the tuned settings.
+**What scores a trial**: the mean return of its final policy over ``validation_episodes``
+episodes on the selection seeds (from ``selection_first_seed``, 1,000,000,000 by default). Its
+in-training evaluations (every ``eval_every`` rounds, the same seeds) only feed the pruner: a
+trial whose evaluation falls below the median of earlier trials' at the same env step is stopped
+(never in its first ``warmup_evaluations`` evaluations, nor before ``startup_trials`` trials have
+finished). The selection and final seeds are checked apart from each other and from the demos'
+reset seeds, and a trial plays no final-evaluation episode (``eval_episodes`` 0), so the final
+seeds stay for the runs that use the tuned settings. Every trial trains with one seed, so the
+best trial's score is a noisy maximum: judge the tuned config by retraining it on fresh seeds.
 
-The study lives in an Optuna storage (:func:`storage`): a SQLite file by default, a Postgres
-database shared by several machines; each worker process of :func:`run_tune` runs trials of the
-same study. Trials send a heartbeat, so one whose worker was killed is marked failed when a
-worker next asks for a trial and is run again with the same values (once). :func:`write_best`
-writes the best trial's full :class:`~phirl.train.TrainConfig` as JSON, which ``phirl train
---config`` and experiment specs (``base``) take.
+**Sampling**: TPE, after ``min(10, trials // 2)`` random trials. Each worker's sampler seed comes
+from ``sampler_seed``, the trials already in the study and the worker's index (and its host for a
+server database), so a resumed study or a second machine draws new settings, not the same ones.
+
+**Storage**: an Optuna RDB storage (:func:`storage`): by default a SQLite file ``OUT/study.db``
+(several worker processes on one machine can share it), or a Postgres database or schema of its
+own for workers on several machines (psycopg comes with the ``service`` extra; Optuna keeps an
+Alembic version table of its own, so not the service's schema). A study is its storage and name:
+run the same spec against the same storage again and it goes on to ``trials``; a spec changed in
+anything but ``trials`` is refused for that study (give it a new name). ``trials`` counts finished
+and pruned trials; with several workers a few more may finish (each checks the count when its
+trial ends). A failed trial (an exception: a diverging setting, say) is recorded with its reason
+and does not count; three failures in a row stop the study. Trials send a heartbeat: a trial whose
+worker was killed is marked failed once its heartbeat is older than twice the interval (60 s by
+default), when a worker next asks for a trial or the study is summarised, and is run again once
+with the same values, from scratch. :func:`write_best` writes the best trial's full
+:class:`~phirl.train.TrainConfig` as JSON for ``phirl train --config`` (or to paste into an
+experiment spec's ``base`` or ``per_method``).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import multiprocessing
 import os
+import socket
+import time
 import warnings
+import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,10 +79,48 @@ SPEC_KEYS = {
     "sampler_seed",
     "pruner",
 }
+#: TrainConfig fields the spec sets itself (``method``, ``task``, ``dataset``, ``seed``): in
+#: neither ``base`` nor ``params``.
+OWN_FIELDS = {"algo", "task", "demos", "labels", "preferences", "seed"}
+#: Fields that decide which episodes a trial plays, or the final evaluation: ``base`` may set
+#: them, a search may not.
+FIXED_FIELDS = {"eval_episodes", "eval_first_seed", "selection_first_seed", "eval_episodes_during"}
+#: Failed trials in a row that stop a study.
+MAX_FAILURES_IN_A_ROW = 3
 
 
 class TuneSpecError(ValueError):
     """A tuning spec that cannot run; the message says what to fix."""
+
+
+def _integer(raw: Mapping[str, Any], key: str, default: int, minimum: int | None = None) -> int:
+    value = raw.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TuneSpecError(f"{key}: an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise TuneSpecError(f"{key}: at least {minimum}, got {value}")
+    return value
+
+
+def field_type(dotted: str) -> str:
+    """The declared type of a TrainConfig field (``ppo.learning_rate`` -> ``"float"``)."""
+    from phirl.train import TrainConfig, nested_configs
+
+    *groups, leaf = dotted.split(".")
+    cls: Any = TrainConfig
+    for group in groups:
+        nested = nested_configs() if cls is TrainConfig else {}
+        if group not in nested:
+            raise TuneSpecError(
+                f"{dotted}: {group!r} is not a group of settings ({sorted(nested_configs())})"
+            )
+        cls = nested[group]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    if leaf not in fields:
+        raise TuneSpecError(f"{dotted}: no such setting")
+    if cls is TrainConfig and leaf in nested_configs():
+        raise TuneSpecError(f"{dotted}: a group of settings; name one of its fields ({leaf}.<field>)")
+    return str(fields[leaf].type)
 
 
 @dataclass(frozen=True)
@@ -79,34 +137,45 @@ class Param:
 
     @classmethod
     def parse(cls, name: str, raw: Any) -> Param:
-        """From a spec's ``params`` entry; raises :class:`TuneSpecError` on a bad one."""
+        """From a spec's ``params`` entry, checked against the field's type."""
+        if name.split(".")[-1] in OWN_FIELDS | FIXED_FIELDS and "." not in name:
+            raise TuneSpecError(f"params.{name}: set by the spec or fixed for every trial, not searched")
+        kind = field_type(name)
         if not isinstance(raw, Mapping):
             raise TuneSpecError(f"params.{name}: give {{low: .., high: ..}} or {{choices: [..]}}")
-        unknown = sorted(set(raw) - {"low", "high", "log", "choices", "int"})
+        unknown = sorted(set(raw) - {"low", "high", "log", "choices"})
         if unknown:
             raise TuneSpecError(f"params.{name}: unknown keys {unknown}")
         if "choices" in raw:
             choices = raw["choices"]
             if not isinstance(choices, list) or not choices:
                 raise TuneSpecError(f"params.{name}: choices must be a non-empty list")
-            return cls(name, choices=tuple(choices))
+            if "log" in raw or "low" in raw or "high" in raw:
+                raise TuneSpecError(f"params.{name}: choices or a range (low, high, log), not both")
+            return cls(name, choices=tuple(tuple(c) if isinstance(c, list) else c for c in choices))
+        if kind not in ("int", "float"):
+            raise TuneSpecError(f"params.{name}: a {kind} setting takes choices, not a range")
         if "low" not in raw or "high" not in raw:
             raise TuneSpecError(f"params.{name}: a range needs low and high")
-        try:
-            low, high = float(raw["low"]), float(raw["high"])
-        except (TypeError, ValueError) as exc:
-            raise TuneSpecError(f"params.{name}: low and high must be numbers") from exc
+        low, high = raw["low"], raw["high"]
+        numbers = (int, float) if kind == "float" else (int,)
+        if any(isinstance(v, bool) or not isinstance(v, numbers) for v in (low, high)):
+            what = "numbers" if kind == "float" else "integers (an int setting)"
+            raise TuneSpecError(f"params.{name}: low and high must be {what}")
         if not low < high:
             raise TuneSpecError(f"params.{name}: low must be below high")
-        log = bool(raw.get("log", False))
+        log = raw.get("log", False)
+        if not isinstance(log, bool):
+            raise TuneSpecError(f"params.{name}: log is true or false")
         if log and low <= 0:
             raise TuneSpecError(f"params.{name}: a log range must be positive")
-        return cls(name, low, high, log, integer=bool(raw.get("int", False)))
+        return cls(name, float(low), float(high), log, integer=kind == "int")
 
     def suggest(self, trial: Any) -> Any:
         """The field's value for an Optuna trial."""
         if self.choices is not None:
-            return trial.suggest_categorical(self.name, list(self.choices))
+            value = trial.suggest_categorical(self.name, [_storable(c) for c in self.choices])
+            return list(value) if isinstance(value, tuple) else value
         assert self.low is not None and self.high is not None
         if self.integer:
             return trial.suggest_int(self.name, int(self.low), int(self.high), log=self.log)
@@ -115,8 +184,14 @@ class Param:
     def example(self) -> Any:
         """A value in range, to check the spec before any trial."""
         if self.choices is not None:
-            return self.choices[0]
+            first = self.choices[0]
+            return list(first) if isinstance(first, tuple) else first
         return int(self.low) if self.integer else self.low  # type: ignore[arg-type]
+
+
+def _storable(choice: Any) -> Any:
+    """Optuna stores None, bool, int, float and str choices; a list (``net_arch``) as its JSON."""
+    return json.dumps(list(choice)) if isinstance(choice, tuple) else choice
 
 
 def _set(config: dict[str, Any], dotted: str, value: Any) -> None:
@@ -125,8 +200,8 @@ def _set(config: dict[str, Any], dotted: str, value: Any) -> None:
     node = config
     for key in parents:
         node = node.setdefault(key, {})
-        if not isinstance(node, dict):
-            raise TuneSpecError(f"params.{dotted}: {key} is not a group of settings")
+    if isinstance(value, str) and value.startswith("["):
+        value = json.loads(value)  # a list choice, as Optuna stored it
     node[leaf] = value
 
 
@@ -147,8 +222,10 @@ class TuneSpec:
     pruner: dict[str, int] | None
 
     @classmethod
-    def parse(cls, raw: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> TuneSpec:
-        """Check a spec (relative file paths from ``root``) and every trial's config shape."""
+    def parse(
+        cls, raw: Mapping[str, Any], root: str | os.PathLike[str] = ".", name: str = "tune"
+    ) -> TuneSpec:
+        """Check a spec (relative file paths from ``root``; ``name`` when it names none)."""
         from phirl.algos import ALGOS, NEEDS_PREFERENCES, NEEDS_PROGRESS
 
         unknown = sorted(set(raw) - SPEC_KEYS)
@@ -160,11 +237,10 @@ class TuneSpec:
         dataset = raw.get("dataset")
         if not isinstance(dataset, Mapping) or "demos" not in dataset:
             raise TuneSpecError("dataset: give {demos: ..., labels: ...} (labels for phirl)")
-        files = {
-            k: str((Path(root) / str(v)).resolve())
-            for k, v in dataset.items()
-            if k in ("demos", "labels", "preferences")
-        }
+        extra = sorted(set(dataset) - {"demos", "labels", "preferences"})
+        if extra:
+            raise TuneSpecError(f"dataset: unknown keys {extra} (demos, labels, preferences)")
+        files = {k: str((Path(root) / str(v)).resolve()) for k, v in dataset.items()}
         for key, value in files.items():
             if not Path(value).exists():
                 raise TuneSpecError(f"dataset: {key} {value} does not exist")
@@ -175,32 +251,41 @@ class TuneSpec:
         params_raw = raw.get("params")
         if not isinstance(params_raw, Mapping) or not params_raw:
             raise TuneSpecError("params: name at least one TrainConfig field to search")
-        trials = raw.get("trials", 20)
-        if not isinstance(trials, int) or trials < 1:
-            raise TuneSpecError("trials: a positive integer")
-        episodes = raw.get("validation_episodes", 20)
-        if not isinstance(episodes, int) or episodes < 1:
-            raise TuneSpecError("validation_episodes: a positive integer")
+        base = raw.get("base") or {}
+        if not isinstance(base, Mapping):
+            raise TuneSpecError("base: a mapping of TrainConfig fields")
+        own = sorted(set(base) & OWN_FIELDS)
+        if own:
+            raise TuneSpecError(f"base: {own} come from the spec's method, task, dataset and seed")
         pruner = raw.get("pruner", {"startup_trials": 5, "warmup_evaluations": 1})
         if pruner is not None:
             if not isinstance(pruner, Mapping) or set(pruner) - {"startup_trials", "warmup_evaluations"}:
                 raise TuneSpecError("pruner: {startup_trials: n, warmup_evaluations: n}, or null for none")
-            pruner = {k: int(v) for k, v in pruner.items()}
+            pruner = {
+                "startup_trials": _integer(pruner, "startup_trials", 5, 0),
+                "warmup_evaluations": _integer(pruner, "warmup_evaluations", 1, 0),
+            }
         spec = cls(
-            name=str(raw.get("name") or "tune"),
+            name=str(raw.get("name") or name),
             method=method,
             task=str(raw.get("task", "fastlift")),
             files=files,
-            seed=int(raw.get("seed", 0)),
-            trials=trials,
-            base=dict(raw.get("base") or {}),
+            seed=_integer(raw, "seed", 0, 0),
+            trials=_integer(raw, "trials", 20, 1),
+            base=dict(base),
             params=[Param.parse(str(k), v) for k, v in params_raw.items()],
-            validation_episodes=episodes,
-            sampler_seed=int(raw.get("sampler_seed", 0)),
+            validation_episodes=_integer(raw, "validation_episodes", 20, 1),
+            sampler_seed=_integer(raw, "sampler_seed", 0, 0),
             pruner=pruner,
         )
-        spec.train_config({p.name: p.example() for p in spec.params})  # every field exists
+        spec.check_seeds(spec.train_config({p.name: p.example() for p in spec.params}))
         return spec
+
+    def fingerprint(self) -> str:
+        """What makes two runs of a study the same study: everything but ``trials``."""
+        data = dataclasses.asdict(self)
+        data.pop("trials")
+        return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def config_dict(self, values: Mapping[str, Any]) -> dict[str, Any]:
         """A trial's TrainConfig as a dict: base, dataset, method and seed, then ``values``."""
@@ -215,11 +300,12 @@ class TuneSpec:
         return config
 
     def train_config(self, values: Mapping[str, Any]) -> Any:
-        """The trial's :class:`~phirl.train.TrainConfig` (no final evaluation), checked."""
+        """A trial's :class:`~phirl.train.TrainConfig`: no final evaluation, no checkpoints."""
         from phirl.train import TrainConfig
 
         config = self.config_dict(values)
         config["eval_episodes"] = 0
+        config["checkpoint_every"] = 0  # a trial run again starts from scratch
         try:
             cfg = TrainConfig.from_dict(config)
         except (TypeError, ValueError) as exc:
@@ -227,6 +313,26 @@ class TuneSpec:
         if cfg.eval_every <= 0:
             raise TuneSpecError("base.eval_every: a trial reports its in-training evaluations; give > 0")
         return cfg
+
+    def check_seeds(self, trial_config: Any) -> None:
+        """Refuse trials whose episodes would overlap the final evaluation's or the demos' scenes.
+
+        Trials play selection seeds, as many as the validation or in-training evaluations take.
+        """
+        from phirl.demos.hdf5 import read_reset_seeds
+        from phirl.evaluate import SeedOverlapError, check_seeds, seed_range
+        from phirl.train import TrainConfig
+
+        final = TrainConfig.from_dict(self.config_dict({}))
+        played = max(self.validation_episodes, trial_config.eval_episodes_during)
+        try:
+            check_seeds(
+                seed_range(final.eval_first_seed, final.eval_episodes),
+                read_reset_seeds(self.files["demos"]),
+                seed_range(trial_config.selection_first_seed, played),
+            )
+        except (SeedOverlapError, ValueError) as exc:
+            raise TuneSpecError(str(exc)) from exc
 
 
 def load_spec(path: str | os.PathLike[str]) -> TuneSpec:
@@ -240,15 +346,14 @@ def load_spec(path: str | os.PathLike[str]) -> TuneSpec:
         raise TuneSpecError(f"{path}: not YAML or JSON: {exc}") from exc
     if not isinstance(raw, Mapping):
         raise TuneSpecError(f"{path}: a spec is a mapping of keys")
-    return TuneSpec.parse(raw, path.parent)
+    return TuneSpec.parse(raw, path.parent, name=path.stem)
 
 
 def storage(url: str, heartbeat_s: int = 60) -> Any:
     """An Optuna RDB storage at ``url`` whose trials send a heartbeat every ``heartbeat_s``.
 
     A trial whose heartbeat stops (its worker was killed) is failed after twice that and queued
-    again once with the same values. Give Optuna its own database or Postgres schema (``...?options=
-    -csearch_path%3Dtuning``): it keeps an Alembic version table of its own.
+    again once with the same values.
     """
     import optuna
 
@@ -256,26 +361,27 @@ def storage(url: str, heartbeat_s: int = 60) -> Any:
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         return optuna.storages.RDBStorage(
             url,
+            engine_kwargs={"connect_args": {"timeout": 60}} if url.startswith("sqlite") else None,
             heartbeat_interval=heartbeat_s,
             heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=1),
         )
 
 
 def open_study(spec: TuneSpec, url: str, sampler_seed: int | None = None, heartbeat_s: int = 60) -> Any:
-    """The spec's study in the storage at ``url`` (made if new): maximise the validation return."""
+    """The spec's study in the storage at ``url`` (made if new): maximise the validation return.
+
+    Raises :class:`TuneSpecError` if a study of that name was made from another spec.
+    """
     import optuna
 
     pruner: Any = optuna.pruners.NopPruner()
     if spec.pruner is not None:
-        pruner = optuna.pruners.MedianPruner(
-            n_startup_trials=spec.pruner.get("startup_trials", 5),
-            n_warmup_steps=spec.pruner.get("warmup_evaluations", 1),
-        )
+        pruner = optuna.pruners.MedianPruner(n_startup_trials=spec.pruner["startup_trials"])
     sampler = optuna.samplers.TPESampler(
         seed=spec.sampler_seed if sampler_seed is None else sampler_seed,
         n_startup_trials=min(10, max(1, spec.trials // 2)),
     )
-    return optuna.create_study(
+    study = optuna.create_study(
         storage=storage(url, heartbeat_s),
         study_name=spec.name,
         direction="maximize",
@@ -283,6 +389,15 @@ def open_study(spec: TuneSpec, url: str, sampler_seed: int | None = None, heartb
         pruner=pruner,
         load_if_exists=True,
     )
+    made_from = study.user_attrs.get("spec")
+    if made_from is None:
+        study.set_user_attr("spec", spec.fingerprint())
+    elif made_from != spec.fingerprint():
+        raise TuneSpecError(
+            f"study {spec.name!r} in {url} was made from another spec (only trials may change): "
+            "give this one its own name, or another --out / --storage"
+        )
+    return study
 
 
 def objective(spec: TuneSpec, out: Path) -> Callable[[Any], float]:
@@ -291,7 +406,18 @@ def objective(spec: TuneSpec, out: Path) -> Callable[[Any], float]:
 
     from phirl.train import Trainer
 
+    warmup = spec.pruner["warmup_evaluations"] if spec.pruner is not None else 0
+
     def run(trial: Any) -> float:
+        try:
+            return play(trial)
+        except optuna.TrialPruned:
+            raise
+        except Exception as exc:  # kept with the trial (Optuna only logs it), then failed
+            trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
+            raise
+
+    def play(trial: Any) -> float:
         values = {p.name: p.suggest(trial) for p in spec.params}
         trainer = Trainer(spec.train_config(values), out / f"trial{trial.number:04d}")
         evaluations = 0
@@ -301,9 +427,10 @@ def objective(spec: TuneSpec, out: Path) -> Callable[[Any], float]:
             if line.get("eval_return") is None:
                 return
             evaluations += 1
-            trial.report(float(line["eval_return"]), evaluations)
-            if trial.should_prune():
-                raise optuna.TrialPruned(f"evaluation {evaluations}: {line['eval_return']:.2f}")
+            # At the env step, so trials with other eval_every or rollout sizes compare alike.
+            trial.report(float(line["eval_return"]), int(line["steps"]))
+            if evaluations > warmup and trial.should_prune():
+                raise optuna.TrialPruned(f"at {line['steps']} steps: {line['eval_return']:.2f}")
 
         try:
             summary = trainer.run(on_round=on_round)
@@ -313,30 +440,62 @@ def objective(spec: TuneSpec, out: Path) -> Callable[[Any], float]:
         trial.set_user_attr("validation_success", result.success_rate)
         trial.set_user_attr("worker_pid", os.getpid())
         trial.set_user_attr("steps", summary["steps"])
+        (out / f"trial{trial.number:04d}" / "validation.json").write_text(
+            json.dumps({**result.to_dict(), "trial": trial.number, "params": trial.params}, indent=1)
+        )
         return result.mean_return
 
     return run
 
 
-def _work(spec: TuneSpec, out: str, url: str, sampler_seed: int, heartbeat_s: int) -> None:
+def _stop_after_failures(study: Any, trial: Any) -> None:
+    """Stop the study when its last trials all failed (a setting that always breaks)."""
+    import optuna
+
+    done = [t for t in study.get_trials(deepcopy=False) if t.state.is_finished()]
+    last = done[-MAX_FAILURES_IN_A_ROW:]
+    if len(last) == MAX_FAILURES_IN_A_ROW and all(t.state == optuna.trial.TrialState.FAIL for t in last):
+        study.stop()
+
+
+def _sampler_seed(spec: TuneSpec, study: Any, worker: int, url: str) -> int:
+    """A worker's TPE seed: new for each start of the study and each worker (and host)."""
+    host = "" if url.startswith("sqlite") else socket.gethostname()
+    key = json.dumps([spec.sampler_seed, len(study.get_trials(deepcopy=False)), worker, host])
+    return zlib.crc32(key.encode())
+
+
+def _work(spec: TuneSpec, out: str, url: str, worker: int, heartbeat_s: int) -> None:
     """One worker: trials of the study until it holds ``spec.trials`` finished or pruned ones."""
     import optuna
 
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = open_study(spec, url, sampler_seed, heartbeat_s)
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    study = open_study(spec, url, heartbeat_s=heartbeat_s)
+    study = open_study(spec, url, _sampler_seed(spec, study, worker, url), heartbeat_s)
+    if counted(study) >= spec.trials:
+        return
     done = optuna.study.MaxTrialsCallback(
         spec.trials, states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
     )
-    if _counted(study) >= spec.trials:
-        return
-    study.optimize(objective(spec, Path(out)), callbacks=[done], catch=())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        study.optimize(objective(spec, Path(out)), callbacks=[done, _stop_after_failures], catch=(Exception,))
 
 
-def _counted(study: Any) -> int:
+def counted(study: Any) -> int:
+    """Finished and pruned trials: what ``trials`` counts."""
     import optuna
 
     states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
     return len(study.get_trials(deepcopy=False, states=states))
+
+
+def _fail_stale(study: Any) -> None:
+    import optuna
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
 
 
 def run_tune(
@@ -345,32 +504,43 @@ def run_tune(
     url: str | None = None,
     workers: int = 1,
     heartbeat_s: int = 60,
+    on_progress: Callable[[int], None] | None = None,
 ) -> Any:
     """Run the study to ``spec.trials`` trials with ``workers`` processes; returns the study.
 
     ``url``: the Optuna storage (default a SQLite file ``out/study.db``). Trials train in
-    ``out/trial<n>/``. Already finished trials count: a stopped study goes on where it was.
+    ``out/trial<n>/``. Trials already in the study count: a stopped study goes on where it was.
+    ``on_progress`` is called with the number of finished and pruned trials as it grows. Each
+    worker process starts its runs' env processes (``vec_processes``): give ``base.vec_processes``
+    so that workers x env processes fit the machine's cores.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     url = url or f"sqlite:///{(out / 'study.db').resolve()}"
-    if workers <= 1:
-        _work(spec, str(out), url, spec.sampler_seed, heartbeat_s)
-    else:
-        open_study(spec, url, heartbeat_s=heartbeat_s)  # made once, before the workers race to make it
-        ctx = multiprocessing.get_context("spawn")
-        procs = [
-            ctx.Process(target=_work, args=(spec, str(out), url, spec.sampler_seed + i, heartbeat_s))
-            for i in range(workers)
-        ]
-        for proc in procs:
-            proc.start()
-        for proc in procs:
-            proc.join()
-        failed = [p.exitcode for p in procs if p.exitcode]
-        if failed:
-            raise RuntimeError(f"{len(failed)} tuning worker(s) failed (exit codes {failed})")
-    return open_study(spec, url, heartbeat_s=heartbeat_s)
+    study = open_study(spec, url, heartbeat_s=heartbeat_s)  # made (or checked) before any worker
+    _fail_stale(study)
+    ctx = multiprocessing.get_context("spawn")
+    procs = [
+        ctx.Process(target=_work, args=(spec, str(out), url, i, heartbeat_s)) for i in range(max(1, workers))
+    ]
+    for proc in procs:
+        proc.start()
+    seen = -1
+    while any(p.is_alive() for p in procs):
+        now = counted(study)
+        if on_progress is not None and now != seen:
+            on_progress(now)
+            seen = now
+        time.sleep(1.0)
+    for proc in procs:
+        proc.join()
+    broken = [p.exitcode for p in procs if p.exitcode]
+    _fail_stale(study)
+    if on_progress is not None:
+        on_progress(counted(study))
+    if broken:
+        raise RuntimeError(f"{len(broken)} tuning worker(s) stopped with exit codes {broken}")
+    return study
 
 
 def write_best(spec: TuneSpec, study: Any, out: str | os.PathLike[str]) -> dict[str, Any]:
@@ -378,13 +548,16 @@ def write_best(spec: TuneSpec, study: Any, out: str | os.PathLike[str]) -> dict[
 
     ``best_config.json``: the best finished trial's full TrainConfig (the final evaluation's
     settings are the base's, not the trials'); ``trials.json``: every trial's state, score,
-    values and in-training evaluations.
+    values, in-training evaluations (by env step) and, for a failed one, its ``error``.
     """
     import optuna
 
     from phirl.train import TrainConfig
 
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _fail_stale(study)
+    all_trials = study.get_trials(deepcopy=False)
     trials = [
         {
             "number": t.number,
@@ -394,12 +567,17 @@ def write_best(spec: TuneSpec, study: Any, out: str | os.PathLike[str]) -> dict[
             "intermediate": {str(k): v for k, v in sorted(t.intermediate_values.items())},
             **t.user_attrs,
         }
-        for t in study.get_trials(deepcopy=False)
+        for t in all_trials
     ]
-    complete = [t for t in study.get_trials(deepcopy=False) if t.state == optuna.trial.TrialState.COMPLETE]
-    summary: dict[str, Any] = {"study": spec.name, "method": spec.method, "trials": trials}
+    complete = [t for t in all_trials if t.state == optuna.trial.TrialState.COMPLETE]
+    summary: dict[str, Any] = {
+        "study": spec.name,
+        "method": spec.method,
+        "objective": f"final policy's mean return, {spec.validation_episodes} selection-seed episodes",
+        "trials": trials,
+    }
     if complete:
-        best = study.best_trial
+        best = max(complete, key=lambda t: t.value)
         config = TrainConfig.from_dict(spec.config_dict(best.params)).to_dict()
         (out / "best_config.json").write_text(json.dumps(config, indent=2))
         summary["best"] = {"number": best.number, "value": best.value, "params": best.params}

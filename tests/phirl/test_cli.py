@@ -100,6 +100,27 @@ def test_train_refuses_evaluation_seeds_in_the_demos_scenes(tmp_path: Path) -> N
     assert not run.exists()  # refused before anything was written
 
 
+def test_train_keeps_the_config_s_settings_unless_a_flag_says_otherwise(tmp_path: Path) -> None:
+    """--config and --resume: the flags given override, the flags not given leave the file's."""
+    demos, run = tmp_path / "d.hdf5", tmp_path / "run"
+    invoke("demos", "generate", "--num", "3", "--out", str(demos))
+    config = tmp_path / "c.json"
+    tiny = {"ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1}, "eval_every": 0, "n_envs": 2}
+    config.write_text(json.dumps({**tiny, "algo": "airl", "demos": str(demos), "eval_episodes": 2}))
+    invoke("train", "--config", str(config), "--out", str(run), "--steps", "256")  # no --demos: the file's
+    used = json.loads((run / "config.json").read_text())
+    assert (used["n_envs"], used["eval_episodes"], used["total_steps"], used["algo"]) == (2, 2, 256, "airl")
+    invoke("train", "--out", str(run), "--resume", "--steps", "512")
+    resumed = json.loads((run / "config.json").read_text())
+    assert resumed["total_steps"] == 512 and resumed["n_envs"] == 2  # not the flags' old defaults
+    assert json.loads((run / "summary.json").read_text())["steps"] == 512
+    refused = runner.invoke(app, ["train", "--out", str(tmp_path / "none")])
+    assert refused.exit_code == 2 and "a demos file is required" in refused.output
+    config.write_text("[1, 2]")
+    refused = runner.invoke(app, ["train", "--config", str(config), "--out", str(tmp_path / "none")])
+    assert refused.exit_code == 2 and "a JSON object" in " ".join(refused.output.split())
+
+
 def test_terminating_demos_and_bc_warm_start(tmp_path: Path) -> None:
     from phirl.demos.hdf5 import read_dataset
 

@@ -66,6 +66,7 @@ def test_a_spec_expands_into_the_runs_that_mean_something(mh_files, mh_preferenc
             {"base": {**TINY, "eval_every": 1, "eval_first_seed": 99, "selection_first_seed": 100}},
             "2 selection",
         ),
+        ({"base": {**TINY, "eval_episodes": 0}}, "eval_episodes must be at least 1"),  # nothing to report
     ]
     for change, message in bad:
         with pytest.raises(SpecError, match=message):

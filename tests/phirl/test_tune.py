@@ -17,7 +17,17 @@ from typer.testing import CliRunner
 
 from phirl.cli import app
 from phirl.train import TrainConfig
-from phirl.tune import TuneSpec, TuneSpecError, _work, load_spec, open_study, run_tune, write_best
+from phirl.tune import (
+    MAX_FAILURES_IN_A_ROW,
+    TuneSpec,
+    TuneSpecError,
+    _work,
+    counted,
+    load_spec,
+    open_study,
+    run_tune,
+    write_best,
+)
 
 GOOD_LR, SMALL_LR = 3e-4, 3e-5  # the library's learning rate, and one 10x too small
 
@@ -65,6 +75,18 @@ def _states(study: Any) -> list[str]:
         ({"trials": 0}, "trials"),
         ({"base": {**BASE, "eval_every": 0}}, "eval_every"),
         ({"pruner": {"patience": 3}}, "pruner"),
+        ({"pruner": {"startup_trials": "x"}}, "startup_trials: an integer"),
+        ({"params": {"gamma.x": {"choices": [1]}}}, "not a group of settings"),
+        ({"params": {"ppo": {"choices": [1]}}}, "a group of settings"),
+        ({"params": {"ppo.n_steps": {"low": 64.5, "high": 512}}}, "integers"),
+        ({"params": {"ppo.clip_range": {"choices": [0.1], "log": True}}}, "not both"),
+        ({"params": {"eval_episodes": {"choices": [5, 10]}}}, "not searched"),
+        ({"params": {"seed": {"choices": [0, 1]}}}, "not searched"),
+        ({"seed": "abc"}, "seed: an integer"),
+        ({"trials": True}, "trials: an integer"),
+        ({"base": {**BASE, "seed": 3}}, "come from the spec"),
+        ({"base": "file.json"}, "base: a mapping"),
+        ({"base": {**BASE, "selection_first_seed": 2_000_000_000 - 3}}, "overlap|selection"),
     ],
 )
 def test_a_spec_that_cannot_run_is_refused_before_any_trial(mh_files, change: dict, message: str) -> None:
@@ -74,6 +96,8 @@ def test_a_spec_that_cannot_run_is_refused_before_any_trial(mh_files, change: di
 
 def test_a_spec_needs_its_files_and_the_method_s_labels(tmp_path: Path, mh_files) -> None:
     demos, _ = mh_files
+    with pytest.raises(TuneSpecError, match=r"unknown keys \['label'\]"):
+        TuneSpec.parse({**_spec(mh_files), "method": "airl", "dataset": {"demos": str(demos), "label": "x"}})
     with pytest.raises(TuneSpecError, match="phirl needs labels"):
         TuneSpec.parse({**_spec(mh_files), "dataset": {"demos": str(demos)}})
     with pytest.raises(TuneSpecError, match="does not exist"):
@@ -187,3 +211,74 @@ def test_the_tune_command_reports_and_refuses_clearly(tmp_path: Path, mh_files) 
     assert refused.exit_code == 2 and "trials" in refused.output
     refused = runner.invoke(app, ["tune", str(tmp_path / "spec.json"), "--workers", "0"])
     assert refused.exit_code == 2 and "--workers" in refused.output
+
+
+def test_a_trial_below_the_median_is_pruned_at_the_same_env_step(tmp_path: Path, mh_files) -> None:
+    """The second trial (a learning rate that cannot learn) falls below the first's evaluation
+    at the same env step and is stopped there; its env processes are gone with it."""
+    spec = TuneSpec.parse(
+        _spec(
+            mh_files,
+            trials=2,
+            params={"ppo.learning_rate": {"choices": [GOOD_LR, 1e-9]}},
+            pruner={"startup_trials": 1, "warmup_evaluations": 1},
+        )
+    )
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    study = open_study(spec, url)
+    study.enqueue_trial({"ppo.learning_rate": GOOD_LR})
+    study.enqueue_trial({"ppo.learning_rate": 1e-9})
+    run_tune(spec, tmp_path / "tune", url)
+    first, second = open_study(spec, url).get_trials()
+    assert first.state.name == "COMPLETE" and second.state.name == "PRUNED"
+    assert sorted(first.intermediate_values) == [1024, 2048, 3072, 4096]  # reported by env step
+    # not at its first evaluation (warm-up), at the first after it where it was below the median
+    assert 1024 < max(second.intermediate_values) < 4096
+    assert counted(open_study(spec, url)) == 2
+    assert not multiprocessing.active_children()
+
+
+def test_failed_trials_are_recorded_and_the_study_goes_on_or_stops(tmp_path: Path, mh_files) -> None:
+    """A setting that breaks training fails its trial with the reason kept; the next trial runs and
+    the best config is written. Settings that always break stop the study after a few in a row."""
+    params = {"ppo.batch_size": {"choices": [1, 128]}}  # SB3 refuses a minibatch of one
+    spec = TuneSpec.parse(_spec(mh_files, trials=1, params=params, base={**BASE, "total_steps": 1024}))
+    url = f"sqlite:///{tmp_path / 'a.db'}"
+    study = open_study(spec, url)
+    study.enqueue_trial({"ppo.batch_size": 1})
+    study.enqueue_trial({"ppo.batch_size": 128})
+    run_tune(spec, tmp_path / "a", url)
+    result = write_best(spec, open_study(spec, url), tmp_path / "a")
+    states = [t["state"] for t in result["trials"]]
+    assert states == ["FAIL", "COMPLETE"]
+    assert "batch_size" in result["trials"][0]["error"]
+    assert result["best"]["params"] == {"ppo.batch_size": 128}
+
+    broken = _spec(mh_files, name="broken", trials=2, params={"ppo.batch_size": {"choices": [1]}})
+    (tmp_path / "broken.json").write_text(json.dumps(broken))
+    out = CliRunner().invoke(app, ["tune", str(tmp_path / "broken.json"), "--out", str(tmp_path / "b")])
+    assert out.exit_code == 1 and "no trial finished" in out.output and "failed" in out.output
+    trials = json.loads((tmp_path / "b" / "trials.json").read_text())["trials"]
+    assert [t["state"] for t in trials] == ["FAIL"] * MAX_FAILURES_IN_A_ROW  # stopped, not looping
+
+
+def test_a_resumed_study_draws_new_settings_and_refuses_another_spec(tmp_path: Path, mh_files) -> None:
+    kw = dict(params={"ppo.learning_rate": {"low": 1e-5, "high": 1e-3, "log": True}})
+    base = {**BASE, "total_steps": 1024}
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    run_tune(TuneSpec.parse(_spec(mh_files, trials=2, base=base, **kw)), tmp_path / "tune", url)
+    study = run_tune(TuneSpec.parse(_spec(mh_files, trials=4, base=base, **kw)), tmp_path / "tune", url)
+    drawn = [t.params["ppo.learning_rate"] for t in study.get_trials()]
+    assert len(drawn) == 4 and len(set(drawn)) == 4  # the second start's random draws are new ones
+    changed = TuneSpec.parse(_spec(mh_files, trials=4, base={**base, "total_steps": 1536}, **kw))
+    with pytest.raises(TuneSpecError, match="made from another spec"):
+        run_tune(changed, tmp_path / "tune", url)
+
+
+def test_two_worker_processes_share_one_sqlite_study(tmp_path: Path, mh_files) -> None:
+    spec = TuneSpec.parse(_spec(mh_files, trials=2, base={**BASE, "total_steps": 2048, "vec_processes": 1}))
+    seen: list[int] = []
+    study = run_tune(spec, tmp_path / "tune", workers=2, on_progress=seen.append)
+    done = [t for t in study.get_trials() if t.state.name == "COMPLETE"]
+    assert len(done) >= 2 and len({t.user_attrs["worker_pid"] for t in done}) == 2
+    assert seen[0] == 0 and seen[-1] == len(done)
