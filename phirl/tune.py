@@ -65,6 +65,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from phirl.common.files import atomic_write_text
+
 #: Keys a tuning spec may have.
 SPEC_KEYS = {
     "name",
@@ -85,6 +87,14 @@ OWN_FIELDS = {"algo", "task", "demos", "labels", "preferences", "seed"}
 #: Fields that decide which episodes a trial plays, or the final evaluation: ``base`` may set
 #: them, a search may not.
 FIXED_FIELDS = {"eval_episodes", "eval_first_seed", "selection_first_seed", "eval_episodes_during"}
+#: Bounds on the settings that size a trial's work (a mistyped exponent must not hang a worker).
+LIMITS = {
+    "total_steps": (1, 10**9),
+    "n_envs": (1, 1024),
+    "eval_every": (1, 10**6),
+    "eval_episodes_during": (1, 10_000),
+    "eval_episodes": (0, 100_000),
+}
 #: Failed trials in a row that stop a study.
 MAX_FAILURES_IN_A_ROW = 3
 
@@ -200,6 +210,8 @@ def _set(config: dict[str, Any], dotted: str, value: Any) -> None:
     node = config
     for key in parents:
         node = node.setdefault(key, {})
+        if not isinstance(node, dict):
+            raise TuneSpecError(f"base.{key}: a mapping of settings, as {dotted} is searched in it")
     if isinstance(value, str) and value.startswith("["):
         value = json.loads(value)  # a list choice, as Optuna stored it
     node[leaf] = value
@@ -223,9 +235,17 @@ class TuneSpec:
 
     @classmethod
     def parse(
-        cls, raw: Mapping[str, Any], root: str | os.PathLike[str] = ".", name: str = "tune"
+        cls,
+        raw: Mapping[str, Any],
+        root: str | os.PathLike[str] = ".",
+        name: str = "tune",
+        labels_later: bool = False,
     ) -> TuneSpec:
-        """Check a spec (relative file paths from ``root``; ``name`` when it names none)."""
+        """Check a spec (relative file paths from ``root``; ``name`` when it names none).
+
+        ``labels_later``: the labels and preferences files are written when the study starts (the
+        service exports them from its database then); only the demos must exist now.
+        """
         from phirl.algos import ALGOS, NEEDS_PREFERENCES, NEEDS_PROGRESS
 
         unknown = sorted(set(raw) - SPEC_KEYS)
@@ -242,7 +262,7 @@ class TuneSpec:
             raise TuneSpecError(f"dataset: unknown keys {extra} (demos, labels, preferences)")
         files = {k: str((Path(root) / str(v)).resolve()) for k, v in dataset.items()}
         for key, value in files.items():
-            if not Path(value).exists():
+            if not Path(value).exists() and not (labels_later and key != "demos"):
                 raise TuneSpecError(f"dataset: {key} {value} does not exist")
         if method in NEEDS_PROGRESS and "labels" not in files:
             raise TuneSpecError(f"dataset: {method} needs labels")
@@ -310,8 +330,18 @@ class TuneSpec:
             cfg = TrainConfig.from_dict(config)
         except (TypeError, ValueError) as exc:
             raise TuneSpecError(str(exc)) from exc
-        if cfg.eval_every <= 0:
+        if not isinstance(cfg.eval_every, int) or cfg.eval_every <= 0:
             raise TuneSpecError("base.eval_every: a trial reports its in-training evaluations; give > 0")
+        for name, (low, high) in LIMITS.items():
+            value = getattr(cfg, name)
+            if name != "eval_episodes" and (isinstance(value, bool) or not isinstance(value, int)):
+                raise TuneSpecError(f"{name}: an integer, got {value!r}")
+            if name != "eval_episodes" and not low <= value <= high:
+                raise TuneSpecError(f"{name}: between {low} and {high}, got {value}")
+        final = self.config_dict(values).get("eval_episodes", 100)
+        low, high = LIMITS["eval_episodes"]
+        if isinstance(final, bool) or not isinstance(final, int) or not low <= final <= high:
+            raise TuneSpecError(f"base.eval_episodes (the final evaluation's): between {low} and {high}")
         return cfg
 
     def check_seeds(self, trial_config: Any) -> None:
@@ -510,7 +540,8 @@ def run_tune(
 
     ``url``: the Optuna storage (default a SQLite file ``out/study.db``). Trials train in
     ``out/trial<n>/``. Trials already in the study count: a stopped study goes on where it was.
-    ``on_progress`` is called with the number of finished and pruned trials as it grows. Each
+    ``on_progress`` is called with the number of finished and pruned trials as it grows; if it
+    raises, the workers are stopped and the exception goes on. Each
     worker process starts its runs' env processes (``vec_processes``): give ``base.vec_processes``
     so that workers x env processes fit the machine's cores.
     """
@@ -526,12 +557,21 @@ def run_tune(
     for proc in procs:
         proc.start()
     seen = -1
-    while any(p.is_alive() for p in procs):
-        now = counted(study)
-        if on_progress is not None and now != seen:
-            on_progress(now)
-            seen = now
-        time.sleep(1.0)
+    try:
+        while any(p.is_alive() for p in procs):
+            now = counted(study)
+            if on_progress is not None and now != seen:
+                on_progress(now)  # may raise to stop the study (a cancelled job)
+                seen = now
+            time.sleep(1.0)
+    except BaseException:
+        # Stopped: the workers end now; their trials are failed (and retried) when the study
+        # next starts, as a killed worker's; their env processes end with their pipes.
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join()
+        raise
     for proc in procs:
         proc.join()
     broken = [p.exitcode for p in procs if p.exitcode]
@@ -579,7 +619,7 @@ def write_best(spec: TuneSpec, study: Any, out: str | os.PathLike[str]) -> dict[
     if complete:
         best = max(complete, key=lambda t: t.value)
         config = TrainConfig.from_dict(spec.config_dict(best.params)).to_dict()
-        (out / "best_config.json").write_text(json.dumps(config, indent=2))
+        atomic_write_text(out / "best_config.json", json.dumps(config, indent=2))
         summary["best"] = {"number": best.number, "value": best.value, "params": best.params}
-    (out / "trials.json").write_text(json.dumps(summary, indent=2))
+    atomic_write_text(out / "trials.json", json.dumps(summary, indent=2))  # read while it runs
     return summary

@@ -114,6 +114,8 @@ class JobRunner:
                     result = self._render(job_id, spec, out)
                 elif kind == JobKind.evaluate:
                     result = self._evaluate(job_id, spec, out)
+                elif kind == JobKind.tune:
+                    result = self._tune(job_id, spec, out)
                 else:
                     raise ValueError(f"jobs of kind {kind.value!r} are not supported yet")
         except JobCancelled:
@@ -139,9 +141,14 @@ class JobRunner:
                 raise LookupError(f"dataset {dataset_id} not found")
             return ds.path, ds.env_name, ds.num_demos
 
-    def _train(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
-        path, env_name, _num = self._dataset(spec["dataset_id"])
-        out.mkdir(parents=True, exist_ok=True)
+    def _label_files(
+        self, job_id: int, spec: dict[str, Any], out: Path
+    ) -> tuple[str | None, str | None, list[int] | None]:
+        """The job's campaigns' labels and preference answers, written under ``out``.
+
+        Returns the labels folder, the preferences file and the preference label ids (None where
+        the job names no such campaign); the label ids and hash are recorded on the job.
+        """
         labels_dir: str | None = None
         if spec.get("campaign_id") is not None:
             with session_scope(self.factory) as session:
@@ -164,6 +171,12 @@ class JobRunner:
                 raise ValueError(f"campaign {campaign} has no preference answers from {spec['sources']}")
             preferences = str(out / "preferences.json")
             Path(preferences).write_text(json.dumps({"pairs": rows}, indent=1))
+        return labels_dir, preferences, pref_ids if preferences is not None else None
+
+    def _train(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
+        path, env_name, _num = self._dataset(spec["dataset_id"])
+        out.mkdir(parents=True, exist_ok=True)
+        labels_dir, preferences, pref_ids = self._label_files(job_id, spec, out)
         config = TrainConfig.from_dict(
             {
                 "algo": spec["algo"],
@@ -238,6 +251,49 @@ class JobRunner:
             assert online is not None  # a label queue is an online run's
             result["online_labelled"] = sorted(online.labels)
         return result
+
+    def _tune(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
+        """A hyperparameter search (``phirl.tune``) in this worker.
+
+        ``spec["workers"]`` trial processes share its cores; the study lives in ``out/study.db``
+        and ``trials.json`` is refreshed as trials end (``GET /api/tunes/{id}``); a resumed job
+        goes on with the study.
+        """
+        from backend.services.jobs import tune_spec as make_spec
+        from phirl.tune import TuneSpec, open_study, run_tune, write_best
+
+        path, env_name, _num = self._dataset(spec["dataset_id"])
+        out.mkdir(parents=True, exist_ok=True)
+        labels_dir, preferences, _pref_ids = self._label_files(job_id, spec, out)
+        workers = int(spec.get("workers", 1))
+        raw = make_spec(spec, f"job{job_id}", path, labels_dir, preferences)
+        raw["task"] = ROBOSUITE_TASKS.get(env_name, env_name)
+        cores = self.settings.worker_cores or available_cores()
+        raw["base"] = {"vec_processes": max(1, cores // workers), **raw["base"]}
+        tune_spec = TuneSpec.parse(raw, out)
+        url = f"sqlite:///{(out / 'study.db').resolve()}"
+        started = time.monotonic()
+
+        def on_progress(finished: int) -> None:
+            write_best(tune_spec, open_study(tune_spec, url), out)
+            done = min(1.0, finished / tune_spec.trials)
+            fields: dict[str, Any] = {"progress": done, "heartbeat_at": utcnow()}
+            if done > 0:
+                fields["eta_s"] = (time.monotonic() - started) / done * (1.0 - done)
+            if self._update(job_id, **fields).cancel_requested:
+                raise JobCancelled
+
+        study = run_tune(tune_spec, out, url, workers=workers, on_progress=on_progress)
+        summary = write_best(tune_spec, study, out)
+        if "best" not in summary:
+            errors = [t["error"] for t in summary["trials"] if "error" in t]
+            raise RuntimeError(f"no trial finished{': ' + errors[-1] if errors else ''}")
+        states = [t["state"] for t in summary["trials"]]
+        return {
+            "best": summary["best"],
+            "trials": {state: states.count(state) for state in sorted(set(states))},
+            "objective": summary["objective"],
+        }
 
     def _clip_look(self, dataset_id: int) -> tuple[int, str]:
         """Size and camera of the dataset's own clips (what its annotators know), or 256, agentview."""

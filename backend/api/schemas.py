@@ -410,7 +410,62 @@ class EvaluateJob(_Strict):
     first_seed: FirstSeed | None = None
 
 
-JobSpec = Annotated[TrainJob | RenderJob | EvaluateJob, Field(discriminator="kind")]
+class TuneParam(_Strict):
+    """A searched setting: a range (``low``, ``high``, optionally ``log``) or a list of ``choices``."""
+
+    low: float | None = None
+    high: float | None = None
+    log: bool | None = None
+    choices: list[Any] | None = Field(default=None, min_length=1, max_length=100)
+
+
+class TunePruner(_Strict):
+    """Median pruning on the in-training evaluations (``phirl.tune``)."""
+
+    startup_trials: int = Field(default=5, ge=0, le=10_000)
+    warmup_evaluations: int = Field(default=1, ge=0, le=10_000)
+
+
+class TuneJob(_Strict):
+    """Search a method's settings on a dataset, labels from the database (``phirl.tune``).
+
+    Trials are scored on the selection seeds only; the job's ``best_config.json`` is the best
+    trial's full TrainConfig and ``trials.json`` every trial (state, score, values, evaluations).
+    """
+
+    kind: Literal["tune"] = "tune"
+    #: The method tuned: PHIRL or a baseline (``phirl.algos``).
+    algo: Algo
+    dataset_id: Id
+    campaign_id: Id | None = None
+    preference_campaign_id: Id | None = None
+    annotators: list[Id] | None = Field(default=None, max_length=1000)
+    sources: list[Source] = Field(default_factory=lambda: [Source.human, Source.simulated], min_length=1)
+    #: Every trial trains with this seed.
+    seed: int = Field(default=0, ge=0, le=INT_MAX)
+    #: Finished or pruned trials to reach.
+    trials: int = Field(default=20, ge=1, le=1000)
+    #: TrainConfig field (nested ones dotted, ``ppo.learning_rate``) -> range or choices.
+    params: dict[str, TuneParam] = Field(min_length=1, max_length=50)
+    #: TrainConfig fields every trial shares (``phirl.train.TrainConfig``; eval_every > 0).
+    base: dict[str, Any] = Field(default_factory=dict)
+    validation_episodes: int = Field(default=20, ge=1, le=10_000)
+    sampler_seed: int = Field(default=0, ge=0, le=INT_MAX)
+    #: null: no pruning.
+    pruner: TunePruner | None = Field(default_factory=TunePruner)
+    #: Trials training at once on the worker, one process each (its cores shared among them).
+    workers: int = Field(default=1, ge=1, le=64)
+
+    @model_validator(mode="after")
+    def _labels_for_the_method(self) -> TuneJob:
+        if self.algo in NEEDS_PROGRESS and self.campaign_id is None:
+            raise ValueError(f"{self.algo} needs progress labels: give campaign_id")
+        if self.algo in NEEDS_PREFERENCES and self.preference_campaign_id is None:
+            raise ValueError(f"{self.algo} needs preference answers: give preference_campaign_id")
+        return self
+
+
+JobSpec = Annotated[TrainJob | RenderJob | EvaluateJob | TuneJob, Field(discriminator="kind")]
 
 
 class JobOut(ORM):

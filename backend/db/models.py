@@ -63,6 +63,7 @@ class JobKind(str, enum.Enum):
     train = "train"
     render = "render"
     evaluate = "evaluate"
+    tune = "tune"
 
 
 class JobStatus(str, enum.Enum):

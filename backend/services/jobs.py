@@ -6,6 +6,7 @@ worker reads everything else from the database.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from datetime import timedelta
 from functools import lru_cache
 from typing import Any
@@ -130,3 +131,27 @@ def reap_stale(session: Session, stale_s: float, max_attempts: int) -> list[int]
             requeue.append(job.id)
     session.flush()
     return requeue
+
+
+def tune_spec(
+    job: Mapping[str, Any], name: str, demos: str, labels: str | None, preferences: str | None
+) -> dict[str, Any]:
+    """The ``phirl.tune`` spec of a tune job's settings (``TuneJob``, as stored) and its files."""
+    dataset = {"demos": demos}
+    if labels is not None:
+        dataset["labels"] = labels
+    if preferences is not None:
+        dataset["preferences"] = preferences
+    params = {k: {f: v for f, v in p.items() if v is not None} for k, p in job["params"].items()}
+    return {
+        "name": name,
+        "method": job["algo"],
+        "dataset": dataset,
+        "seed": job["seed"],
+        "trials": job["trials"],
+        "base": dict(job.get("base") or {}),
+        "params": params,
+        "validation_episodes": job["validation_episodes"],
+        "sampler_seed": job["sampler_seed"],
+        "pruner": job.get("pruner"),
+    }

@@ -413,3 +413,60 @@ def test_an_experiment_runs_on_the_worker_and_reports(service, tmp_path: Path) -
     assert {v: r["return_mean"] for v, r in by_variant.items()} == returns and report["missing_runs"] == 0
     png = client.get(f"/api/experiments/{exp_id}/report.png")
     assert png.status_code == 200 and png.content[:4] == b"\x89PNG"
+
+
+def test_a_tune_job_searches_on_the_worker(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """POST /api/tunes: bad searches refused (422 naming why, nothing queued); a tiny PHIRL search
+    on the campaign's labels runs on the worker, its trials and best config over REST."""
+    client, _worker = service
+    dataset_id, campaign_id = seed(client, tmp_path)
+    base = {
+        "n_envs": 2,
+        "total_steps": 512,
+        "eval_every": 1,
+        "eval_episodes_during": 2,
+        "annotated_fraction": 1 / 12,
+        "ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1},
+        "airl": {"disc_batch_size": 64},
+    }
+    tune = {
+        "algo": "phirl",
+        "dataset_id": dataset_id,
+        "campaign_id": campaign_id,
+        "trials": 2,
+        "validation_episodes": 2,
+        "pruner": None,
+        "base": base,
+        "params": {"ppo.learning_rate": {"choices": [3e-5, 3e-4]}},
+    }
+    bad = {
+        "no_such": {**tune, "params": {"ppo.no_such": {"choices": [1]}}},
+        "eval_every": {**tune, "base": {**base, "eval_every": 0}},
+        "not both": {**tune, "params": {"gamma": {"low": 0.9, "high": 0.99, "choices": [0.9]}}},
+        "campaign_id": {key: v for key, v in tune.items() if key != "campaign_id"},
+        "come from the spec": {**tune, "base": {**base, "seed": 3}},
+    }
+    for expected, body in bad.items():
+        r = client.post("/api/tunes", json=body)
+        assert r.status_code == 422 and expected in r.text, (expected, r.text)
+    assert client.post("/api/tunes", json={**tune, "dataset_id": 999}).status_code == 404
+    assert client.get("/api/jobs").json() == []
+
+    accepted = client.post("/api/tunes", json=tune)
+    assert accepted.status_code == 202, accepted.text
+    job = wait_for(client, accepted.json()["id"], {"succeeded", "failed"}, timeout=300)
+    assert job["status"] == "succeeded", (job["error"], (tmp_path / "worker.log").read_text()[-3000:])
+    assert job["kind"] == "tune" and job["progress"] == 1.0 and len(job["label_hash"]) == 64
+    study = client.get(f"/api/tunes/{job['id']}").json()
+    assert study["job"]["id"] == job["id"]
+    assert [t["state"] for t in study["trials"]] == ["COMPLETE", "COMPLETE"]
+    assert study["best"]["value"] == max(t["value"] for t in study["trials"])
+    assert job["result"]["best"] == study["best"] and job["result"]["trials"] == {"COMPLETE": 2}
+    best = client.get(f"/api/jobs/{job['id']}/artifacts/best_config.json").json()
+    assert best["ppo"]["learning_rate"] == study["best"]["params"]["ppo.learning_rate"]
+    assert best["eval_episodes"] == 100  # the final evaluation's default, not a trial's 0
+    train = client.post(
+        "/api/jobs",
+        json={"kind": "train", "algo": "airl", "dataset_id": dataset_id, **TINY},
+    ).json()["id"]
+    assert client.get(f"/api/tunes/{train}").status_code == 404  # not a tune job

@@ -12,7 +12,7 @@ from sqlalchemy import select
 
 from backend.api.deps import PathId, Researcher, SessionDep, SettingsDep
 from backend.api.routes.datasets import get_or_404
-from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec, TrainJob
+from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec, TrainJob, TuneJob
 from backend.db.models import Campaign, Dataset, Job, JobKind, JobStatus, Mode
 from backend.services.jobs import (
     QueueError,
@@ -21,6 +21,7 @@ from backend.services.jobs import (
     dataset_reset_seeds,
     request_cancel,
     send_all,
+    tune_spec,
 )
 from phirl.demos.hdf5 import DatasetFormatError
 from phirl.evaluate import SeedOverlapError
@@ -37,6 +38,8 @@ ARTIFACTS = {
     "reward_curves.json": "application/json",
     "policy_best.zip": "application/zip",
     "eval.json": "application/json",
+    "best_config.json": "application/json",
+    "trials.json": "application/json",
 }
 
 
@@ -103,6 +106,20 @@ def _check_train_seeds(body: TrainJob, dataset: Dataset) -> None:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"dataset {dataset.id}: {exc}") from exc
 
 
+def _check_tune(body: TuneJob, dataset: Dataset) -> None:
+    """422 naming what is wrong: a setting TrainConfig does not have, a bad range, seeds that meet."""
+    from phirl.tune import TuneSpec, TuneSpecError
+
+    labels = "labels" if body.campaign_id is not None else None
+    preferences = "preferences.json" if body.preference_campaign_id is not None else None
+    try:
+        raw = tune_spec(body.model_dump(mode="json"), "check", dataset.path, labels, preferences)
+        TuneSpec.parse(raw, labels_later=True)
+    except (TuneSpecError, DatasetFormatError, TypeError, ValueError) as exc:
+        # TypeError / ValueError: a base value TrainConfig cannot take (a string for a number, ...)
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from exc
+
+
 @router.post(
     "/jobs",
     response_model=JobAccepted,
@@ -128,6 +145,9 @@ def submit_job(
         if body.kind == "train":
             check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
             _check_train_seeds(body, dataset)
+        elif body.kind == "tune":
+            check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
+            _check_tune(body, dataset)
     job = create_job(session, JobKind(body.kind), body.model_dump(mode="json"), who)
     try:
         send_all(session, settings.resolved_broker_url, [job])
@@ -202,3 +222,30 @@ def job_artifact(job_id: PathId, name: str, session: SessionDep, _who: Researche
     if path is None or not path.is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"job {job_id} has no {name} (yet)")
     return FileResponse(path, media_type=ARTIFACTS[name], filename=f"job{job_id}_{name}")
+
+
+@router.post(
+    "/tunes",
+    response_model=JobAccepted,
+    status_code=status.HTTP_202_ACCEPTED,
+    responses={503: {"description": "the broker could not be reached; nothing was queued"}},
+)
+def submit_tune(body: TuneJob, session: SessionDep, settings: SettingsDep, who: Researcher) -> JobAccepted:
+    """Queue a hyperparameter search (a ``tune`` job; ``phirl.tune``); 202 with its id."""
+    return submit_job(body, session, settings, who)
+
+
+@router.get("/tunes/{job_id}")
+def read_tune(job_id: PathId, session: SessionDep, _who: Researcher) -> dict[str, object]:
+    """A search: its job (status, progress) and its trials so far, with the best one.
+
+    The trials are what the worker last wrote (``trials.json``, refreshed as each trial ends).
+    """
+    job = _job(session, job_id)
+    if job.kind != JobKind.tune:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"job {job_id} is not a tune job")
+    trials: dict[str, object] = {"trials": [], "best": None}
+    path = Path(job.out_dir) / "trials.json" if job.out_dir else None
+    if path is not None and path.is_file():  # written whole, by a rename
+        trials = {"best": None, **json.loads(path.read_text())}
+    return {"job": JobOut.model_validate(job).model_dump(mode="json"), **trials}
