@@ -282,3 +282,36 @@ def test_two_worker_processes_share_one_sqlite_study(tmp_path: Path, mh_files) -
     done = [t for t in study.get_trials() if t.state.name == "COMPLETE"]
     assert len(done) >= 2 and len({t.user_attrs["worker_pid"] for t in done}) == 2
     assert seen[0] == 0 and seen[-1] == len(done)
+
+
+def test_a_stopped_study_stops_its_trial_processes(tmp_path: Path, mh_files) -> None:
+    """What a cancelled tune job does: the progress callback raises, the trial processes end, the
+    exception goes on, and the study goes on from there when started again."""
+    base = {**BASE, "total_steps": 100_000, "vec_env": "subproc", "vec_processes": 2}
+    spec = TuneSpec.parse(_spec(mh_files, trials=2, base=base))
+    calls: list[int] = []
+    grandchildren: list[int] = []
+
+    def stop(finished: int) -> None:
+        calls.append(finished)
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "tune" / "trial0000" / "metrics.jsonl").exists():  # a trial is training
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+        for worker in multiprocessing.active_children():  # the trial's env processes
+            grandchildren.extend(
+                int(c) for c in Path(f"/proc/{worker.pid}/task/{worker.pid}/children").read_text().split()
+            )
+        raise KeyboardInterrupt
+
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    with pytest.raises(KeyboardInterrupt):
+        run_tune(spec, tmp_path / "tune", url, on_progress=stop)
+    assert not multiprocessing.active_children()  # the worker gone
+    assert grandchildren  # it had env processes; they end with their pipes
+    deadline = time.monotonic() + 20
+    while any(Path(f"/proc/{pid}").exists() for pid in grandchildren) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(Path(f"/proc/{pid}").exists() for pid in grandchildren)
+    assert calls and calls[-1] == 0
+    assert _states(open_study(spec, url)) == ["RUNNING"]  # failed by its heartbeat on the next start
