@@ -53,17 +53,7 @@ def _numpy_policy_us(obs_dim: int, act_dim: int, calls: int = 5000) -> float:
     from phirl.common.collector import NumpyPolicy
 
     rng = np.random.default_rng(0)
-    shapes = {
-        "mlp_extractor.policy_net.0": (64, obs_dim),
-        "mlp_extractor.policy_net.2": (64, 64),
-        "mlp_extractor.value_net.0": (64, obs_dim),
-        "mlp_extractor.value_net.2": (64, 64),
-        "action_net": (act_dim, 64),
-        "value_net": (1, 64),
-    }
-    params = {f"{k}.weight": rng.normal(0, 0.3, v).astype(np.float32) for k, v in shapes.items()}
-    params.update({f"{k}.bias": np.zeros(v[0], dtype=np.float32) for k, v in shapes.items()})
-    params["log_std"] = np.full(act_dim, -0.5, dtype=np.float32)
+    params = NumpyPolicy.random_params(obs_dim, act_dim, scale=0.3)
     policy = NumpyPolicy(params)
     row = rng.normal(size=(1, obs_dim)).astype(np.float32)
     noise = [np.random.default_rng(1)]

@@ -337,10 +337,9 @@ class OnlineParams(_Strict):
     annotator: Literal["progress_model", "vlm", "human"] = "progress_model"
 
 
-class TrainJob(_Strict):
-    """Train a reward (and a PPO policy on it) on a dataset, with labels from the database."""
+class _LabelledJob(_Strict):
+    """A job that trains a method on a dataset with labels from the database's campaigns."""
 
-    kind: Literal["train"] = "train"
     #: PHIRL, or a baseline (``phirl.algos``): airl, pref, airlpref, rank2reward, ppo (env reward).
     algo: Algo
     dataset_id: Id
@@ -352,6 +351,20 @@ class TrainJob(_Strict):
     annotators: list[Id] | None = Field(default=None, max_length=1000)
     #: Label sources used.
     sources: list[Source] = Field(default_factory=lambda: [Source.human, Source.simulated], min_length=1)
+
+    @model_validator(mode="after")
+    def _labels_for_the_method(self) -> _LabelledJob:
+        if self.algo in NEEDS_PROGRESS and self.campaign_id is None:
+            raise ValueError(f"{self.algo} needs progress labels: give campaign_id")
+        if self.algo in NEEDS_PREFERENCES and self.preference_campaign_id is None:
+            raise ValueError(f"{self.algo} needs preference answers: give preference_campaign_id")
+        return self
+
+
+class TrainJob(_LabelledJob):
+    """Train a reward (and a PPO policy on it) on a dataset, with labels from the database."""
+
+    kind: Literal["train"] = "train"
     annotated_fraction: float = Field(default=0.2, gt=0.0, le=1.0)
     seed: int = Field(default=0, ge=0, le=INT_MAX)
     steps: int = Field(default=200_000, ge=1, le=100_000_000)
@@ -377,11 +390,7 @@ class TrainJob(_Strict):
     online: OnlineParams = Field(default_factory=OnlineParams)
 
     @model_validator(mode="after")
-    def _labels_for_phirl(self) -> TrainJob:
-        if self.algo in NEEDS_PROGRESS and self.campaign_id is None:
-            raise ValueError(f"{self.algo} needs progress labels: give campaign_id")
-        if self.algo in NEEDS_PREFERENCES and self.preference_campaign_id is None:
-            raise ValueError(f"{self.algo} needs preference answers: give preference_campaign_id")
+    def _online_for_phirl(self) -> TrainJob:
         if self.online.every and self.algo != "phirl":
             raise ValueError("online labelling (online.every > 0) is a phirl option")
         return self
@@ -426,7 +435,7 @@ class TunePruner(_Strict):
     warmup_evaluations: int = Field(default=1, ge=0, le=10_000)
 
 
-class TuneJob(_Strict):
+class TuneJob(_LabelledJob):
     """Search a method's settings on a dataset, labels from the database (``phirl.tune``).
 
     Trials are scored on the selection seeds only; the job's ``best_config.json`` is the best
@@ -434,13 +443,6 @@ class TuneJob(_Strict):
     """
 
     kind: Literal["tune"] = "tune"
-    #: The method tuned: PHIRL or a baseline (``phirl.algos``).
-    algo: Algo
-    dataset_id: Id
-    campaign_id: Id | None = None
-    preference_campaign_id: Id | None = None
-    annotators: list[Id] | None = Field(default=None, max_length=1000)
-    sources: list[Source] = Field(default_factory=lambda: [Source.human, Source.simulated], min_length=1)
     #: Every trial trains with this seed.
     seed: int = Field(default=0, ge=0, le=INT_MAX)
     #: Finished or pruned trials to reach.
@@ -455,14 +457,6 @@ class TuneJob(_Strict):
     pruner: TunePruner | None = Field(default_factory=TunePruner)
     #: Trials training at once on the worker, one process each (its cores shared among them).
     workers: int = Field(default=1, ge=1, le=64)
-
-    @model_validator(mode="after")
-    def _labels_for_the_method(self) -> TuneJob:
-        if self.algo in NEEDS_PROGRESS and self.campaign_id is None:
-            raise ValueError(f"{self.algo} needs progress labels: give campaign_id")
-        if self.algo in NEEDS_PREFERENCES and self.preference_campaign_id is None:
-            raise ValueError(f"{self.algo} needs preference answers: give preference_campaign_id")
-        return self
 
 
 JobSpec = Annotated[TrainJob | RenderJob | EvaluateJob | TuneJob, Field(discriminator="kind")]

@@ -50,6 +50,30 @@ class NumpyPolicy:
         self.std = np.exp(self.log_std)
 
     @staticmethod
+    def random_params(
+        obs_dim: int, act_dim: int, seed: int = 0, scale: float = 0.5, hidden: int = 64
+    ) -> dict[str, np.ndarray]:
+        """Random but fixed weights in SB3's ``MlpPolicy`` layout, two tanh layers of ``hidden``.
+
+        For tests and benchmarks that need a policy without training one.
+        """
+        rng = np.random.default_rng(seed)
+        shapes = {
+            "mlp_extractor.policy_net.0": (hidden, obs_dim),
+            "mlp_extractor.policy_net.2": (hidden, hidden),
+            "mlp_extractor.value_net.0": (hidden, obs_dim),
+            "mlp_extractor.value_net.2": (hidden, hidden),
+            "action_net": (act_dim, hidden),
+            "value_net": (1, hidden),
+        }
+        params = {}
+        for name, shape in shapes.items():
+            params[f"{name}.weight"] = rng.normal(0, scale, shape).astype(np.float32)
+            params[f"{name}.bias"] = rng.normal(0, scale / 5, shape[0]).astype(np.float32)
+        params["log_std"] = np.full(act_dim, -0.5, dtype=np.float32)
+        return params
+
+    @staticmethod
     def _layers(params: dict[str, np.ndarray], prefix: str) -> list[tuple[np.ndarray, np.ndarray]]:
         indices = sorted({int(k[len(prefix) :].split(".")[0]) for k in params if k.startswith(prefix)})
         return [(params[f"{prefix}{i}.weight"], params[f"{prefix}{i}.bias"]) for i in indices]

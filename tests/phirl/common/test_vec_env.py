@@ -155,25 +155,6 @@ def test_episode_pool_stays_in_step_after_a_failing_policy() -> None:
     env.close()
 
 
-def _numpy_params(obs_dim: int, act_dim: int, seed: int = 3) -> dict[str, np.ndarray]:
-    """An SB3 MlpPolicy's weights (64-64 tanh), random but fixed."""
-    rng = np.random.default_rng(seed)
-    shapes = {
-        "mlp_extractor.policy_net.0": (64, obs_dim),
-        "mlp_extractor.policy_net.2": (64, 64),
-        "mlp_extractor.value_net.0": (64, obs_dim),
-        "mlp_extractor.value_net.2": (64, 64),
-        "action_net": (act_dim, 64),
-        "value_net": (1, 64),
-    }
-    params = {}
-    for name, shape in shapes.items():
-        params[f"{name}.weight"] = rng.normal(0, 0.5, shape).astype(np.float32)
-        params[f"{name}.bias"] = rng.normal(0, 0.1, shape[0]).astype(np.float32)
-    params["log_std"] = np.full(act_dim, -0.5, dtype=np.float32)
-    return params
-
-
 @pytest.mark.parametrize("processes", [1, 3])
 def test_episodes_played_inside_the_pool_are_one_env_s_episodes(processes: int) -> None:
     """``run_in_workers``: each process plays whole episodes with the NumPy policy's mean action;
@@ -184,7 +165,7 @@ def test_episodes_played_inside_the_pool_are_one_env_s_episodes(processes: int) 
 
     env = _fastlift()
     low, high = env.action_space.low, env.action_space.high
-    params = _numpy_params(env.observation_space.shape[0], low.shape[0])
+    params = NumpyPolicy.random_params(env.observation_space.shape[0], low.shape[0], seed=3)
     policy = NumpyPolicy(params)
     seeds = [2_000_000_000 + i for i in range(5)]
 
