@@ -305,6 +305,7 @@ class TuneSpec:
         """What makes two runs of a study the same study: everything but ``trials``."""
         data = dataclasses.asdict(self)
         data.pop("trials")
+        data["base"].pop("vec_processes", None)  # the machine's share of cores: numbers do not change
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def config_dict(self, values: Mapping[str, Any]) -> dict[str, Any]:
@@ -540,8 +541,8 @@ def run_tune(
 
     ``url``: the Optuna storage (default a SQLite file ``out/study.db``). Trials train in
     ``out/trial<n>/``. Trials already in the study count: a stopped study goes on where it was.
-    ``on_progress`` is called with the number of finished and pruned trials as it grows; if it
-    raises, the workers are stopped and the exception goes on. Each
+    ``on_progress`` is called about every second with the number of finished and pruned trials;
+    if it raises, the workers are stopped and the exception goes on. Each
     worker process starts its runs' env processes (``vec_processes``): give ``base.vec_processes``
     so that workers x env processes fit the machine's cores.
     """
@@ -556,13 +557,10 @@ def run_tune(
     ]
     for proc in procs:
         proc.start()
-    seen = -1
     try:
         while any(p.is_alive() for p in procs):
-            now = counted(study)
-            if on_progress is not None and now != seen:
-                on_progress(now)  # may raise to stop the study (a cancelled job)
-                seen = now
+            if on_progress is not None:
+                on_progress(counted(study))  # each second; may raise to stop the study (a cancelled job)
             time.sleep(1.0)
     except BaseException:
         # Stopped: the workers end now; their trials are failed (and retried) when the study

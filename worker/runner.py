@@ -273,9 +273,15 @@ class JobRunner:
         tune_spec = TuneSpec.parse(raw, out)
         url = f"sqlite:///{(out / 'study.db').resolve()}"
         started = time.monotonic()
+        written, asked = [-1], [0.0]
 
-        def on_progress(finished: int) -> None:
-            write_best(tune_spec, open_study(tune_spec, url), out)
+        def on_progress(finished: int) -> None:  # about every second
+            if finished == written[0] and time.monotonic() - asked[0] < 3.0:
+                return  # nothing new: the job row is read (for a cancel) every few seconds
+            if finished != written[0]:
+                write_best(tune_spec, open_study(tune_spec, url), out)
+                written[0] = finished
+            asked[0] = time.monotonic()
             done = min(1.0, finished / tune_spec.trials)
             fields: dict[str, Any] = {"progress": done, "heartbeat_at": utcnow()}
             if done > 0:

@@ -470,3 +470,13 @@ def test_a_tune_job_searches_on_the_worker(service, tmp_path: Path) -> None:  # 
         json={"kind": "train", "algo": "airl", "dataset_id": dataset_id, **TINY},
     ).json()["id"]
     assert client.get(f"/api/tunes/{train}").status_code == 404  # not a tune job
+
+    # a long search is cancelled while a trial trains; its trial processes end with it
+    long_id = client.post("/api/tunes", json={**tune, "base": {**base, "total_steps": 10_000_000}}).json()[
+        "id"
+    ]
+    wait_for(client, long_id, {"running"}, timeout=60)
+    time.sleep(3)
+    assert client.post(f"/api/jobs/{long_id}/cancel").json()["cancel_requested"] is True
+    cancelled = wait_for(client, long_id, {"cancelled", "failed", "succeeded"}, timeout=60)
+    assert cancelled["status"] == "cancelled", cancelled["error"]
