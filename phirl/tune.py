@@ -22,7 +22,7 @@ A spec (YAML or JSON)::
 **What scores a trial**: the mean return of its final policy over ``validation_episodes``
 episodes on the selection seeds (from ``selection_first_seed``, 1,000,000,000 by default). Its
 in-training evaluations (every ``eval_every`` rounds, the same seeds) only feed the pruner: a
-trial whose evaluation falls below the median of earlier trials' at the same env step is stopped
+trial whose evaluation falls below the median of completed trials' at the same env step is stopped
 (never in its first ``warmup_evaluations`` evaluations, nor before ``startup_trials`` trials have
 finished). The selection and final seeds are checked apart from each other and from the demos'
 reset seeds, and a trial plays no final-evaluation episode (``eval_episodes`` 0), so the final
@@ -39,11 +39,12 @@ own for workers on several machines (psycopg comes with the ``service`` extra; O
 Alembic version table of its own, so not the service's schema). A study is its storage and name:
 run the same spec against the same storage again and it goes on to ``trials``; a spec changed in
 anything but ``trials`` is refused for that study (give it a new name). ``trials`` counts finished
-and pruned trials; with several workers a few more may finish (each checks the count when its
-trial ends). A failed trial (an exception: a diverging setting, say) is recorded with its reason
-and does not count; three failures in a row stop the study. Trials send a heartbeat: a trial whose
-worker was killed is marked failed once its heartbeat is older than twice the interval (60 s by
-default), when a worker next asks for a trial or the study is summarised, and is run again once
+and pruned trials; with several workers up to one more per other worker may finish (each checks
+the count when its trial ends; a stop stops the worker that sees it). A failed trial (an
+exception: a diverging setting, say) is recorded with its reason and does not count; three
+failures in a row stop the study. Trials send a heartbeat: a trial whose worker was killed is
+marked failed once its heartbeat is older than twice the heartbeat interval (60 s, so two minutes
+by default), when a worker next asks for a trial or the study is summarised, and is run again once
 with the same values, from scratch. :func:`write_best` writes the best trial's full
 :class:`~phirl.train.TrainConfig` as JSON for ``phirl train --config`` (or to paste into an
 experiment spec's ``base`` or ``per_method``).
@@ -171,7 +172,12 @@ class Param:
         numbers = (int, float) if kind == "float" else (int,)
         if any(isinstance(v, bool) or not isinstance(v, numbers) for v in (low, high)):
             what = "numbers" if kind == "float" else "integers (an int setting)"
-            raise TuneSpecError(f"params.{name}: low and high must be {what}")
+            hint = (
+                " (YAML reads 1e-5 as text: write 1.0e-5)"
+                if any(isinstance(v, str) for v in (low, high))
+                else ""
+            )
+            raise TuneSpecError(f"params.{name}: low and high must be {what}{hint}")
         if not low < high:
             raise TuneSpecError(f"params.{name}: low must be below high")
         log = raw.get("log", False)
@@ -458,7 +464,9 @@ def objective(spec: TuneSpec, out: Path) -> Callable[[Any], float]:
             if line.get("eval_return") is None:
                 return
             evaluations += 1
-            # At the env step, so trials with other eval_every or rollout sizes compare alike.
+            # At the env step: trials are compared at equal training progress (MedianPruner looks
+            # only at completed trials that reported the same step, so searching eval_every or
+            # the rollout size mostly turns pruning off).
             trial.report(float(line["eval_return"]), int(line["steps"]))
             if evaluations > warmup and trial.should_prune():
                 raise optuna.TrialPruned(f"at {line['steps']} steps: {line['eval_return']:.2f}")

@@ -422,8 +422,9 @@ class EvaluateJob(_Strict):
 class TuneParam(_Strict):
     """A searched setting: a range (``low``, ``high``, optionally ``log``) or a list of ``choices``."""
 
-    low: float | None = None
-    high: float | None = None
+    #: Integers for an int setting (``ppo.n_steps``), numbers for a float one.
+    low: int | float | None = None
+    high: int | float | None = None
     log: bool | None = None
     choices: list[Any] | None = Field(default=None, min_length=1, max_length=100)
 

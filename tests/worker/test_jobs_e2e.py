@@ -437,7 +437,7 @@ def test_a_tune_job_searches_on_the_worker(service, tmp_path: Path) -> None:  # 
         "validation_episodes": 2,
         "pruner": None,
         "base": base,
-        "params": {"ppo.learning_rate": {"choices": [3e-5, 3e-4]}},
+        "params": {"ppo.learning_rate": {"choices": [3e-5, 3e-4]}, "ppo.n_epochs": {"low": 1, "high": 2}},
     }
     bad = {
         "no_such": {**tune, "params": {"ppo.no_such": {"choices": [1]}}},
@@ -464,6 +464,7 @@ def test_a_tune_job_searches_on_the_worker(service, tmp_path: Path) -> None:  # 
     assert job["result"]["best"] == study["best"] and job["result"]["trials"] == {"COMPLETE": 2}
     best = client.get(f"/api/jobs/{job['id']}/artifacts/best_config.json").json()
     assert best["ppo"]["learning_rate"] == study["best"]["params"]["ppo.learning_rate"]
+    assert best["ppo"]["n_epochs"] in (1, 2) and isinstance(best["ppo"]["n_epochs"], int)  # an int range
     assert best["eval_episodes"] == 100  # the final evaluation's default, not a trial's 0
     train = client.post(
         "/api/jobs",
