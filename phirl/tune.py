@@ -404,6 +404,13 @@ def storage(url: str, heartbeat_s: int = 60) -> Any:
         )
 
 
+def _sampler(spec: TuneSpec, seed: int) -> Any:
+    """TPE after ``min(10, trials // 2)`` random trials."""
+    import optuna
+
+    return optuna.samplers.TPESampler(seed=seed, n_startup_trials=min(10, max(1, spec.trials // 2)))
+
+
 def open_study(spec: TuneSpec, url: str, sampler_seed: int | None = None, heartbeat_s: int = 60) -> Any:
     """The spec's study in the storage at ``url`` (made if new): maximise the validation return.
 
@@ -414,10 +421,7 @@ def open_study(spec: TuneSpec, url: str, sampler_seed: int | None = None, heartb
     pruner: Any = optuna.pruners.NopPruner()
     if spec.pruner is not None:
         pruner = optuna.pruners.MedianPruner(n_startup_trials=spec.pruner["startup_trials"])
-    sampler = optuna.samplers.TPESampler(
-        seed=spec.sampler_seed if sampler_seed is None else sampler_seed,
-        n_startup_trials=min(10, max(1, spec.trials // 2)),
-    )
+    sampler = _sampler(spec, spec.sampler_seed if sampler_seed is None else sampler_seed)
     study = optuna.create_study(
         storage=storage(url, heartbeat_s),
         study_name=spec.name,
@@ -510,7 +514,7 @@ def _work(spec: TuneSpec, out: str, url: str, worker: int, heartbeat_s: int) -> 
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     study = open_study(spec, url, heartbeat_s=heartbeat_s)
-    study = open_study(spec, url, _sampler_seed(spec, study, worker, url), heartbeat_s)
+    study.sampler = _sampler(spec, _sampler_seed(spec, study, worker, url))  # seeded by what is there
     if counted(study) >= spec.trials:
         return
     done = optuna.study.MaxTrialsCallback(
