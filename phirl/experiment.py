@@ -279,9 +279,9 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
 
 def _train_one(config: dict[str, Any], out: str) -> dict[str, Any]:
     """Train (or resume) one run in this process; returns its summary."""
-    from phirl.train import TrainConfig, train
+    from phirl.train import TrainConfig, has_checkpoint, train
 
-    return train(TrainConfig.from_dict(config), out, resume=(Path(out) / "checkpoint").exists())
+    return train(TrainConfig.from_dict(config), out, resume=has_checkpoint(out))
 
 
 def run_experiment(

@@ -309,6 +309,18 @@ def preference_set_hash(labels: list[PreferenceLabel]) -> str:
     return hashlib.sha256("\n".join(rows).encode()).hexdigest()
 
 
+def has_checkpoint(out: str | Path) -> bool:
+    """Whether ``out`` holds a checkpoint to resume from.
+
+    A run stopped between :meth:`Trainer.save_checkpoint`'s two renames has only
+    ``checkpoint.old`` (the previous, complete one): it is put back, so no stop loses the run.
+    """
+    final, old = Path(out) / "checkpoint", Path(out) / "checkpoint.old"
+    if not final.exists() and (old / "learner.pt").exists():
+        old.rename(final)
+    return (final / "learner.pt").exists()
+
+
 def code_version() -> str:
     """The package version plus the git commit when run from a checkout."""
     try:
@@ -732,7 +744,7 @@ class Trainer:
         """Train to ``total_steps``; returns the summary (also written to ``summary.json``)."""
         cfg = self.config
         self.out.mkdir(parents=True, exist_ok=True)
-        if resume and (self.out / "checkpoint").exists():
+        if resume and has_checkpoint(self.out):
             self.load_checkpoint()
         else:
             (self.out / "metrics.jsonl").write_text("")

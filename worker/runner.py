@@ -7,6 +7,7 @@ is ours (the ``jobs`` table): ``running`` with a heartbeat and progress while it
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import socket
@@ -29,7 +30,7 @@ from backend.services.labels import training_labels
 from phirl.common.vec_env import available_cores
 from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
 from phirl.labels.reference_json import write_labels
-from phirl.train import TrainConfig, Trainer, code_version, label_set_hash
+from phirl.train import TrainConfig, Trainer, code_version, has_checkpoint, label_set_hash
 from worker.online import CampaignLabelQueue, store_online_round
 
 #: robosuite env names in dataset files -> phirl task aliases.
@@ -38,6 +39,26 @@ ROBOSUITE_TASKS = {"Lift": "lift", "PickPlaceCan": "can"}
 
 class JobCancelled(Exception):  # noqa: N818  (a signal, not an error)
     """Raised inside a run when its job was asked to stop."""
+
+
+class JobInterrupted(Exception):  # noqa: N818  (a signal, not an error)
+    """Raised inside a run when its worker is shutting down: the job goes back to the queue."""
+
+
+#: Set when this worker process is asked to stop (``worker.tasks`` sets it on Celery's
+#: ``worker_shutting_down``): a running job stops within a second and is queued again, to go on
+#: from its last checkpoint on the next worker, instead of holding the shutdown for its whole run.
+SHUTTING_DOWN = threading.Event()
+
+
+def raise_in_thread(thread_id: int, exc: type[BaseException]) -> None:
+    """Raise ``exc`` in thread ``thread_id`` at its next Python instruction.
+
+    CPython's ``PyThreadState_SetAsyncExc`` (what a debugger's "interrupt" does): the thread need
+    not poll anything, so a job stops in whatever phase it is in. A blocking C call (a sleep, a
+    read) finishes first; the job's waits are short (an env step, an evaluation episode).
+    """
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread_id), ctypes.py_object(exc))
 
 
 class JobRunner:
@@ -51,28 +72,60 @@ class JobRunner:
         self.worker = f"{socket.gethostname()}:{os.getpid()}"
         #: How often a running job's heartbeat is written (well inside the stale limit).
         self.heartbeat_s = heartbeat_s if heartbeat_s is not None else max(0.5, settings.job_stale_s / 6)
+        #: How often a running job's row is read for a cancel request (and the shutdown flag looked at).
+        self.poll_s = min(0.5, self.heartbeat_s)
 
     @contextmanager
-    def _heartbeat(self, job_id: int) -> Iterator[None]:
-        """Write the job's heartbeat from a thread while it runs (rounds can be long)."""
+    def _watch(self, job_id: int) -> Iterator[None]:
+        """While the job runs: its heartbeat, and a stop within ``poll_s`` of a cancel or a shutdown.
+
+        A thread reads the job row every ``poll_s`` (writing the heartbeat every ``heartbeat_s``)
+        and, on a cancel request or :data:`SHUTTING_DOWN`, raises :class:`JobCancelled` or
+        :class:`JobInterrupted` in the job's thread, once, whatever phase the job is in (building,
+        training, evaluating, rendering); the job's own clean-up (``finally``) still runs.
+        """
         stop = threading.Event()
+        target = threading.get_ident()
+        lock = threading.Lock()
+        done = [False]
 
-        def beat() -> None:
-            while not stop.wait(self.heartbeat_s):
-                try:
-                    self._update(job_id, heartbeat_at=utcnow())
-                except Exception:  # a missed beat is retried; the job itself reports real errors
-                    continue
+        def watch() -> None:
+            last_beat = time.monotonic()
+            while not stop.wait(self.poll_s):
+                reason: type[BaseException] | None = JobInterrupted if SHUTTING_DOWN.is_set() else None
+                if reason is None:
+                    try:
+                        beat = time.monotonic() - last_beat >= self.heartbeat_s
+                        job = self._update(job_id, heartbeat_at=utcnow()) if beat else self._read(job_id)
+                    except Exception:  # a missed read is retried; the job itself reports real errors
+                        continue
+                    last_beat = time.monotonic() if beat else last_beat
+                    reason = JobCancelled if job.cancel_requested else None
+                if reason is not None:
+                    with lock:
+                        if not done[0]:
+                            raise_in_thread(target, reason)
+                    return
 
-        thread = threading.Thread(target=beat, name=f"heartbeat-{job_id}", daemon=True)
+        thread = threading.Thread(target=watch, name=f"watch-{job_id}", daemon=True)
         thread.start()
         try:
             yield
         finally:
+            with lock:
+                done[0] = True  # from here on the job's end is its own
             stop.set()
             thread.join(timeout=5)
 
     # -- state ----------------------------------------------------------------------------------
+    def _read(self, job_id: int) -> Job:
+        with session_scope(self.factory) as session:
+            job = session.get(Job, job_id)
+            if job is None:
+                raise LookupError(f"job {job_id} not found")
+            session.expunge(job)
+            return job
+
     def _update(self, job_id: int, **fields: Any) -> Job:
         with session_scope(self.factory) as session:
             job = session.get(Job, job_id)
@@ -107,7 +160,7 @@ class JobRunner:
             job.code_version = code_version()
             kind, spec, out = job.kind, dict(job.spec), Path(job.out_dir)
         try:
-            with self._heartbeat(job_id):
+            with self._watch(job_id):
                 if kind == JobKind.train:
                     result = self._train(job_id, spec, out)
                 elif kind == JobKind.render:
@@ -121,6 +174,8 @@ class JobRunner:
         except JobCancelled:
             self._update(job_id, status=JobStatus.cancelled, finished_at=utcnow())
             return JobStatus.cancelled
+        except JobInterrupted:
+            return self._requeue(job_id)
         except Exception as exc:  # the job failed; the worker goes on
             message = f"{type(exc).__name__}: {exc}"
             (out / "error.txt").parent.mkdir(parents=True, exist_ok=True)
@@ -131,6 +186,31 @@ class JobRunner:
             job_id, status=JobStatus.succeeded, progress=1.0, eta_s=0.0, result=result, finished_at=utcnow()
         )
         return JobStatus.succeeded
+
+    def _requeue(self, job_id: int) -> JobStatus:
+        """A job stopped by its worker's shutdown goes back to the queue (not counted as an attempt).
+
+        The next worker goes on from its last checkpoint (train), its study (tune) or from the
+        start (render, evaluate). Where the broker cannot take the message now, the job is left to
+        the reaper: running, with a heartbeat old enough to be taken back at once.
+        """
+        from backend.services.jobs import enqueue
+
+        with session_scope(self.factory) as session:
+            job = session.get(Job, job_id)
+            if job is None:
+                raise LookupError(f"job {job_id} not found")
+            if job.cancel_requested:  # asked to stop as well: it stays stopped
+                job.status, job.finished_at = JobStatus.cancelled, utcnow()
+                return JobStatus.cancelled
+            job.status, job.worker, job.attempts = JobStatus.queued, None, max(0, job.attempts - 1)
+        try:
+            enqueue(self.settings.resolved_broker_url, job_id)
+        except Exception:
+            stale = utcnow() - timedelta(seconds=2 * self.settings.job_stale_s)
+            self._update(job_id, status=JobStatus.running, heartbeat_at=stale)
+            return JobStatus.running
+        return JobStatus.queued
 
     # -- kinds ----------------------------------------------------------------------------------
     def _dataset(self, dataset_id: int) -> tuple[str, str, int]:
@@ -239,7 +319,7 @@ class JobRunner:
                 raise JobCancelled
 
         try:
-            summary = trainer.run(resume=(out / "checkpoint").exists(), on_round=on_round)
+            summary = trainer.run(resume=has_checkpoint(out), on_round=on_round)
         finally:
             trainer.close()
         (out / "reward_curves.json").write_text(json.dumps({"reward": "g", "demos": trainer.reward_curves()}))

@@ -5,7 +5,8 @@ differ in when an unacknowledged message comes back, so recovery does not rely o
 job writes a heartbeat, and every worker's reaper thread queues again any job whose heartbeat is
 older than ``PHIRL_JOB_STALE_S`` (default 45 s); the next worker resumes it from its last
 checkpoint, and after ``PHIRL_JOB_MAX_ATTEMPTS`` it fails with a message. One job per worker
-process at a time (prefetch 1).
+process at a time (prefetch 1). A worker told to stop (SIGTERM, Ctrl-C) puts its running job back
+in the queue within a second and exits; the next worker resumes it.
 """
 
 from __future__ import annotations
@@ -13,11 +14,11 @@ from __future__ import annotations
 import threading
 
 from celery import Celery
-from celery.signals import worker_init, worker_ready, worker_shutdown
+from celery.signals import worker_init, worker_ready, worker_shutdown, worker_shutting_down
 
 from backend.core.config import get_settings
 from backend.services.jobs import QUEUE, RUN_JOB
-from worker.runner import JobRunner, reaper_loop, warm_up
+from worker.runner import SHUTTING_DOWN, JobRunner, reaper_loop, warm_up
 
 settings = get_settings()
 app = Celery("phirl", broker=settings.resolved_broker_url)
@@ -56,6 +57,13 @@ def _start_reaper(**_kwargs: object) -> None:
     threading.Thread(
         target=reaper_loop, args=(settings, _reaper_stop), name="phirl-reaper", daemon=True
     ).start()
+
+
+@worker_shutting_down.connect
+def _stop_jobs(**_kwargs: object) -> None:
+    # SIGTERM/SIGINT (docker stop, Ctrl-C, `phirl up` ending): the running job stops within a
+    # second and goes back to the queue, instead of Celery's warm shutdown waiting for its end.
+    SHUTTING_DOWN.set()
 
 
 @worker_shutdown.connect

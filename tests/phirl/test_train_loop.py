@@ -1,6 +1,7 @@
 """The training loop's contract: outputs, metrics, relabelled rewards, checkpoints and resume."""
 
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,7 +12,15 @@ import torch
 from phirl.demos.hdf5 import Demo, DemoDataset
 from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED, SeedOverlapError
 from phirl.labels.progress import DemoProgress, Segment, equal_segments
-from phirl.train import OnlineConfig, PPOConfig, TrainConfig, Trainer, choose_annotated, label_set_hash
+from phirl.train import (
+    OnlineConfig,
+    PPOConfig,
+    TrainConfig,
+    Trainer,
+    choose_annotated,
+    has_checkpoint,
+    label_set_hash,
+)
 from tests.phirl.tiny import TINY, tiny_config
 
 config = tiny_config
@@ -255,6 +264,20 @@ def test_online_rounds_label_the_policy_s_trajectories_into_the_alignment_set(
 
     with pytest.raises(ValueError, match="PHIRL option"):
         Trainer(config(mh_files, algo="airl", online=OnlineConfig(every=2)), tmp_path / "airl")
+
+
+def test_a_run_stopped_between_the_checkpoint_s_renames_resumes_from_the_previous_one(
+    tmp_path: Path, mh_files
+) -> None:
+    Trainer(config(mh_files, total_steps=1024), tmp_path).run()
+    (tmp_path / "checkpoint").rename(tmp_path / "checkpoint.old")  # as if stopped mid-save
+    assert has_checkpoint(tmp_path) and (tmp_path / "checkpoint" / "learner.pt").exists()
+    summary = Trainer(config(mh_files, total_steps=2048), tmp_path).run(resume=True)
+    assert summary["steps"] == 2048 and summary["rounds"] == 4
+    rounds = [json.loads(x)["round"] for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert rounds == [1, 2, 3, 4]  # its rounds kept, not started over
+    shutil.rmtree(tmp_path / "checkpoint")
+    assert not has_checkpoint(tmp_path)  # nothing to resume: a fresh start
 
 
 def test_online_labels_come_back_on_resume(tmp_path: Path, mh_files) -> None:

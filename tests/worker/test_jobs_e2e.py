@@ -389,6 +389,49 @@ def test_a_killed_worker_s_job_resumes_on_another(tmp_path: Path, backends: tupl
                 w.wait(timeout=20)
 
 
+def test_a_stopped_worker_puts_its_job_back_at_once(tmp_path: Path, backends: tuple[str, str]) -> None:
+    # SIGTERM (docker stop, `phirl up` ending) used to wait for the job's end (Celery's warm
+    # shutdown); now the worker exits within seconds and the next one resumes the job.
+    url, broker = backends
+    upgrade(url)
+    env = {
+        **os.environ,
+        "PHIRL_DATA_DIR": str(tmp_path / "data"),
+        "PHIRL_DATABASE_URL": url,
+        "PHIRL_BROKER_URL": broker,
+    }
+    settings = Settings(data_dir=tmp_path / "data", database_url=url, admin_token=ADMIN, broker_url=broker)
+    first = start_worker(env, tmp_path / "worker1.log")
+    second = None
+    try:
+        with TestClient(create_app(settings)) as client:
+            client.headers["Authorization"] = f"Bearer {ADMIN}"
+            dataset_id, _campaign = seed(client, tmp_path)
+            spec = {"kind": "train", "algo": "airl", "dataset_id": dataset_id, **TINY, "steps": 40 * 256}
+            job_id = client.post("/api/jobs", json=spec).json()["id"]
+            end = time.monotonic() + 60
+            while len(client.get(f"/api/jobs/{job_id}/metrics").json()) < 3 and time.monotonic() < end:
+                time.sleep(0.1)
+            t0 = time.monotonic()
+            first.terminate()
+            assert first.wait(timeout=15) == 0
+            assert time.monotonic() - t0 < 10
+            rounds_before = len(client.get(f"/api/jobs/{job_id}/metrics").json())
+            job = client.get(f"/api/jobs/{job_id}").json()
+            assert job["status"] == "queued" and job["attempts"] == 0 and job["progress"] < 1.0
+            second = start_worker(env, tmp_path / "worker2.log")
+            job = wait_for(client, job_id, {"succeeded", "failed"}, timeout=120)
+            assert job["status"] == "succeeded", job["error"]
+            assert job["attempts"] == 1 and job["result"]["steps"] >= 40 * 256
+            rounds = [m["round"] for m in client.get(f"/api/jobs/{job_id}/metrics").json()]
+            assert rounds == list(range(1, len(rounds) + 1)) and rounds_before >= 3  # resumed
+    finally:
+        for w in (first, second):
+            if w is not None and w.poll() is None:
+                w.terminate()
+                w.wait(timeout=20)
+
+
 def test_an_experiment_runs_on_the_worker_and_reports(service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     client, _worker = service
     dataset_id, campaign_id = seed(client, tmp_path)
