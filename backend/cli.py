@@ -137,7 +137,10 @@ def worker_cmd(
     # Each job's env processes get an equal share of the cores (the job processes inherit this).
     if not int(os.environ.get("PHIRL_WORKER_CORES", "0") or 0):
         os.environ["PHIRL_WORKER_CORES"] = str(max(1, available_cores() // max(1, concurrency)))
+    from backend.core.supervisor import exit_with_parent
     from worker.tasks import app as celery_app
+
+    exit_with_parent()  # under `phirl up`: no orphan worker if it is killed
 
     pool = "solo" if concurrency == 1 else "prefork"
     celery_app.worker_main(
@@ -157,20 +160,30 @@ def up(
     host: Annotated[str, typer.Option(help="Interface to bind.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port.")] = 8000,
 ) -> None:
-    """The API and one embedded worker in one command (what `make up` runs); Ctrl-C stops both."""
-    import subprocess
-    import sys
+    """The API and one embedded worker in one command (what `make up` runs); Ctrl-C stops both.
 
-    worker = subprocess.Popen([sys.executable, "-m", "backend.cli", "worker"])
-    console.print(f"worker started (pid {worker.pid})")
+    The worker is started again if it dies (restarts are printed), dies with this command even when
+    this one is killed, and a reaper here takes back the jobs of a worker that died mid-job.
+    """
+    import sys
+    import threading
+
+    from backend.core.config import get_settings
+    from backend.core.supervisor import Supervisor
+    from backend.services.jobs import reaper_loop
+
+    worker = Supervisor([sys.executable, "-m", "backend.cli", "worker"], on_event=console.print)
+    stop_reaper = threading.Event()
+    reaper = threading.Thread(
+        target=reaper_loop, args=(get_settings(), stop_reaper), name="phirl-reaper", daemon=True
+    )
+    worker.start()
+    reaper.start()
     try:
         api(host=host, port=port, workers=1, access_log=True)
     finally:
-        worker.terminate()
-        try:
-            worker.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            worker.kill()
+        stop_reaper.set()
+        worker.close(timeout=30)
 
 
 @app.command("api")

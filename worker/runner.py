@@ -474,19 +474,3 @@ def warm_up() -> float:
         )
         Trainer(config, Path(tmp) / "run").run()
     return time.perf_counter() - t0
-
-
-def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None = None) -> None:
-    """Until ``stop``: take back jobs whose worker died (stale heartbeat) and send them again."""
-    from backend.services.jobs import enqueue, reap_stale
-
-    factory = make_session_factory(make_engine(settings.resolved_database_url))
-    period = every_s if every_s is not None else max(0.5, settings.job_stale_s / 4)
-    while not stop.wait(period):
-        try:
-            with session_scope(factory) as session:
-                ids = reap_stale(session, settings.job_stale_s, settings.job_max_attempts)
-            for job_id in ids:
-                enqueue(settings.resolved_broker_url, job_id)
-        except Exception:  # the database or broker is away for a moment: try again next period
-            continue

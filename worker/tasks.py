@@ -17,8 +17,8 @@ from celery import Celery
 from celery.signals import worker_init, worker_ready, worker_shutdown, worker_shutting_down
 
 from backend.core.config import get_settings
-from backend.services.jobs import QUEUE, RUN_JOB
-from worker.runner import SHUTTING_DOWN, JobRunner, reaper_loop, warm_up
+from backend.services.jobs import QUEUE, RUN_JOB, reaper_loop
+from worker.runner import SHUTTING_DOWN, JobRunner, warm_up
 
 settings = get_settings()
 app = Celery("phirl", broker=settings.resolved_broker_url)

@@ -6,6 +6,7 @@ worker reads everything else from the database.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping
 from datetime import timedelta
 from functools import lru_cache
@@ -15,7 +16,9 @@ from celery import Celery
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from backend.core.config import Settings
 from backend.db.models import Annotator, Job, JobKind, JobStatus, utcnow
+from backend.db.session import make_engine, make_session_factory, session_scope
 from phirl.demos.hdf5 import DatasetFormatError, read_reset_seeds
 from phirl.evaluate import SELECTION_EPISODES, check_seeds, seed_range
 
@@ -131,6 +134,23 @@ def reap_stale(session: Session, stale_s: float, max_attempts: int) -> list[int]
             requeue.append(job.id)
     session.flush()
     return requeue
+
+
+def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None = None) -> None:
+    """Until ``stop``: take back jobs whose worker died (stale heartbeat) and send them again.
+
+    Every worker runs one, and so does ``phirl up`` (its embedded worker may be the one that died).
+    """
+    factory = make_session_factory(make_engine(settings.resolved_database_url))
+    period = every_s if every_s is not None else max(0.5, settings.job_stale_s / 4)
+    while not stop.wait(period):
+        try:
+            with session_scope(factory) as session:
+                ids = reap_stale(session, settings.job_stale_s, settings.job_max_attempts)
+            for job_id in ids:
+                enqueue(settings.resolved_broker_url, job_id)
+        except Exception:  # the database or broker is away for a moment: try again next period
+            continue
 
 
 def tune_spec(
