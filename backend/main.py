@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import json
 import math
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -15,6 +16,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
+from backend.api.guard import RequestGuard
 from backend.api.routes import (
     annotators,
     campaigns,
@@ -46,11 +48,29 @@ def _finite(value: Any) -> Any:
     return value
 
 
+#: A rejected input longer than this (as JSON) is described in a 422, not echoed.
+ECHO_LIMIT = 200
+
+
+def _short_input(value: Any) -> Any:
+    """``value`` if it is small, else a description (a 1 MiB array is not sent back)."""
+    try:
+        size = len(json.dumps(jsonable_encoder(_finite(value))))
+    except (TypeError, ValueError):
+        size = ECHO_LIMIT + 1
+    if size <= ECHO_LIMIT:
+        return value
+    kind = type(value).__name__
+    count = f" of {len(value)} items" if isinstance(value, list | dict) else ""
+    return f"<{kind}{count}, {size} characters as JSON: not echoed>"
+
+
 async def _validation_error(_request: Request, exc: Exception) -> JSONResponse:
-    # FastAPI's own handler echoes the rejected input; an "Infinity" in a body then fails to
-    # encode and the client would get a 500 instead of the 422.
+    # FastAPI's own handler echoes the rejected input whole (a 64 MiB body came back in the
+    # 422), and an "Infinity" in a body then fails to encode: a 500 instead of the 422.
     errors = exc.errors() if isinstance(exc, RequestValidationError) else [{"msg": str(exc)}]
-    return JSONResponse(status_code=422, content={"detail": jsonable_encoder(_finite(list(errors)))})
+    shown = [{**e, "input": _short_input(e["input"])} if "input" in e else e for e in errors]
+    return JSONResponse(status_code=422, content={"detail": jsonable_encoder(_finite(shown))})
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -75,6 +95,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.engine = engine
     app.state.session_factory = make_session_factory(engine)
+    # Size and identity before any body is read (backend.api.guard).
+    app.add_middleware(RequestGuard, settings=settings, session_factory=app.state.session_factory)
     # Progress labels are written in batches by one thread (see backend.services.label_writer).
     app.state.progress_writer = ProgressWriter.for_url(
         settings.resolved_database_url, render=lambda fields: ProgressOut(**fields).model_dump(mode="json")

@@ -2,15 +2,35 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import status
+from fastapi import Header, status
 from fastapi.responses import JSONResponse
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from backend.db.models import Annotator, IdempotencyRecord
+
+#: Longest ``Idempotency-Key`` accepted: with the longest route scope (``preference:``) it fits
+#: the stored column (200 characters) with room to spare, so no key can fail a database write.
+MAX_KEY_LENGTH = 128
+#: What a key may hold: UUIDs, ULIDs, base64 and the like; no spaces or control characters.
+KEY_PATTERN = r"^[A-Za-z0-9._:~+/=-]+$"
+
+#: The request header, checked at the edge (a 422 naming it, before any database work).
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        min_length=1,
+        max_length=MAX_KEY_LENGTH,
+        pattern=KEY_PATTERN,
+        description=(
+            f"A retry with the same key gets the first answer (1-{MAX_KEY_LENGTH} characters of"
+            " A-Z a-z 0-9 . _ : ~ + / = -)."
+        ),
+    ),
+]
 
 
 def scoped_key(scope: str, key: str | None) -> str | None:

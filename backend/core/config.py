@@ -25,8 +25,12 @@ class Settings(BaseSettings):
     database_url: str | None = None
     #: Bootstraps the first admin when the database has none (the token itself, kept hashed).
     admin_token: str | None = None
-    #: Largest accepted upload, in megabytes.
+    #: Largest accepted upload, in megabytes (MiB); refused from its declared size, before reading.
     max_upload_mb: int = Field(default=512, ge=1)
+    #: Largest body of a label import (inline reference-format labels), in MiB.
+    max_import_mb: int = Field(default=64, ge=1)
+    #: Largest body of any other JSON route, in KiB (label submits: 16 KiB, fixed).
+    max_body_kb: int = Field(default=1024, ge=1)
     #: Celery broker; default a SQLite file under the data dir (kombu's SQLAlchemy transport, the
     #: embedded set-up). ``redis://host:6379/0`` or ``amqp://...`` for a real broker.
     broker_url: str | None = None

@@ -260,11 +260,18 @@ class ProgressWriter:
             with self.engine.begin() as conn:
                 outcomes = self._write_batch(conn, [sub for sub, _loop, _fut in batch])
         except SQLAlchemyError:
-            log.exception("a batch of %d progress labels failed; none was stored", len(batch))
+            if len(batch) > 1:
+                # One bad submission must not fail the others: each is tried again on its own, in
+                # order (the batch rolled back as a whole, so nothing of it was stored).
+                log.warning("a batch of %d progress labels failed; writing them one by one", len(batch))
+                for item in batch:
+                    self._write([item])
+                return
+            log.exception("a progress label could not be stored")
             failed = Outcome(
                 503, {"detail": "the label could not be stored; retry with the same Idempotency-Key"}
             )
-            outcomes = [failed] * len(batch)
+            outcomes = [failed]
         self.batch_sizes.append(len(batch))
         for (_sub, loop, future), outcome in zip(batch, outcomes, strict=True):
             loop.call_soon_threadsafe(_resolve, future, outcome)

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Header, HTTPException, Query, Request, status
+from fastapi import APIRouter, HTTPException, Query, Request, status
 from fastapi.responses import JSONResponse, PlainTextResponse
 from sqlalchemy import select
 
 from backend.api.deps import Bearer, CurrentAnnotator, PathId, Researcher, SessionDep
-from backend.api.idempotency import scoped_key
+from backend.api.idempotency import IdempotencyKey, scoped_key
 from backend.api.routes.campaigns import get_campaign, labelling_campaign
 from backend.api.schemas import (
     INT_MAX,
@@ -75,7 +75,7 @@ async def submit_progress(
     body: ProgressCreate,
     request: Request,
     creds: Bearer,
-    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+    idempotency_key: IdempotencyKey = None,
 ) -> JSONResponse:
     """Store a progress label. A retry with the same ``Idempotency-Key`` returns the first result.
 

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Header, HTTPException, status
+from fastapi import APIRouter, HTTPException, status
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse
 from sqlalchemy import select
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
-from backend.api.idempotency import created, replay, scoped_key
+from backend.api.idempotency import IdempotencyKey, created, replay, scoped_key
 from backend.api.routes.campaigns import get_campaign, labelling_campaign
 from backend.api.schemas import PreferenceCreate, PreferenceOut
 from backend.db.models import (
@@ -30,7 +28,7 @@ def submit_preference(
     body: PreferenceCreate,
     session: SessionDep,
     who: CurrentAnnotator,
-    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+    idempotency_key: IdempotencyKey = None,
 ) -> JSONResponse:
     """Answer a pair: left, right, equal or skip.
 

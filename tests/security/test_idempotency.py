@@ -1,0 +1,140 @@
+"""Issue 17, 3: one bad Idempotency-Key never fails anyone else's request.
+
+Was (Postgres): a 192-200 character key overflowed the stored column (``progress:`` + key in 200
+characters), so the writer's whole batch failed with 503, other annotators' labels included; the
+preference route answered 500.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import httpx
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import create_engine, func, select
+
+from backend.api.idempotency import MAX_KEY_LENGTH
+from backend.db.models import IdempotencyRecord, ProgressLabel
+from backend.services.label_writer import ProgressSubmission, ProgressWriter
+from tests.backend.conftest import add_user
+
+
+def _campaign(client: TestClient, demo_file: Path, members: int) -> tuple[int, list[int], list[dict]]:
+    ds = client.post("/api/datasets", json={"path": str(demo_file), "name": "k"}).json()
+    users = [add_user(client, f"u{i}") for i in range(members)]
+    camp = client.post(
+        "/api/campaigns",
+        json={
+            "name": "k",
+            "dataset_id": ds["id"],
+            "fraction": 1.0,
+            "seed": 0,
+            "members": [i for i, _ in users],
+        },
+    ).json()
+    segments = [
+        s["id"]
+        for d in client.get(f"/api/campaigns/{camp['id']}").json()["demo_ids"]
+        for s in client.get(f"/api/demos/{d}/segments").json()
+    ]
+    return camp["id"], segments, [h for _, h in users]
+
+
+def _count(url: str, model: type) -> int:
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        n = conn.scalar(select(func.count()).select_from(model))
+    engine.dispose()
+    return int(n or 0)
+
+
+@pytest.mark.parametrize("key", ["k" * 192, "k" * 200, "k" * (MAX_KEY_LENGTH + 1), "a b", "", "key;drop"])
+def test_a_bad_key_is_refused_at_the_edge_on_both_routes(
+    client: TestClient, demo_file: Path, db_url: str, key: str
+) -> None:
+    campaign, segments, (headers,) = _campaign(client, demo_file, 1)
+    body = {"segment_id": segments[0], "campaign_id": campaign, "value": 10.0}
+    r = client.post("/api/labels/progress", json=body, headers={**headers, "Idempotency-Key": key})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == ["header", "idempotency-key"]
+    r = client.post(
+        "/api/labels/preference",
+        json={"pair_id": 1, "choice": "left"},
+        headers={**headers, "Idempotency-Key": key},
+    )
+    assert r.status_code == 422, r.text  # was 500 on Postgres
+    assert [e["loc"] for e in r.json()["detail"]] == [["header", "idempotency-key"]]
+    assert _count(db_url, ProgressLabel) == 0 and _count(db_url, IdempotencyRecord) == 0
+    # the longest good key works, and a retry with it is a replay
+    good = "K" * MAX_KEY_LENGTH
+    first = client.post("/api/labels/progress", json=body, headers={**headers, "Idempotency-Key": good})
+    again = client.post("/api/labels/progress", json=body, headers={**headers, "Idempotency-Key": good})
+    assert first.status_code == again.status_code == 201 and first.json() == again.json()
+
+
+def test_concurrent_bad_keys_do_not_fail_other_annotators_labels(
+    client: TestClient, demo_file: Path, db_url: str
+) -> None:
+    campaign, segments, (bad, good) = _campaign(client, demo_file, 2)
+
+    async def go() -> list[httpx.Response]:
+        transport = httpx.ASGITransport(app=client.app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+            sends = []
+            for i, seg in enumerate(segments[:8]):
+                body = {"segment_id": seg, "campaign_id": campaign, "value": 50.0}
+                if i % 2:
+                    sends.append(
+                        c.post(
+                            "/api/labels/progress", json=body, headers={**good, "Idempotency-Key": f"ok-{i}"}
+                        )
+                    )
+                else:
+                    sends.append(
+                        c.post(
+                            "/api/labels/progress", json=body, headers={**bad, "Idempotency-Key": "x" * 195}
+                        )
+                    )
+            return await asyncio.gather(*sends)
+
+    codes = [r.status_code for r in asyncio.run(go())]
+    assert codes == [422, 201] * 4
+    assert _count(db_url, ProgressLabel) == 4
+
+
+def test_a_row_that_fails_in_the_database_fails_alone(
+    client: TestClient, demo_file: Path, db_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    campaign, segments, headers = _campaign(client, demo_file, 2)
+    tokens = [h["Authorization"].split()[1] for h in headers]
+    poison = segments[3]
+    writer = ProgressWriter.for_url(db_url)
+    original = writer._write_batch
+
+    def fail_on_poison(conn, subs):  # type: ignore[no-untyped-def]
+        out = original(conn, subs)  # written in the transaction ...
+        if any(s.segment_id == poison for s in subs):
+            raise writer_error  # ... which then fails, as a too-long value did on Postgres
+        return out
+
+    from sqlalchemy.exc import DataError
+
+    writer_error = DataError("INSERT", {}, Exception("value too long for type character varying(200)"))
+    monkeypatch.setattr(writer, "_write_batch", fail_on_poison)
+
+    async def go() -> list:
+        subs = [
+            ProgressSubmission(tokens[i % 2], seg, campaign, 20.0, f"progress:s{seg}")
+            for i, seg in enumerate(segments[:8])
+        ]
+        return await asyncio.gather(*(writer.submit(x) for x in subs))
+
+    try:
+        outcomes = asyncio.run(go())
+    finally:
+        writer.close()
+    codes = [o.status_code for o in outcomes]
+    assert codes == [201, 201, 201, 503, 201, 201, 201, 201]
+    assert _count(db_url, ProgressLabel) == 7 and _count(db_url, IdempotencyRecord) == 7
