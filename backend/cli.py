@@ -120,7 +120,7 @@ def seed(
             campaign.members = [annotator]
             session.add(campaign)
             console.print(f"seeded dataset 'demo-fastlift-mh' ({demos} demos, clips) and a progress campaign")
-            console.print(f"annotate in the browser (link shown once): [bold]{url}/?token={token}[/bold]")
+            console.print(f"annotate in the browser (link shown once): [bold]{url}/#token={token}[/bold]")
         else:
             console.print("demo dataset already seeded")
 

@@ -17,6 +17,7 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from backend.api.guard import RequestGuard
+from backend.api.headers import SecurityHeaders, scrub_access_log
 from backend.api.routes import (
     annotators,
     campaigns,
@@ -97,6 +98,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.session_factory = make_session_factory(engine)
     # Size and identity before any body is read (backend.api.guard).
     app.add_middleware(RequestGuard, settings=settings, session_factory=app.state.session_factory)
+    # Outermost: every answer carries them, the guard's refusals included (backend.api.headers).
+    app.add_middleware(SecurityHeaders)
+    scrub_access_log()
     # Progress labels are written in batches by one thread (see backend.services.label_writer).
     app.state.progress_writer = ProgressWriter.for_url(
         settings.resolved_database_url, render=lambda fields: ProgressOut(**fields).model_dump(mode="json")

@@ -52,14 +52,20 @@ export function media(segmentId, kind) {
   return mediaCache.get(key);
 }
 
-// Sign-in shared by both pages: a "?token=" link is stored and dropped from the address bar (so it
-// stays out of the history and of screenshots); the form and the sign-out button.
+// Sign-in shared by both pages: a "#token=" link (a fragment: the server, its logs and Referer
+// headers never see it; older "?token=" links still work) is stored and dropped from the address
+// bar, so it stays out of the history and of screenshots; the form and the sign-out button.
 export function takeTokenFromUrl() {
   const params = new URLSearchParams(location.search);
-  if (!params.has("token")) return;
-  setToken(params.get("token"));
+  const fragment = new URLSearchParams(location.hash.slice(1));
+  const token = fragment.get("token") || params.get("token");
+  if (!token) return;
+  setToken(token);
   params.delete("token");
-  history.replaceState(null, "", `${location.pathname}${params.size ? `?${params}` : ""}`);
+  fragment.delete("token");
+  const query = params.size ? `?${params}` : "";
+  const hash = fragment.size ? `#${fragment}` : "";
+  history.replaceState(null, "", `${location.pathname}${query}${hash}`);
 }
 
 export function wireSignIn(start) {

@@ -49,7 +49,21 @@ def browser() -> Iterator[object]:
 
 @pytest.fixture
 def page(browser: object) -> Iterator[object]:
-    """A fresh page at 1280x800."""
+    """A fresh page at 1280x800.
+
+    ``bypass_csp``: Playwright's string predicates (``wait_for_function("...")``) are evaluated
+    with ``eval``, which the app's policy forbids; ``test_security_headers`` runs the screens under
+    the real policy (``strict_page``).
+    """
+    context = browser.new_context(viewport={"width": 1280, "height": 800}, bypass_csp=True)  # type: ignore[attr-defined]
+    pg = context.new_page()
+    yield pg
+    context.close()
+
+
+@pytest.fixture
+def strict_page(browser: object) -> Iterator[object]:
+    """A fresh page that obeys the pages' Content-Security-Policy."""
     context = browser.new_context(viewport={"width": 1280, "height": 800})  # type: ignore[attr-defined]
     pg = context.new_page()
     yield pg

@@ -24,7 +24,7 @@ def labels(server: LiveServer) -> list[tuple[int, float]]:
 
 
 def open_app(page, server: LiveServer) -> None:  # type: ignore[no-untyped-def]
-    page.goto(f"{server.url}/?token={server.annotator_token}")
+    page.goto(f"{server.url}/#token={server.annotator_token}")
     page.locator("#campaign-name", has_text="Lift progress").wait_for()
 
 
@@ -166,7 +166,7 @@ def test_preference_campaign_answered_with_keys(page, live_server: LiveServer) -
 
 
 def test_usable_at_tablet_width(browser, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
-    context = browser.new_context(viewport={"width": 768, "height": 1024}, has_touch=True)
+    context = browser.new_context(viewport={"width": 768, "height": 1024}, has_touch=True, bypass_csp=True)
     page = context.new_page()
     try:
         open_app(page, live_server)

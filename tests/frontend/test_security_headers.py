@@ -1,0 +1,75 @@
+"""Issue 17, 9-10: the pages pass their own Content-Security-Policy, carry the security headers,
+and a sign-in link's token reaches neither the server (query, Referer) nor the history."""
+
+from __future__ import annotations
+
+import logging
+import time
+from urllib.parse import urlparse
+
+import pytest
+
+from backend.api.headers import ScrubTokens
+from tests.frontend.live import ADMIN, LiveServer
+
+pytestmark = pytest.mark.browser
+
+#: Collects every CSP violation the page reports (set before any of its scripts run).
+WATCH_CSP = """
+window.__csp = [];
+document.addEventListener("securitypolicyviolation", (e) => {
+  window.__csp.push(e.violatedDirective + " " + e.blockedURI);
+});
+"""
+
+
+def poll(page, expression: str, timeout: float = 20.0) -> None:  # type: ignore[no-untyped-def]
+    """Wait until ``expression`` is true (page.evaluate: CDP's, which the page's CSP allows)."""
+    end = time.monotonic() + timeout
+    while not page.evaluate(expression):
+        assert time.monotonic() < end, f"timed out waiting for {expression}"
+        time.sleep(0.05)
+
+
+def test_pages_pass_their_csp_and_the_token_link_stays_in_the_browser(
+    strict_page, live_server: LiveServer
+) -> None:  # type: ignore[no-untyped-def]
+    page = strict_page
+    sent: list[tuple[str, str | None]] = []
+    page.on("request", lambda r: sent.append((r.url, r.headers.get("referer"))))
+    page.add_init_script(WATCH_CSP)
+    response = page.goto(f"{live_server.url}/#token={live_server.annotator_token}")
+    assert response is not None
+    headers = response.headers
+    assert "script-src" not in headers["content-security-policy"]  # 'self' only, from default-src
+    assert "'unsafe-inline'" not in headers["content-security-policy"]
+    assert headers["x-content-type-options"] == "nosniff" and headers["x-frame-options"] == "DENY"
+    assert headers["referrer-policy"] == "no-referrer"
+    page.locator("#campaign-name", has_text="Lift progress").wait_for()
+    poll(page, "document.getElementById('clip').readyState >= 2")  # a blob: clip plays
+    strip = "[...document.querySelectorAll('#strip img')].filter(i => i.complete && i.naturalWidth)"
+    poll(page, f"{strip}.length === 10")
+    assert page.evaluate("window.__csp") == []
+    assert "token" not in page.url  # out of the address bar and the history entry
+    assert page.evaluate("history.length") == 2  # about:blank, then the page: the link was replaced
+    # the server saw no token in any URL, and no request carried a Referer at all
+    assert sent and all("token" not in urlparse(url).query and not referer for url, referer in sent)
+
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.locator("#jobs").wait_for()
+    page.wait_for_timeout(500)
+    assert page.evaluate("window.__csp") == []
+
+
+def test_an_old_query_link_still_signs_in_and_the_access_log_hides_it() -> None:
+    record = logging.LogRecord(
+        "uvicorn.access",
+        logging.INFO,
+        "",
+        0,
+        '%s - "%s %s HTTP/%s" %d',
+        ("127.0.0.1:5", "GET", "/?campaign=2&token=phirl_secret&x=1", "1.1", 200),
+        None,
+    )
+    ScrubTokens().filter(record)
+    assert record.getMessage() == '127.0.0.1:5 - "GET /?campaign=2&token=***&x=1 HTTP/1.1" 200'
