@@ -13,11 +13,13 @@ from sqlalchemy import (
     Enum,
     Float,
     ForeignKey,
+    Index,
     Integer,
     MetaData,
     String,
     Text,
     UniqueConstraint,
+    text,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -263,6 +265,18 @@ class PreferenceLabel(Base):
     """One annotator's answer for a pair."""
 
     __tablename__ = "preference_labels"
+    # One live answer per (pair, annotator), enforced by the database: concurrent identical submits
+    # stored several (16 -> 6). An undone answer (deleted_at set) makes room for a new one.
+    __table_args__ = (
+        Index(
+            "uq_preference_labels_live",
+            "pair_id",
+            "annotator_id",
+            unique=True,
+            sqlite_where=text("deleted_at IS NULL"),
+            postgresql_where=text("deleted_at IS NULL"),
+        ),
+    )
     id: Mapped[int] = mapped_column(primary_key=True)
     pair_id: Mapped[int] = mapped_column(ForeignKey("preference_pairs.id", ondelete="CASCADE"), index=True)
     annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id"), index=True)

@@ -6,6 +6,7 @@ from fastapi import APIRouter, HTTPException, status
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.idempotency import IdempotencyKey, created, replay, scoped_key
@@ -53,8 +54,13 @@ def submit_preference(
             status.HTTP_409_CONFLICT, f"you answered pair {pair.id} already (label {already})"
         )
     label = PreferenceLabel(pair_id=pair.id, annotator_id=who.id, choice=body.choice)
-    session.add(label)
-    session.flush()
+    try:
+        with session.begin_nested():  # the unique index decides between concurrent submits
+            session.add(label)
+    except IntegrityError:
+        if (first := replay(session, who, key)) is not None:
+            return first  # a retry with the same key raced its original
+        raise HTTPException(status.HTTP_409_CONFLICT, f"you answered pair {pair.id} already") from None
     return created(session, who, key, jsonable_encoder(PreferenceOut.model_validate(label)))
 
 
