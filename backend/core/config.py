@@ -27,6 +27,9 @@ class Settings(BaseSettings):
     admin_token: str | None = None
     #: Largest accepted upload, in megabytes (MiB); refused from its declared size, before reading.
     max_upload_mb: int = Field(default=512, ge=1)
+    #: Most data a dataset file may declare (every array's uncompressed size, summed), in GiB:
+    #: checked from the file's metadata before it is read (a small file can declare terabytes).
+    max_dataset_gb: int = Field(default=4, ge=1)
     #: Largest body of a label import (inline reference-format labels), in MiB.
     max_import_mb: int = Field(default=64, ge=1)
     #: Largest body of any other JSON route, in KiB (label submits: 16 KiB, fixed).

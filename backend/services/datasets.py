@@ -10,7 +10,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Dataset, Demo, Segment
-from phirl.demos.hdf5 import read_dataset
+from phirl.demos.hdf5 import MAX_DECLARED_BYTES, read_dataset
 from phirl.demos.importer import import_dataset
 from phirl.labels.progress import equal_segments
 
@@ -23,17 +23,22 @@ class DatasetExistsError(ValueError):
 
 
 def register_dataset(
-    session: Session, source: str | os.PathLike[str], data_dir: Path, name: str | None = None
+    session: Session,
+    source: str | os.PathLike[str],
+    data_dir: Path,
+    name: str | None = None,
+    max_bytes: int = MAX_DECLARED_BYTES,
 ) -> Dataset:
     """Check and copy ``source`` into the registry, then add the dataset, its demos and segments.
 
-    Raises :class:`phirl.demos.hdf5.DatasetFormatError` for a bad file (nothing written) and
+    Raises :class:`phirl.demos.hdf5.DatasetFormatError` for a bad file (nothing written; also a
+    file with external links or storage, or declaring more than ``max_bytes`` of data) and
     :class:`DatasetExistsError` for a taken name.
     """
     name = name or Path(source).stem
     if session.scalar(select(Dataset).where(Dataset.name == name)) is not None:
         raise DatasetExistsError(f"a dataset named {name!r} exists")
-    result = import_dataset(source, data_dir, name=name, force=True)
+    result = import_dataset(source, data_dir, name=name, force=True, max_bytes=max_bytes)
     return add_dataset_rows(session, result.path, name, result.summary)
 
 

@@ -162,6 +162,68 @@ def write_dataset(path: str | os.PathLike[str], dataset: DemoDataset) -> None:
                 mask.create_dataset(key, data=np.array([n.encode() for n in names], dtype="S"))
 
 
+#: The most data a file may declare (every dataset's uncompressed size, summed) by default.
+MAX_DECLARED_BYTES = 16 << 30
+#: Declared data beyond this many times the file's size is a decompression bomb (real datasets
+#: compress a few to a few tens of times) ...
+MAX_EXPANSION = 200
+#: ... unless it is this small anyway.
+EXPANSION_FLOOR = 256 << 20
+
+
+def check_self_contained(path: str | os.PathLike[str], max_bytes: int = MAX_DECLARED_BYTES) -> int:
+    """Refuse a file that reaches outside itself or declares too much data; else its declared size.
+
+    Looks only at the file's metadata, before any data is read: external links (to other files),
+    datasets stored in external raw files or virtual datasets (both read other files), and the
+    declared uncompressed size of every dataset, summed: more than ``max_bytes``, or more than
+    :data:`MAX_EXPANSION` times the file's size (chunks never written read back as fill values, so
+    an 8 KB file can declare terabytes). Raises :class:`DatasetFormatError` naming the problem.
+    """
+    size = Path(path).stat().st_size
+    limit = min(max_bytes, max(EXPANSION_FLOOR, MAX_EXPANSION * size))
+    declared = 0
+    problem: list[str] = []
+
+    # h5py's visitors stop at a callback's first non-None return (an exception inside one breaks
+    # h5py's lock), so the callbacks record the problem and stop.
+    def link(name: str, value: Any) -> bool | None:
+        if isinstance(value, h5py.ExternalLink):
+            problem.append(f"{name}: an external link (to another file); not accepted")
+        return True if problem else None
+
+    def dataset(name: str, obj: Any) -> bool | None:
+        nonlocal declared
+        if not isinstance(obj, h5py.Dataset):
+            return None
+        if obj.external:
+            problem.append(f"{name}: data stored in external files; not accepted")
+        elif obj.is_virtual:
+            problem.append(f"{name}: a virtual dataset (reads other files); not accepted")
+        else:
+            count = 1
+            for n in obj.shape or ():
+                count *= int(n)
+            declared += count * obj.dtype.itemsize
+            if declared > limit:
+                problem.append(
+                    f"the file ({size / 2**20:.1f} MiB) declares more than {limit / 2**30:.2f} GiB of "
+                    f"data uncompressed (at {name}); not read"
+                )
+        return True if problem else None
+
+    try:
+        with h5py.File(path, "r") as f:
+            f.visititems_links(link)
+            if not problem:
+                f.visititems(dataset)
+    except OSError as exc:
+        raise DatasetFormatError(f"not a readable HDF5 file: {exc}") from exc
+    if problem:
+        raise DatasetFormatError(problem[0])
+    return declared
+
+
 def _require(group: h5py.Group, key: str, where: str) -> Any:
     if key not in group:
         raise DatasetFormatError(f"{where}: missing '{key}'")

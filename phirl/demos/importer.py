@@ -17,7 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from phirl.common.files import atomic_path, atomic_write_text
-from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, DatasetFormatError, read_dataset, write_dataset
+from phirl.demos.hdf5 import (
+    ENV_TYPE_ROBOSUITE,
+    MAX_DECLARED_BYTES,
+    DatasetFormatError,
+    check_self_contained,
+    read_dataset,
+    write_dataset,
+)
 from phirl.demos.replay import ReplayReport, check_replay, env_for_dataset, replay_observations
 from phirl.demos.summary import summarize
 
@@ -48,11 +55,14 @@ def import_dataset(
     name: str | None = None,
     check_demos: int = 5,
     force: bool = False,
+    max_bytes: int = MAX_DECLARED_BYTES,
 ) -> ImportResult:
     """Validate ``source``, replay states of up to ``check_demos`` demos, copy it into the registry.
 
     Files stored without observations (robomimic's raw ``demo.hdf5``) get them recomputed by
-    replaying states. Raises ``FileExistsError`` if the name is taken and ``force`` is off.
+    replaying states. Raises ``FileExistsError`` if the name is taken and ``force`` is off, and
+    :class:`DatasetFormatError` before reading anything for a file that is not self-contained or
+    declares more than ``max_bytes`` of data (:func:`phirl.demos.hdf5.check_self_contained`).
     """
     source = Path(source)
     name = name or source.stem
@@ -61,6 +71,7 @@ def import_dataset(
     dest = datasets_dir(data_dir) / f"{name}.hdf5"
     if dest.exists() and not force:
         raise FileExistsError(f"a dataset named {name!r} is already registered at {dest} (use --force)")
+    check_self_contained(source, max_bytes)
     dataset = read_dataset(source)
     replay: ReplayReport | None = None
     filled = False

@@ -31,7 +31,9 @@ def create_dataset(
 ) -> Dataset:
     """Register a robomimic-layout HDF5 file that is on the server (checked, copied, segmented)."""
     try:
-        return register_dataset(session, body.path, settings.data_dir, name=body.name)
+        return register_dataset(
+            session, body.path, settings.data_dir, name=body.name, max_bytes=settings.max_dataset_gb << 30
+        )
     except DatasetExistsError as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
     except (DatasetFormatError, OSError) as exc:
@@ -66,7 +68,9 @@ def upload_dataset(
                 if written > limit:
                     raise HTTPException(413, f"upload exceeds {settings.max_upload_mb} MB")
                 out.write(chunk)
-        return register_dataset(session, tmp, settings.data_dir, name=name or stem)
+        return register_dataset(
+            session, tmp, settings.data_dir, name=name or stem, max_bytes=settings.max_dataset_gb << 30
+        )
     except DatasetExistsError as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
     except (DatasetFormatError, OSError) as exc:
