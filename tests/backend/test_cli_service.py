@@ -39,7 +39,7 @@ def test_upgrade_seed_import(env: Path, demo_file: Path) -> None:
     db = env / "phirl.db"
     first = runner.invoke(app, ["seed", "--demos", "6"])
     assert first.exit_code == 0 and "token (shown once)" in first.output
-    assert "http://127.0.0.1:8000/?token=phirl_" in first.output  # the annotator's sign-in link
+    assert "http://127.0.0.1:8000/#token=phirl_" in first.output  # the annotator's sign-in link
     assert len(list((env / "clips" / "demo-fastlift-mh").glob("demo_*/seg_*.mp4"))) == 6 * 10
     again = runner.invoke(app, ["seed", "--demos", "6"])
     assert again.exit_code == 0 and "already seeded" in again.output and "token" not in again.output
