@@ -51,6 +51,7 @@ from phirl.common import streams
 from phirl.common.collector import WorkerCollector, policy_params
 from phirl.common.collector import supports as collector_supports
 from phirl.common.demo_reset import DemoStateReset
+from phirl.common.limits import check_round_size
 from phirl.common.recorder import TransitionRecorder
 from phirl.common.types import Transitions
 from phirl.common.vec_env import EpisodePool, GroupedSubprocVecEnv, subproc_vec_env
@@ -353,6 +354,7 @@ class Trainer:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {config.collector!r}")
         if config.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0 (0: none), got {config.eval_episodes}")
+        check_round_size(config.n_envs, config.ppo.n_steps)
         self.config = config
         self.out = Path(out)
         torch.set_num_threads(max(1, config.torch_threads))

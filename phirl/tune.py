@@ -305,7 +305,26 @@ class TuneSpec:
             pruner=pruner,
         )
         spec.check_seeds(spec.train_config({p.name: p.example() for p in spec.params}))
+        spec._check_largest_round()
         return spec
+
+    def _check_largest_round(self) -> None:
+        """The largest round any trial can draw fits :data:`phirl.train.MAX_ROUND_TRANSITIONS`."""
+        from phirl.common.limits import check_round_size
+
+        def largest(name: str) -> int | None:
+            for p in self.params:
+                if p.name == name:
+                    return int(max(p.choices) if p.choices is not None else p.high)  # type: ignore[arg-type]
+            return None
+
+        example = self.train_config({p.name: p.example() for p in self.params})
+        n_envs = largest("n_envs") or example.n_envs
+        n_steps = largest("ppo.n_steps") or example.ppo.n_steps
+        try:
+            check_round_size(n_envs, n_steps)
+        except ValueError as exc:
+            raise TuneSpecError(f"the search's largest round: {exc}") from exc
 
     def fingerprint(self) -> str:
         """What makes two runs of a study the same study: everything but ``trials``."""

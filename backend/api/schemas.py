@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from backend.db.models import Choice, Mode, Role, Source
 from phirl.algos import NEEDS_PREFERENCES, NEEDS_PROGRESS
+from phirl.common.limits import check_round_size
 from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
 
 #: Progress on the 0-100 scale; NaN and infinities are refused.
@@ -393,6 +394,7 @@ class TrainJob(_LabelledJob):
     def _online_for_phirl(self) -> TrainJob:
         if self.online.every and self.algo != "phirl":
             raise ValueError("online labelling (online.every > 0) is a phirl option")
+        check_round_size(self.n_envs, self.ppo.n_steps)  # a worker's memory (phirl.train)
         return self
 
 
