@@ -4,7 +4,8 @@
 reference's): means, sample standard deviations (ddof 1), Welch's t-test, the confidence
 interval of the difference of means, Hedges' g and the seeds per arm a study would need to detect
 the effect it saw. :func:`paired` does the same for runs paired by seed, and
-:func:`power_two_sample` is the power of the two-sample t-test behind ``seeds_needed``.
+:func:`describe` gives one sample's mean, sd and t-interval; :func:`power_two_sample` is the
+power of the two-sample t-test behind ``seeds_needed``.
 
 Nothing here raises on a sample too small to say anything: those fields are None.
 """
@@ -70,6 +71,26 @@ def seeds_needed(
     ns = np.arange(2, cap + 1)
     enough = np.nonzero(np.asarray(power_two_sample(d, ns, alpha)) >= power)[0]
     return int(ns[enough[0]]) if enough.size else None
+
+
+def describe(a: Sequence[float], alpha: float = 0.05) -> dict[str, Any]:
+    """One sample: ``n``, ``mean``, ``std`` (ddof 1) and the ``1 - alpha`` t-interval of the mean.
+
+    ``ci_low``/``ci_high`` are ``mean +- t_{1-alpha/2, n-1} * std / sqrt(n)``; None below two values.
+    """
+    x = _finite(a)
+    n = int(x.size)
+    out: dict[str, Any] = {
+        "n": n,
+        "mean": float(x.mean()) if n else None,
+        "std": float(x.std(ddof=1)) if n > 1 else None,
+        "ci_low": None,
+        "ci_high": None,
+    }
+    if n > 1:
+        half = float(stats.t.ppf(1 - alpha / 2, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n)
+        out.update(ci_low=float(x.mean()) - half, ci_high=float(x.mean()) + half)
+    return out
 
 
 def compare(a: Sequence[float], b: Sequence[float], alpha: float = 0.05) -> dict[str, Any]:

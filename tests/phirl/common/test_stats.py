@@ -110,3 +110,15 @@ def test_paired_by_hand() -> None:
     assert paired([], [])["n"] == 0 and paired([], [])["diff"] is None
     with pytest.raises(ValueError, match="same length"):
         paired([1.0, 2.0], [1.0])
+
+
+def test_describe_against_hand_computed_values() -> None:
+    from phirl.common.stats import describe
+
+    got = describe([0.69, 0.75, 0.5])
+    mean = (0.69 + 0.75 + 0.5) / 3  # 0.6467
+    sd = math.sqrt(sum((v - mean) ** 2 for v in (0.69, 0.75, 0.5)) / 2)  # 0.1305
+    half = 4.302652729911275 * sd / math.sqrt(3)  # t_{0.975, 2}
+    assert got["n"] == 3 and math.isclose(got["mean"], mean) and math.isclose(got["std"], sd)
+    assert math.isclose(got["ci_low"], mean - half) and math.isclose(got["ci_high"], mean + half)
+    assert describe([1.0]) == {"n": 1, "mean": 1.0, "std": None, "ci_low": None, "ci_high": None}
