@@ -24,6 +24,10 @@ FirstSeed = Annotated[int, Field(ge=0, le=2**32 - 1_000_001)]
 ServerPath = Annotated[str, Field(min_length=1, max_length=4096, pattern=r"^[^\x00]+$")]
 
 
+#: Names and other short text: no control characters (Postgres refuses NUL in text: a 500 before).
+PRINTABLE = r"^[^\x00-\x1f\x7f]*$"
+
+
 class ORM(BaseModel):
     """A response read from ORM attributes."""
 
@@ -34,7 +38,9 @@ class DatasetCreate(BaseModel):
     """Register a file that is already on the server."""
 
     path: ServerPath = Field(description="Server-side path of a robomimic-layout HDF5 file.")
-    name: str | None = Field(default=None, max_length=100, description="Default: the file's stem.")
+    name: str | None = Field(
+        default=None, min_length=1, max_length=100, pattern=PRINTABLE, description="Default: the file's stem."
+    )
 
 
 class DatasetOut(ORM):
@@ -73,7 +79,7 @@ class SegmentOut(ORM):
 class AnnotatorCreate(BaseModel):
     """A new account."""
 
-    name: str = Field(min_length=1, max_length=100)
+    name: str = Field(min_length=1, max_length=100, pattern=PRINTABLE)
     role: Role = Role.annotator
 
 
@@ -101,11 +107,11 @@ class TokenOut(BaseModel):
 class CampaignCreate(BaseModel):
     """A new campaign: a seeded random ``fraction`` of the dataset's demos, or ``demo_names``."""
 
-    name: str = Field(min_length=1, max_length=200)
+    name: str = Field(min_length=1, max_length=200, pattern=PRINTABLE)
     dataset_id: Id
     mode: Mode = Mode.progress
     fraction: float | None = Field(default=None, gt=0.0, le=1.0)
-    demo_names: list[Annotated[str, Field(max_length=100)]] | None = Field(
+    demo_names: list[Annotated[str, Field(max_length=100, pattern=PRINTABLE)]] | None = Field(
         default=None, min_length=1, max_length=100_000
     )
     seed: int = Field(default=0, ge=0, le=INT_MAX)
@@ -231,7 +237,10 @@ class LabelImport(BaseModel):
     labels: dict[str, Any] | None = None
     path: ServerPath | None = None
     annotator_name: str | None = Field(
-        default=None, max_length=100, description="Whose labels these are (created as an annotator if new)."
+        default=None,
+        max_length=100,
+        pattern=PRINTABLE,
+        description="Whose labels these are (created as an annotator if new).",
     )
     source: Source = Source.human
 
@@ -404,7 +413,7 @@ class RenderJob(_Strict):
     kind: Literal["render"]
     dataset_id: Id
     size: int = Field(default=256, ge=16, le=1024, multiple_of=2)
-    camera: str = Field(default="agentview", min_length=1, max_length=100)
+    camera: str = Field(default="agentview", min_length=1, max_length=100, pattern=PRINTABLE)
 
 
 class EvaluateJob(_Strict):
@@ -518,7 +527,7 @@ class ExperimentCreate(_Strict):
     a training job (``base`` and ``per_method`` hold its :class:`TrainJob` settings).
     """
 
-    name: str = Field(min_length=1, max_length=200)
+    name: str = Field(min_length=1, max_length=200, pattern=PRINTABLE)
     datasets: list[ExperimentDataset] = Field(min_length=1, max_length=20)
     methods: list[Algo] = Field(default_factory=lambda: ["phirl"], min_length=1, max_length=6)
     seeds: list[Annotated[int, Field(ge=0, le=INT_MAX)]] = Field(

@@ -245,51 +245,79 @@ def read_dataset(path: str | os.PathLike[str], *, load_obs: bool = True) -> Demo
             raise DatasetFormatError(f"{path}: 'data' has no 'env_args' attribute (not a robomimic file)")
         try:
             env_args = json.loads(data.attrs["env_args"])
-        except (TypeError, json.JSONDecodeError) as exc:
+        except (TypeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise DatasetFormatError(f"{path}: 'data.attrs[env_args]' is not JSON ({exc})") from exc
+        if not isinstance(env_args, dict) or not isinstance(env_args.get("env_kwargs", {}), dict):
+            raise DatasetFormatError(f"{path}: 'data.attrs[env_args]' must be a JSON object (env_kwargs too)")
         names = sorted((k for k in data if isinstance(data[k], h5py.Group)), key=demo_sort_key)
         if not names:
             raise DatasetFormatError(f"{path}: 'data' holds no demos")
         demos = []
         for name in names:
-            g = data[name]
             where = f"{path}: data/{name}"
-            actions = np.asarray(_require(g, "actions", where))
-            states = np.asarray(_require(g, "states", where))
-            n = actions.shape[0]
-            rewards = np.asarray(g["rewards"]) if "rewards" in g else np.zeros(n)
-            dones = np.asarray(g["dones"]) if "dones" in g else np.zeros(n, dtype=np.int64)
-            if states.shape[0] != n:
-                raise DatasetFormatError(f"{where}: {states.shape[0]} states but {n} actions")
-            obs: dict[str, np.ndarray] = {}
-            next_obs: dict[str, np.ndarray] = {}
-            if load_obs:
-                for group, out in (("obs", obs), ("next_obs", next_obs)):
-                    if group in g:
-                        for key in g[group]:
-                            out[key] = np.asarray(g[group][key])
-            model_file = g.attrs.get("model_file", "")
-            operator = g.attrs.get("operator")
-            reset_seed = g.attrs.get("reset_seed")
-            demos.append(
-                Demo(
-                    name=name,
-                    states=states,
-                    actions=actions,
-                    rewards=rewards,
-                    dones=dones,
-                    obs=obs,
-                    next_obs=next_obs,
-                    model_file=model_file.decode() if isinstance(model_file, bytes) else str(model_file),
-                    operator=None if operator is None else str(operator),
-                    reset_seed=None if reset_seed is None else int(reset_seed),
-                )
-            )
+            try:
+                demos.append(_read_demo(data[name], name, where, load_obs))
+            except DatasetFormatError:
+                raise
+            except (TypeError, ValueError, KeyError, OSError) as exc:  # odd dtypes, broken chunks
+                raise DatasetFormatError(f"{where}: unreadable ({type(exc).__name__}: {exc})") from exc
         masks: dict[str, list[str]] = {}
         if "mask" in f:
             for key in f["mask"]:
                 masks[key] = [n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][key][()]]
     return DemoDataset(env_args=env_args, demos=demos, masks=masks)
+
+
+def _array(group: h5py.Group, key: str, where: str, ndim: int, rows: int | None = None) -> np.ndarray:
+    """``group[key]`` as a numeric array of ``ndim`` dimensions (and ``rows`` rows), else refused."""
+    item = _require(group, key, where)
+    if not isinstance(item, h5py.Dataset):
+        raise DatasetFormatError(f"{where}/{key}: a group where an array belongs")
+    if item.ndim != ndim or item.dtype.kind not in "biuf":
+        raise DatasetFormatError(
+            f"{where}/{key}: a {ndim}-d numeric array expected, got {item.shape} {item.dtype}"
+        )
+    if rows is not None and item.shape[0] != rows:
+        raise DatasetFormatError(f"{where}/{key}: {item.shape[0]} rows but {rows} actions")
+    return np.asarray(item)
+
+
+def _read_demo(g: h5py.Group, name: str, where: str, load_obs: bool) -> Demo:
+    actions = _array(g, "actions", where, 2)
+    n = actions.shape[0]
+    states = _array(g, "states", where, 2)
+    if states.shape[0] != n:
+        raise DatasetFormatError(f"{where}: {states.shape[0]} states but {n} actions")
+    rewards = _array(g, "rewards", where, 1, n) if "rewards" in g else np.zeros(n)
+    dones = _array(g, "dones", where, 1, n) if "dones" in g else np.zeros(n, dtype=np.int64)
+    obs: dict[str, np.ndarray] = {}
+    next_obs: dict[str, np.ndarray] = {}
+    if load_obs:
+        for group, out in (("obs", obs), ("next_obs", next_obs)):
+            if group not in g:
+                continue
+            if not isinstance(g[group], h5py.Group):
+                raise DatasetFormatError(f"{where}/{group}: an array where a group of keys belongs")
+            for key in g[group]:
+                item = g[group][key]
+                if not isinstance(item, h5py.Dataset) or item.ndim < 1 or item.shape[0] != n:
+                    raise DatasetFormatError(f"{where}/{group}/{key}: an array of {n} rows expected")
+                out[key] = np.asarray(item)
+    model_file = g.attrs.get("model_file", "")
+    operator = g.attrs.get("operator")
+    reset_seed = g.attrs.get("reset_seed")
+    return Demo(
+        name=name,
+        states=states,
+        actions=actions,
+        rewards=rewards,
+        dones=dones,
+        obs=obs,
+        next_obs=next_obs,
+        model_file=model_file.decode() if isinstance(model_file, bytes) else str(model_file),
+        operator=None if operator is None else str(operator),
+        reset_seed=None if reset_seed is None else int(reset_seed),
+    )
 
 
 def read_reset_seeds(path: str | os.PathLike[str]) -> list[int] | None:

@@ -54,10 +54,22 @@ class ImportReport:
         self.decreasing += sum(s.end_progress < s.start_progress for s in demo.segments)
 
 
+#: Largest step index accepted (what a database INTEGER holds).
+MAX_STEP = 2**31 - 1
+
+
 def _number(value: object, where: str, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise LabelFormatError(f"{where}: '{name}' must be a finite number, got {value!r}")
-    return float(value)
+    shown = (
+        repr(value) if len(repr(value)) <= 40 else f"{repr(value)[:30]}... ({len(repr(value))} characters)"
+    )
+    try:
+        ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+        number = float(value) if ok else math.nan  # type: ignore[arg-type]
+    except OverflowError:  # an integer too large for a float (a 4,000-digit step)
+        ok = False
+    if not ok or abs(number) > 1e15:
+        raise LabelFormatError(f"{where}: '{name}' must be a finite number, got {shown}")
+    return number
 
 
 def parse_segments(payload: object, where: str) -> list[Segment]:
@@ -73,8 +85,10 @@ def parse_segments(payload: object, where: str) -> list[Segment]:
         if missing:
             raise LabelFormatError(f"{at}: missing {', '.join(missing)}")
         start, end = (_number(item[k], at, k) for k in ("start_step", "end_step"))
-        if start != int(start) or end != int(end) or start < 0 or end < start:
-            raise LabelFormatError(f"{at}: steps must be whole numbers with 0 <= start_step <= end_step")
+        if start != int(start) or end != int(end) or start < 0 or end < start or end > MAX_STEP:
+            raise LabelFormatError(
+                f"{at}: steps must be whole numbers with 0 <= start_step <= end_step <= {MAX_STEP}"
+            )
         p0, p1 = (_number(item[k], at, k) for k in ("start_progress", "end_progress"))
         for name, p in (("start_progress", p0), ("end_progress", p1)):
             if not 0.0 <= p <= 100.0:
@@ -87,8 +101,10 @@ def read_file(path: str | os.PathLike[str]) -> DemoProgress:
     """Read one ``demo_N.json`` file; the demo name is the file's stem."""
     path = Path(path)
     try:
-        payload = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+        payload = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise LabelFormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+    except (json.JSONDecodeError, ValueError) as exc:  # ValueError: an integer past Python's digit limit
         raise LabelFormatError(f"{path}: not valid JSON ({exc})") from exc
     return DemoProgress(demo=path.stem, segments=parse_segments(payload, str(path)))
 
