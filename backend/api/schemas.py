@@ -171,6 +171,8 @@ class LabelEditOut(ORM):
     old_value: float | None
     new_value: float | None
     at: datetime
+    #: Who made the change for the label's annotator (an import's researcher), else null.
+    by_id: int | None = None
 
 
 class ProgressOut(ORM):

@@ -248,6 +248,10 @@ class ProgressLabelEdit(Base):
     old_value: Mapped[float | None] = mapped_column(Float, nullable=True)
     new_value: Mapped[float | None] = mapped_column(Float, nullable=True)
     at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    #: Who made the change when it was not the label's annotator (an import: the researcher).
+    by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("annotators.id", ondelete="SET NULL"), nullable=True, default=None
+    )
     label: Mapped[ProgressLabel] = relationship(back_populates="history")
 
 

@@ -36,8 +36,9 @@ def add_progress_label(
     campaign_id: int | None = None,
     source: Source = Source.human,
     start_value: float | None = None,
+    by: Annotator | None = None,
 ) -> ProgressLabel:
-    """Store one label with its "created" history entry."""
+    """Store one label with its "created" history entry (``by``: who stored it for ``annotator``)."""
     label = ProgressLabel(
         segment_id=segment.id,
         annotator_id=annotator.id,
@@ -46,7 +47,11 @@ def add_progress_label(
         start_value=start_value,
         source=source,
     )
-    label.history.append(ProgressLabelEdit(action="created", old_value=None, new_value=value))
+    label.history.append(
+        ProgressLabelEdit(
+            action="created", old_value=None, new_value=value, by_id=by.id if by is not None else None
+        )
+    )
     session.add(label)
     session.flush()
     return label
@@ -71,8 +76,11 @@ def import_reference(
     labels: Mapping[str, DemoProgress],
     annotator: Annotator,
     source: Source = Source.human,
+    by: Annotator | None = None,
 ) -> int:
     """Store reference-format labels for ``dataset`` as ``annotator``'s; returns the label count.
+
+    ``by``: who imported them, recorded in each label's history when it is not ``annotator``.
 
     Segments with the file's own boundaries are added where the dataset lacks them. Everything is
     checked before anything is added; the caller's transaction makes the import all or nothing.
@@ -101,7 +109,13 @@ def import_reference(
                 session.flush()
                 existing[(seg.start_step, seg.end_step)] = segment
             add_progress_label(
-                session, segment, annotator, seg.end_progress, source=source, start_value=seg.start_progress
+                session,
+                segment,
+                annotator,
+                seg.end_progress,
+                source=source,
+                start_value=seg.start_progress,
+                by=by if by is not None and by.id != annotator.id else None,
             )
             count += 1
     return count

@@ -26,6 +26,7 @@ from backend.db.models import (
     Mode,
     ProgressLabel,
     Role,
+    Token,
 )
 from backend.services.label_writer import ProgressSubmission, ProgressWriter
 from backend.services.labels import (
@@ -195,12 +196,19 @@ def import_labels(dataset_id: PathId, body: LabelImport, session: SessionDep, wh
     owner = who
     if body.annotator_name and body.annotator_name != who.name:
         owner = session.scalar(select(Annotator).where(Annotator.name == body.annotator_name))
-        if owner is None:
+        if owner is None:  # a new import account: it holds labels, it cannot sign in
             owner = Annotator(name=body.annotator_name, role=Role.annotator)
             session.add(owner)
             session.flush()
+        elif session.scalar(select(Token.id).where(Token.annotator_id == owner.id).limit(1)) is not None:
+            # A person's account (it has had a token): nobody else may put labels in their name.
+            raise HTTPException(
+                status.HTTP_403_FORBIDDEN,
+                f"{body.annotator_name!r} is a person's account: import as yourself or name a new "
+                "import account",
+            )
     try:
-        count = import_reference(session, dataset, labels, owner, source=body.source)
+        count = import_reference(session, dataset, labels, owner, source=body.source, by=who)
     except LabelImportError as exc:
         raise HTTPException(422, str(exc)) from exc
     return ImportOut(demos=len(labels), labels=count, annotator_id=owner.id)
