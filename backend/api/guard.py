@@ -8,9 +8,9 @@ body:
 
 1. refuses a declared ``Content-Length`` above the route's limit with 413 before reading a byte
    (a malformed one with 400);
-2. under ``/api``, refuses a missing, unknown or revoked bearer token with 401, and a caller
-   without the researcher role on the large-body routes (uploads, label imports) with 403, before
-   reading a byte; the token check is cached for a few seconds (the route's own check still runs
+2. refuses headers over 16 KiB in all with 431; under ``/api``, refuses a missing, unknown or
+   revoked bearer token with 401, and a caller without the researcher role on the large-body
+   routes (uploads, label imports) with 403, before reading a byte; the token check is cached for a few seconds (the route's own check still runs
    after, so a revoked token is refused there at once);
 3. counts the bytes as they stream in and answers 413 at the limit (chunked bodies, or a
    ``Content-Length`` that lies).
@@ -45,6 +45,8 @@ LABEL_BODY_LIMIT = 16 << 10
 TOKEN_TTL_S = 10.0
 #: Tokens remembered at most (the cache is emptied when full).
 TOKEN_CACHE_SIZE = 10_000
+#: Most bytes of request headers (names and values): a 1 MB Authorization header was served.
+MAX_HEADER_BYTES = 16 << 10
 
 _UPLOAD = re.compile(r"^/api/datasets/upload/?$")
 _IMPORT = re.compile(r"^/api/datasets/[^/]+/labels/import/?$")
@@ -78,6 +80,9 @@ class RequestGuard:
         """Check the request's size and caller, then pass it on (its body counted as it streams)."""
         if scope["type"] != "http":
             await self.app(scope, receive, send)
+            return
+        if sum(len(k) + len(v) for k, v in scope.get("headers", [])) > MAX_HEADER_BYTES:
+            await _answer(send, 431, f"request headers too large: at most {MAX_HEADER_BYTES >> 10} KiB")
             return
         headers = _headers(scope)
         path: str = scope["path"]

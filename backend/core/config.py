@@ -24,7 +24,9 @@ class Settings(BaseSettings):
     #: ``postgresql+psycopg://user@host:5432/db``.
     database_url: str | None = None
     #: Bootstraps the first admin when the database has none (the token itself, kept hashed).
-    admin_token: str | None = None
+    #: At least 16 characters (a guessable admin token is the whole service's): e.g.
+    #: ``python3 -c "import secrets; print('phirl_' + secrets.token_urlsafe(32))"``.
+    admin_token: str | None = Field(default=None, min_length=16)
     #: Largest accepted upload, in megabytes (MiB); refused from its declared size, before reading.
     max_upload_mb: int = Field(default=512, ge=1)
     #: Most data a dataset file may declare (every array's uncompressed size, summed), in GiB:

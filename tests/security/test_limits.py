@@ -173,3 +173,22 @@ def test_other_requests_are_not_slowed_by_a_refused_flood(served: Served) -> Non
         honest.close()
         for sock in socks:
             sock.close()
+
+
+def test_huge_headers_are_refused(served: Served) -> None:
+    head = f"GET /api/datasets HTTP/1.1\r\nHost: t\r\nAuthorization: Bearer {'x' * (64 << 10)}\r\n\r\n"
+    with served.connect() as sock:
+        sock.sendall(head.encode())
+        answer = sock.recv(65536)
+    # uvicorn's parser or the guard: either way a 4xx at once, never served
+    assert answer.split(b" ")[1] in (b"400", b"431"), answer[:100]
+
+
+def test_a_short_admin_token_is_refused_at_start() -> None:
+    import pytest
+    from pydantic import ValidationError
+
+    from backend.core.config import Settings
+
+    with pytest.raises(ValidationError, match="admin_token"):
+        Settings(admin_token="admin")
