@@ -10,8 +10,9 @@ body:
    (a malformed one with 400);
 2. refuses headers over 16 KiB in all with 431; under ``/api``, refuses a missing, unknown or
    revoked bearer token with 401, and a caller without the researcher role on the large-body
-   routes (uploads, label imports) with 403, before reading a byte; the token check is cached for a few seconds (the route's own check still runs
-   after, so a revoked token is refused there at once);
+   routes (uploads, label imports) with 403, before reading a byte; the token check is cached
+   for a few seconds (the route's own check still runs after, so a revoked token is refused
+   there at once);
 3. counts the bytes as they stream in and answers 413 at the limit (chunked bodies, or a
    ``Content-Length`` that lies).
 
