@@ -8,6 +8,8 @@ x-phirl: &phirl
     PHIRL_DATABASE_URL: postgresql+psycopg://phirl:phirl@postgres:5432/phirl
     PHIRL_BROKER_URL: redis://redis:6379/0
     PHIRL_DATA_DIR: /data
+    # Server paths (dataset registration, label import, clip folders) only under the data volume.
+    PHIRL_IMPORT_ROOTS: /data
     PHIRL_ADMIN_TOKEN: ${PHIRL_ADMIN_TOKEN:?set PHIRL_ADMIN_TOKEN (any long random string)}
   volumes:
     - data:/data

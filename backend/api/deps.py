@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from pathlib import Path as FilePath
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Path, Request, status
@@ -72,3 +73,18 @@ def require(*roles: Role) -> Callable[[Annotator], Annotator]:
 
 Admin = Annotated[Annotator, Depends(require(Role.admin))]
 Researcher = Annotated[Annotator, Depends(require(Role.admin, Role.researcher))]
+
+
+def server_path(settings: Settings, raw: str) -> str:
+    """A server path a request names, if it lies under ``PHIRL_IMPORT_ROOTS`` (when set).
+
+    Outside them the answer is the same 400 whether the path exists or not, and does not repeat
+    the path, so a caller learns nothing about the disk.
+    """
+    roots = settings.roots
+    if not roots:
+        return raw
+    resolved = FilePath(raw).expanduser().resolve()
+    if not any(resolved.is_relative_to(root) for root in roots):
+        raise HTTPException(status.HTTP_400_BAD_REQUEST, "server paths must lie under PHIRL_IMPORT_ROOTS")
+    return str(resolved)

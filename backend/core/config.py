@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -27,6 +28,11 @@ class Settings(BaseSettings):
     #: At least 16 characters (a guessable admin token is the whole service's): e.g.
     #: ``python3 -c "import secrets; print('phirl_' + secrets.token_urlsafe(32))"``.
     admin_token: str | None = Field(default=None, min_length=16)
+    #: Folders whose files may be named by server path (dataset registration, label import, clip
+    #: folders), separated by the OS's path separator (``:``). Empty: any path the service can
+    #: read (a single-user machine). Set it wherever others can call the API: a path outside them
+    #: is refused with the same answer whether or not it exists, so nobody can probe the disk.
+    import_roots: str = ""
     #: Largest accepted upload, in megabytes (MiB); refused from its declared size, before reading.
     max_upload_mb: int = Field(default=512, ge=1)
     #: Most data a dataset file may declare (every array's uncompressed size, summed), in GiB:
@@ -77,6 +83,11 @@ class Settings(BaseSettings):
             prompt=self.vlm_prompt or DEFAULT_PROMPT,
             task=self.vlm_task,
         )
+
+    @property
+    def roots(self) -> list[Path]:
+        """``import_roots`` as resolved folders (empty: no restriction)."""
+        return [Path(r).expanduser().resolve() for r in self.import_roots.split(os.pathsep) if r.strip()]
 
     @property
     def resolved_database_url(self) -> str:

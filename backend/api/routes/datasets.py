@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, HTTPException, UploadFile, status
 from sqlalchemy import select
 
-from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep, SettingsDep
+from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep, SettingsDep, server_path
 from backend.api.schemas import DatasetCreate, DatasetOut, DemoOut, SegmentOut
 from backend.db.models import Dataset, Demo, Segment
 from backend.services.datasets import DatasetExistsError, register_dataset
@@ -32,7 +32,11 @@ def create_dataset(
     """Register a robomimic-layout HDF5 file that is on the server (checked, copied, segmented)."""
     try:
         return register_dataset(
-            session, body.path, settings.data_dir, name=body.name, max_bytes=settings.max_dataset_gb << 30
+            session,
+            server_path(settings, body.path),
+            settings.data_dir,
+            name=body.name,
+            max_bytes=settings.max_dataset_gb << 30,
         )
     except DatasetExistsError as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc

@@ -8,7 +8,15 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from fastapi.responses import JSONResponse, PlainTextResponse
 from sqlalchemy import select
 
-from backend.api.deps import Bearer, CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.deps import (
+    Bearer,
+    CurrentAnnotator,
+    PathId,
+    Researcher,
+    SessionDep,
+    SettingsDep,
+    server_path,
+)
 from backend.api.idempotency import IdempotencyKey, scoped_key
 from backend.api.routes.campaigns import get_campaign, labelling_campaign
 from backend.api.schemas import (
@@ -178,12 +186,14 @@ def _dataset(session: SessionDep, dataset_id: int) -> Dataset:
 @router.post(
     "/datasets/{dataset_id}/labels/import", response_model=ImportOut, status_code=status.HTTP_201_CREATED
 )
-def import_labels(dataset_id: PathId, body: LabelImport, session: SessionDep, who: Researcher) -> ImportOut:
+def import_labels(
+    dataset_id: PathId, body: LabelImport, session: SessionDep, settings: SettingsDep, who: Researcher
+) -> ImportOut:
     """Import reference-format progress labels (one transaction: all or nothing)."""
     dataset = _dataset(session, dataset_id)
     try:
         if body.path is not None:
-            labels, _report = read_labels(body.path)
+            labels, _report = read_labels(server_path(settings, body.path))
         else:
             labels = {
                 name: DemoProgress(demo=name, segments=parse_segments(payload, f"labels[{name!r}]"))

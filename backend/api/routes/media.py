@@ -8,7 +8,7 @@ from fastapi import APIRouter, HTTPException, status
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
-from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep, SettingsDep, server_path
 from backend.api.routes.datasets import get_or_404
 from backend.api.schemas import ServerPath
 from backend.db.models import Dataset, Demo, Segment
@@ -28,14 +28,14 @@ class ClipsLink(BaseModel):
 
 @router.post("/datasets/{dataset_id}/clips")
 def attach_clips(
-    dataset_id: PathId, body: ClipsLink, session: SessionDep, _who: Researcher
+    dataset_id: PathId, body: ClipsLink, session: SessionDep, settings: SettingsDep, _who: Researcher
 ) -> dict[str, int]:
     """Link a rendered clips folder to the dataset's segments (all of them, or none)."""
     dataset = session.get(Dataset, dataset_id)
     if dataset is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {dataset_id} not found")
     try:
-        return {"linked": link_clips(session, dataset, Path(body.dir))}
+        return {"linked": link_clips(session, dataset, Path(server_path(settings, body.dir)))}
     except (ClipsError, OSError) as exc:
         raise HTTPException(status.HTTP_400_BAD_REQUEST, str(exc)) from exc
 
