@@ -6,7 +6,7 @@ import csv
 import io
 from collections.abc import Mapping, Sequence
 
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from backend.db.models import (
@@ -57,11 +57,40 @@ def add_progress_label(
     return label
 
 
-def edit_progress_label(label: ProgressLabel, value: float) -> None:
-    """Change a label's value, keeping the old one in its history."""
-    label.history.append(ProgressLabelEdit(action="edited", old_value=label.value, new_value=value))
-    label.value = value
-    label.updated_at = utcnow()
+class LabelGoneError(RuntimeError):
+    """The label was undone while an edit waited for it."""
+
+
+def edit_progress_label(session: Session, label: ProgressLabel, value: float) -> None:
+    """Change a label's value, keeping the old one in its history, safe against concurrent edits.
+
+    A compare-and-set: the row changes only if it still holds the value (and time) this edit read;
+    otherwise it is read again and the edit retried, so every history entry's old value is the
+    value the edit replaced (16 concurrent edits used to record the same old value 15 times).
+    """
+    for _ in range(100):
+        old, stamp = label.value, label.updated_at
+        now = utcnow()
+        done = session.execute(
+            update(ProgressLabel)
+            .where(
+                ProgressLabel.id == label.id,
+                ProgressLabel.value == old,
+                ProgressLabel.updated_at.is_not_distinct_from(stamp),
+                ProgressLabel.deleted_at.is_(None),
+            )
+            .values(value=value, updated_at=now)
+            .execution_options(synchronize_session=False)
+        )
+        if done.rowcount == 1:  # type: ignore[attr-defined]
+            session.add(ProgressLabelEdit(label_id=label.id, action="edited", old_value=old, new_value=value))
+            session.flush()
+            session.refresh(label)
+            return
+        session.refresh(label)  # another edit came first: start from what it left
+        if label.deleted_at is not None:
+            raise LabelGoneError(f"label {label.id} was undone")
+    raise RuntimeError(f"label {label.id}: too many concurrent edits")
 
 
 def undo_progress_label(label: ProgressLabel) -> None:

@@ -38,6 +38,7 @@ from backend.db.models import (
 )
 from backend.services.label_writer import ProgressSubmission, ProgressWriter
 from backend.services.labels import (
+    LabelGoneError,
     LabelImportError,
     edit_progress_label,
     export_csv,
@@ -161,8 +162,10 @@ def edit_progress(
     label = _own_label(session, label_id, who, write=True)
     if label.deleted_at is not None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"label {label_id} was undone")
-    edit_progress_label(label, body.value)
-    session.flush()
+    try:
+        edit_progress_label(session, label, body.value)
+    except LabelGoneError as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
     return label_out(label)
 
 
