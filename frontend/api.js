@@ -34,6 +34,23 @@ export async function api(path, { method = "GET", body, headers = {} } = {}) {
   return data;
 }
 
+// Every row of a paged list: follows the X-Next-After cursor the server sets while rows remain.
+export async function apiAll(path) {
+  const rows = [];
+  let after = null;
+  do {
+    const sep = path.includes("?") ? "&" : "?";
+    const r = await fetch(`/api${path}${after === null ? "" : `${sep}after=${after}`}`, {
+      headers: { Authorization: `Bearer ${getToken()}` },
+    });
+    const data = await r.json();
+    if (!r.ok) throw new ApiError(r.status, typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail));
+    rows.push(...data);
+    after = r.headers.get("X-Next-After");
+  } while (after !== null);
+  return rows;
+}
+
 // Media need the token too, so they are fetched into object URLs (which also preloads them).
 const mediaCache = new Map();
 

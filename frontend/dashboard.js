@@ -1,6 +1,6 @@
 // The researcher dashboard: datasets, campaigns with live coverage, a form to create a campaign.
 
-import { api, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
+import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 
 const $ = (id) => document.getElementById(id);
 
@@ -126,12 +126,12 @@ async function showAgreement(campaign) {
 const COLOURS = ["#2457c5", "#c52457", "#1f9d55", "#b7791f", "#6b46c1", "#2c7a7b"];
 
 async function showDemo(campaign, demoName) {
-  const demos = await api(`/datasets/${campaign.dataset_id}/demos`);
+  const demos = await apiAll(`/datasets/${campaign.dataset_id}/demos`);
   const demo = demos.find((d) => d.name === demoName);
   if (!demo) throw new ApiError(404, `demo ${demoName} not found`);
   const [segments, labels] = await Promise.all([
     api(`/demos/${demo.id}/segments`),
-    api(`/campaigns/${campaign.id}/labels`),
+    apiAll(`/campaigns/${campaign.id}/labels`),
   ]);
   $("demo-view").hidden = false;
   $("demo-title").textContent = `${demoName} (${demo.length} steps): progress labels under the timeline`;
@@ -143,7 +143,7 @@ async function showDemo(campaign, demoName) {
     // no rendered clip: the timeline still shows the labels
   }
   // Each finished training job on this dataset: its learned reward g over the demo's frames.
-  const jobs = (await api("/jobs?status=succeeded")).filter(
+  const jobs = (await apiAll("/jobs?status=succeeded")).filter(
     (j) => j.kind === "train" && j.spec.dataset_id === campaign.dataset_id,
   );
   const curves = [];
@@ -244,7 +244,7 @@ async function refreshJobs(campaigns) {
     campaigns.filter((c) => c.mode === "preference").map((c) => [c.id, c.name]),
     true,
   );
-  const jobs = await api("/jobs");
+  const jobs = await apiAll("/jobs");
   const rows = jobs.map((j) => {
     const ds = datasets.find((d) => d.id === j.spec.dataset_id);
     const result = j.error

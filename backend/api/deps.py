@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from pathlib import Path as FilePath
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import Depends, HTTPException, Path, Request, status
+from fastapi import Depends, HTTPException, Path, Query, Request, Response, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy import Select
 from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
@@ -88,3 +89,45 @@ def server_path(settings: Settings, raw: str) -> str:
     if not any(resolved.is_relative_to(root) for root in roots):
         raise HTTPException(status.HTTP_400_BAD_REQUEST, "server paths must lie under PHIRL_IMPORT_ROOTS")
     return str(resolved)
+
+
+#: Rows a list answers at most by default, and at most when asked.
+PAGE_DEFAULT, PAGE_MAX = 1000, 10_000
+
+
+class Page:
+    """A list's page: ``limit`` rows from the cursor ``after`` (the last id of the previous page).
+
+    The answer is the same JSON array as ever; when more rows remain, the ``X-Next-After`` header
+    holds the cursor for the next page (``frontend/api.js``'s ``apiAll`` follows it).
+    """
+
+    def __init__(
+        self,
+        response: Response,
+        limit: Annotated[int, Query(ge=1, le=PAGE_MAX, description="Rows per page.")] = PAGE_DEFAULT,
+        after: Annotated[
+            int | None, Query(ge=0, le=2_147_483_647, description="X-Next-After of the previous page.")
+        ] = None,
+    ) -> None:
+        self.response, self.limit, self.after = response, limit, after
+
+    def apply(self, query: Select[Any], id_column: Any, newest_first: bool = False) -> Select[Any]:
+        """``query`` ordered by ``id_column`` from the cursor, one row more than a page."""
+        if self.after is not None:
+            query = query.where(id_column < self.after if newest_first else id_column > self.after)
+        order = id_column.desc() if newest_first else id_column
+        return query.order_by(order).limit(self.limit + 1)
+
+    def rows(
+        self, session: Session, query: Select[Any], id_column: Any, newest_first: bool = False
+    ) -> list[Any]:
+        """The page's rows; sets ``X-Next-After`` when another page follows."""
+        rows = list(session.scalars(self.apply(query, id_column, newest_first)))
+        if len(rows) > self.limit:
+            rows = rows[: self.limit]
+            self.response.headers["X-Next-After"] = str(rows[-1].id)
+        return rows
+
+
+PageDep = Annotated[Page, Depends()]

@@ -8,7 +8,15 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, HTTPException, UploadFile, status
 from sqlalchemy import select
 
-from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep, SettingsDep, server_path
+from backend.api.deps import (
+    CurrentAnnotator,
+    PageDep,
+    PathId,
+    Researcher,
+    SessionDep,
+    SettingsDep,
+    server_path,
+)
 from backend.api.schemas import DatasetCreate, DatasetOut, DemoOut, SegmentOut
 from backend.db.models import Dataset, Demo, Segment
 from backend.services.datasets import DatasetExistsError, register_dataset
@@ -96,10 +104,10 @@ def get_dataset(dataset_id: PathId, session: SessionDep, _who: CurrentAnnotator)
 
 
 @router.get("/datasets/{dataset_id}/demos", response_model=list[DemoOut])
-def list_demos(dataset_id: PathId, session: SessionDep, _who: CurrentAnnotator) -> list[Demo]:
-    """The dataset's demos."""
+def list_demos(dataset_id: PathId, session: SessionDep, _who: CurrentAnnotator, page: PageDep) -> list[Demo]:
+    """The dataset's demos, paged."""
     get_or_404(session, Dataset, dataset_id, "dataset")
-    return list(session.scalars(select(Demo).where(Demo.dataset_id == dataset_id).order_by(Demo.id)))
+    return page.rows(session, select(Demo).where(Demo.dataset_id == dataset_id), Demo.id)
 
 
 def segment_out(segment: Segment) -> SegmentOut:

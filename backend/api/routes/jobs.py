@@ -10,7 +10,7 @@ from fastapi import APIRouter, Body, HTTPException, Query, status
 from fastapi.responses import FileResponse
 from sqlalchemy import select
 
-from backend.api.deps import PathId, Researcher, SessionDep, SettingsDep
+from backend.api.deps import PageDep, PathId, Researcher, SessionDep, SettingsDep
 from backend.api.routes.datasets import get_or_404
 from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec, TrainJob, TuneJob
 from backend.db.models import Campaign, Dataset, Job, JobKind, JobStatus, Mode
@@ -160,13 +160,14 @@ def submit_job(
 def list_jobs(
     session: SessionDep,
     _who: Researcher,
+    page: PageDep,
     status_: Annotated[JobStatus | None, Query(alias="status")] = None,
 ) -> list[Job]:
-    """Every job, newest first (optionally of one status)."""
-    query = select(Job).order_by(Job.id.desc())
+    """Every job, newest first (optionally of one status), paged."""
+    query = select(Job)
     if status_ is not None:
         query = query.where(Job.status == status_)
-    return list(session.scalars(query))
+    return page.rows(session, query, Job.id, newest_first=True)
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut)

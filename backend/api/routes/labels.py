@@ -11,6 +11,7 @@ from sqlalchemy import select
 from backend.api.deps import (
     Bearer,
     CurrentAnnotator,
+    PageDep,
     PathId,
     Researcher,
     SessionDep,
@@ -111,32 +112,31 @@ async def submit_progress(
 
 @router.get("/labels/progress", response_model=list[ProgressOut])
 def my_progress_labels(
-    campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)], session: SessionDep, who: CurrentAnnotator
+    campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)],
+    session: SessionDep,
+    who: CurrentAnnotator,
+    page: PageDep,
 ) -> list[ProgressOut]:
-    """The caller's live labels in a campaign, newest first (what the app's undo walks back)."""
+    """The caller's live labels in a campaign, newest first (what the app's undo walks back), paged."""
     labelling_campaign(session, campaign_id, who, Mode.progress)
-    rows = session.scalars(
-        select(ProgressLabel)
-        .where(
-            ProgressLabel.campaign_id == campaign_id,
-            ProgressLabel.annotator_id == who.id,
-            ProgressLabel.deleted_at.is_(None),
-        )
-        .order_by(ProgressLabel.id.desc())
+    query = select(ProgressLabel).where(
+        ProgressLabel.campaign_id == campaign_id,
+        ProgressLabel.annotator_id == who.id,
+        ProgressLabel.deleted_at.is_(None),
     )
-    return [label_out(label) for label in rows]
+    return [label_out(label) for label in page.rows(session, query, ProgressLabel.id, newest_first=True)]
 
 
 @router.get("/campaigns/{campaign_id}/labels", response_model=list[ProgressOut])
-def campaign_progress_labels(campaign_id: PathId, session: SessionDep, who: Researcher) -> list[ProgressOut]:
-    """Every live progress label of a campaign (researchers; the dashboard's demo view)."""
+def campaign_progress_labels(
+    campaign_id: PathId, session: SessionDep, who: Researcher, page: PageDep
+) -> list[ProgressOut]:
+    """Every live progress label of a campaign (researchers; the dashboard's demo view), paged."""
     get_campaign(session, campaign_id, who)
-    rows = session.scalars(
-        select(ProgressLabel)
-        .where(ProgressLabel.campaign_id == campaign_id, ProgressLabel.deleted_at.is_(None))
-        .order_by(ProgressLabel.id)
+    query = select(ProgressLabel).where(
+        ProgressLabel.campaign_id == campaign_id, ProgressLabel.deleted_at.is_(None)
     )
-    return [label_out(label) for label in rows]
+    return [label_out(label) for label in page.rows(session, query, ProgressLabel.id)]
 
 
 def _own_label(session: SessionDep, label_id: int, who: Annotator, write: bool) -> ProgressLabel:
