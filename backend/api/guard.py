@@ -37,7 +37,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend.core.config import Settings
 from backend.core.security import hash_token
-from backend.db.models import Annotator, Role, Token
+from backend.db.models import Annotator, Role, Token, utcnow
 from backend.db.session import session_scope
 
 #: Label submits: a body is about 100 bytes.
@@ -136,7 +136,7 @@ class RequestGuard:
             return session.scalar(
                 select(Annotator.role)
                 .join(Token, Token.annotator_id == Annotator.id)
-                .where(Token.token_hash == digest, Token.revoked_at.is_(None), Annotator.active.is_(True))
+                .where(Token.token_hash == digest, Token.usable(utcnow()), Annotator.active.is_(True))
             )
 
 

@@ -98,10 +98,20 @@ class AnnotatorWithToken(AnnotatorOut):
     token: str
 
 
+class TokenCreate(BaseModel):
+    """Options of a new token."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    #: The token stops signing in this many days from now (null: never).
+    expires_in_days: int | None = Field(default=None, ge=1, le=3650)
+
+
 class TokenOut(BaseModel):
     """A new token, shown this once."""
 
     token: str
+    expires_at: datetime | None = None
 
 
 class CampaignCreate(BaseModel):

@@ -174,7 +174,14 @@ class Token(Base):
     token_hash: Mapped[str] = mapped_column(String(64), unique=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     revoked_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    #: After this the token no longer signs in (None: it never expires).
+    expires_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True, default=None)
     annotator: Mapped[Annotator] = relationship()
+
+    @classmethod
+    def usable(cls, now: Any) -> Any:
+        """The SQL condition of a token that signs in at ``now`` (a value or a bind parameter)."""
+        return cls.revoked_at.is_(None) & (cls.expires_at.is_(None) | (cls.expires_at > now))
 
 
 class Campaign(Base):

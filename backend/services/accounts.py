@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import datetime
+
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -17,10 +19,12 @@ def create_annotator(session: Session, name: str, role: Role) -> tuple[Annotator
     return annotator, issue_token(session, annotator)
 
 
-def issue_token(session: Session, annotator: Annotator, token: str | None = None) -> str:
-    """Add a token for ``annotator``; returns the plain token."""
+def issue_token(
+    session: Session, annotator: Annotator, token: str | None = None, expires_at: datetime | None = None
+) -> str:
+    """Add a token for ``annotator`` (valid until ``expires_at``, if given); returns the plain token."""
     token = token or new_token()
-    session.add(Token(annotator_id=annotator.id, token_hash=hash_token(token)))
+    session.add(Token(annotator_id=annotator.id, token_hash=hash_token(token), expires_at=expires_at))
     session.flush()
     return token
 
@@ -30,7 +34,7 @@ def annotator_for_token(session: Session, token: str) -> Annotator | None:
     return session.scalar(
         select(Annotator)
         .join(Token, Token.annotator_id == Annotator.id)
-        .where(Token.token_hash == hash_token(token), Token.revoked_at.is_(None), Annotator.active.is_(True))
+        .where(Token.token_hash == hash_token(token), Token.usable(utcnow()), Annotator.active.is_(True))
     )
 
 

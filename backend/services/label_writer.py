@@ -111,6 +111,7 @@ _CALLERS = (
     .where(
         _tokens.c.token_hash.in_(bindparam("hashes", expanding=True)),
         _tokens.c.revoked_at.is_(None),
+        _tokens.c.expires_at.is_(None) | (_tokens.c.expires_at > bindparam("now")),
         _annotators.c.active.is_(True),
     )
 )
@@ -429,7 +430,7 @@ class _BatchState:
         keys = sorted({s.idempotency_key for s in subs if s.idempotency_key is not None})
         who_of: dict[str, int] = {}
         replays: dict[tuple[int, str], Outcome] = {}
-        for r in conn.execute(_CALLERS, {"hashes": sorted(set(hashes)), "keys": keys}):
+        for r in conn.execute(_CALLERS, {"hashes": sorted(set(hashes)), "keys": keys, "now": utcnow()}):
             who_of[r.token_hash] = int(r.id)
             if r.key is not None:
                 replays[(int(r.id), r.key)] = Outcome(int(r.status_code), r.response)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from datetime import timedelta
+
 from fastapi import APIRouter, HTTPException, status
 from sqlalchemy import select
 
 from backend.api.deps import Admin, CurrentAnnotator, PathId, SessionDep
-from backend.api.schemas import AnnotatorCreate, AnnotatorOut, AnnotatorWithToken, TokenOut
-from backend.db.models import Annotator
+from backend.api.schemas import AnnotatorCreate, AnnotatorOut, AnnotatorWithToken, TokenCreate, TokenOut
+from backend.db.models import Annotator, utcnow
 from backend.services.accounts import create_annotator, issue_token, revoke_tokens
 
 router = APIRouter(tags=["annotators"])
@@ -39,12 +41,16 @@ def list_annotators(session: SessionDep, _admin: Admin) -> list[Annotator]:
 @router.post(
     "/annotators/{annotator_id}/tokens", response_model=TokenOut, status_code=status.HTTP_201_CREATED
 )
-def new_token(annotator_id: PathId, session: SessionDep, _admin: Admin) -> TokenOut:
-    """Issue another token for an account (shown once)."""
+def new_token(
+    annotator_id: PathId, session: SessionDep, _admin: Admin, body: TokenCreate | None = None
+) -> TokenOut:
+    """Issue another token for an account (shown once), optionally expiring after some days."""
     annotator = session.get(Annotator, annotator_id)
     if annotator is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"annotator {annotator_id} not found")
-    return TokenOut(token=issue_token(session, annotator))
+    days = body.expires_in_days if body is not None else None
+    expires = utcnow() + timedelta(days=days) if days else None
+    return TokenOut(token=issue_token(session, annotator, expires_at=expires), expires_at=expires)
 
 
 @router.delete("/annotators/{annotator_id}/tokens", status_code=status.HTTP_200_OK)
