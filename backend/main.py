@@ -49,6 +49,25 @@ def _finite(value: Any) -> Any:
     return value
 
 
+def _detail(text: str) -> dict[str, Any]:
+    return {
+        "description": text,
+        "content": {"application/json": {"schema": {"type": "object", "properties": {"detail": {}}}}},
+    }
+
+
+#: Answers every /api route may give (documented in the OpenAPI spec, which schemathesis checks).
+COMMON_RESPONSES: dict[int | str, dict[str, Any]] = {
+    400: _detail("malformed request (a header, a file, a path outside PHIRL_IMPORT_ROOTS)"),
+    401: _detail("missing, invalid, revoked or expired bearer token"),
+    403: _detail("the caller's role or membership does not allow it"),
+    404: _detail("no such row"),
+    409: _detail("conflicts with what is stored"),
+    413: _detail("request body over the route's limit (PHIRL_MAX_BODY_KB, ..._IMPORT_MB, ..._UPLOAD_MB)"),
+    431: _detail("request headers over 16 KiB"),
+    503: _detail("the database or broker is away for a moment; retry"),
+}
+
 #: A rejected input longer than this (as JSON) is described in a 422, not echoed.
 ECHO_LIMIT = 200
 
@@ -109,7 +128,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         with session_scope(app.state.session_factory) as session:
             bootstrap_admin(session, settings.admin_token)
 
-    api = APIRouter(prefix="/api")
+    # What any route may answer besides its own codes (the guard's refusals, auth, validation).
+    api = APIRouter(prefix="/api", responses=COMMON_RESPONSES)
 
     @api.get("/health", tags=["meta"])
     def health() -> dict[str, str]:

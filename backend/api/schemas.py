@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from backend.db.models import Choice, Mode, Role, Source
 from phirl.algos import NEEDS_PREFERENCES, NEEDS_PROGRESS
@@ -28,10 +28,22 @@ ServerPath = Annotated[str, Field(min_length=1, max_length=4096, pattern=r"^[^\x
 PRINTABLE = r"^[^\x00-\x1f\x7f]*$"
 
 
+def _utc(value: Any) -> Any:
+    """A stored time as UTC with its zone (SQLite hands datetimes back without one)."""
+    return value.replace(tzinfo=UTC) if isinstance(value, datetime) and value.tzinfo is None else value
+
+
 class ORM(BaseModel):
-    """A response read from ORM attributes."""
+    """A response read from ORM attributes; its times always carry their zone (UTC)."""
 
     model_config = ConfigDict(from_attributes=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _times_in_utc(cls, value: Any) -> Any:
+        if isinstance(value, list):
+            return [_utc(v) for v in value]
+        return _utc(value)
 
 
 class DatasetCreate(BaseModel):
@@ -590,7 +602,7 @@ class ExperimentRunOut(BaseModel):
     error: str | None
 
 
-class ExperimentOut(BaseModel):
+class ExperimentOut(ORM):
     """An experiment, where its runs are, and (``runs``) each of them."""
 
     id: int

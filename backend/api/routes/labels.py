@@ -227,7 +227,19 @@ def import_labels(
     return ImportOut(demos=len(labels), labels=count, annotator_id=owner.id)
 
 
-@router.get("/datasets/{dataset_id}/labels/export", response_model=None)
+@router.get(
+    "/datasets/{dataset_id}/labels/export",
+    response_model=None,
+    responses={
+        200: {
+            "description": "reference JSON (`{demo: [segments]}`), or CSV with `format=csv`",
+            "content": {
+                "application/json": {"schema": {"type": "object"}},
+                "text/csv": {"schema": {"type": "string"}},
+            },
+        }
+    },
+)
 def export_labels(
     dataset_id: PathId,
     session: SessionDep,
