@@ -76,7 +76,7 @@ class Running:
         t0 = time.monotonic()
         self.thread.join(timeout=seconds)
         assert not self.thread.is_alive(), f"the job did not stop within {seconds} s"
-        return time.monotonic() - t0
+        return time.monotonic() - t0  # 0.1-0.35 s measured beside a training study and CI
 
 
 def wait_until(predicate: Any, timeout: float = 60.0) -> None:
