@@ -49,6 +49,9 @@ TOKEN_CACHE_SIZE = 10_000
 #: Most bytes of request headers (names and values): a 1 MB Authorization header was served.
 MAX_HEADER_BYTES = 16 << 10
 
+_DIGITS = re.compile(r"[0-9]{1,19}")
+#: Headers that must come once: the guard and the app must agree on which value counts.
+_SINGLE = frozenset({"content-length", "authorization", "transfer-encoding"})
 _UPLOAD = re.compile(r"^/api/datasets/upload/?$")
 _IMPORT = re.compile(r"^/api/datasets/[^/]+/labels/import/?$")
 _LABELS = re.compile(r"^/api/labels/(progress|preference)/?$")
@@ -85,30 +88,33 @@ class RequestGuard:
         if sum(len(k) + len(v) for k, v in scope.get("headers", [])) > MAX_HEADER_BYTES:
             await _answer(send, 431, f"request headers too large: at most {MAX_HEADER_BYTES >> 10} KiB")
             return
-        headers = _headers(scope)
+        headers, repeated = _headers(scope)
+        if repeated:  # two Content-Length or Authorization headers: which one counts is ambiguous
+            await _answer(send, 400, f"repeated {repeated} header")
+            return
         path: str = scope["path"]
         limit, setting, large = self.limit_for(path)
         declared: int | None = None
         if "content-length" in headers:
             raw = headers["content-length"]
-            if not raw.isdigit() or len(raw) > 19:
+            if not _DIGITS.fullmatch(raw):
                 await _answer(send, 400, "malformed Content-Length header")
                 return
             declared = int(raw)
             if declared > limit:
                 await _answer(send, 413, _too_large(limit, setting))
                 return
-        has_body = bool(declared) or "chunked" in headers.get("transfer-encoding", "")
-        if has_body and path.startswith("/api/"):
+        # A body comes with a non-zero Content-Length or any Transfer-Encoding (its value's case
+        # varies: "Chunked" must count too); uvicorn serves HTTP/1.1 only, where nothing else can.
+        has_body = bool(declared) or "transfer-encoding" in headers
+        if has_body and path.startswith("/api/") and scope["method"] not in ("GET", "HEAD"):
             refusal = await self._identity(headers.get("authorization", ""), large)
             if refusal is not None:
                 status, detail = refusal
                 extra = [(b"www-authenticate", b"Bearer")] if status == 401 else []
                 await _answer(send, status, detail, extra)
                 return
-        if not has_body:
-            await self.app(scope, receive, send)
-            return
+        # Counted whatever the headers said: the limit holds even for a body they did not announce.
         await self.app(scope, _counting(receive, limit, setting), send)
 
     async def _identity(self, authorization: str, large: bool) -> tuple[int, str] | None:
@@ -140,16 +146,16 @@ class RequestGuard:
             )
 
 
-def _headers(scope: Scope) -> dict[str, str]:
+def _headers(scope: Scope) -> tuple[dict[str, str], str | None]:
+    """The request's headers by lower-case name, and the name of a guarded one sent twice."""
     out: dict[str, str] = {}
+    repeated = None
     for key, value in scope.get("headers", []):
         name = key.decode("latin-1").lower()
-        text = value.decode("latin-1")
-        # Two Content-Length headers that differ are a malformed request, never the smaller one.
-        if name == "content-length" and name in out and out[name] != text:
-            text = "conflicting"
-        out[name] = text
-    return out
+        if name in out and name in _SINGLE:
+            repeated = name
+        out[name] = value.decode("latin-1")
+    return out, repeated
 
 
 def _too_large(limit: int, setting: str) -> str:

@@ -175,7 +175,9 @@ def check_self_contained(path: str | os.PathLike[str], max_bytes: int = MAX_DECL
     """Refuse a file that reaches outside itself or declares too much data; else its declared size.
 
     Looks only at the file's metadata, before any data is read: external links (to other files),
-    datasets stored in external raw files or virtual datasets (both read other files), and the
+    soft links and arrays with several hard links (each name would be read, so a small file could
+    declare one array and have it read many times), datasets stored in external raw files or
+    virtual datasets (both read other files), and the
     declared uncompressed size of every dataset, summed: more than ``max_bytes``, or more than
     :data:`MAX_EXPANSION` times the file's size (chunks never written read back as fill values, so
     an 8 KB file can declare terabytes). Raises :class:`DatasetFormatError` naming the problem.
@@ -190,13 +192,18 @@ def check_self_contained(path: str | os.PathLike[str], max_bytes: int = MAX_DECL
     def link(name: str, value: Any) -> bool | None:
         if isinstance(value, h5py.ExternalLink):
             problem.append(f"{name}: an external link (to another file); not accepted")
+        elif isinstance(value, h5py.SoftLink):
+            # Read by path, a linked array is read once per link: 50 links to one array read 50x.
+            problem.append(f"{name}: a soft link; datasets must hold each array once")
         return True if problem else None
 
     def dataset(name: str, obj: Any) -> bool | None:
         nonlocal declared
         if not isinstance(obj, h5py.Dataset):
             return None
-        if obj.external:
+        if h5py.h5o.get_info(obj.id).rc > 1:
+            problem.append(f"{name}: an array reachable by several names (hard links); not accepted")
+        elif obj.external:
             problem.append(f"{name}: data stored in external files; not accepted")
         elif obj.is_virtual:
             problem.append(f"{name}: a virtual dataset (reads other files); not accepted")

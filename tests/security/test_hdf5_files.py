@@ -73,6 +73,28 @@ def test_a_file_that_is_not_self_contained_or_too_big_is_refused_unread(
     assert r.status_code == 400 and message in r.json()["detail"], (what, r.text)
 
 
+def _hard_links(f: h5py.File) -> None:
+    for i in range(1, 12):
+        del f[f"data/demo_{i}/actions"]
+        f[f"data/demo_{i}/actions"] = f["data/demo_0/actions"]  # one array, many names
+
+
+def _soft_links(f: h5py.File) -> None:
+    for i in range(1, 12):
+        del f[f"data/demo_{i}/states"]
+        f[f"data/demo_{i}/states"] = h5py.SoftLink("/data/demo_0/states")
+
+
+@pytest.mark.parametrize(("change", "says"), [(_hard_links, "hard links"), (_soft_links, "soft link")])
+def test_links_that_multiply_what_is_read_are_refused(
+    demo_file: Path, tmp_path: Path, change, says: str
+) -> None:  # type: ignore[no-untyped-def]
+    # a reviewer's 62 KB file declared 198 MiB but read 9.7 GiB through 50 links to one array
+    path = _copy_with(demo_file, tmp_path / "links.hdf5", change)
+    with pytest.raises(DatasetFormatError, match=says):
+        check_self_contained(path)
+
+
 def test_a_virtual_dataset_is_refused(demo_file: Path, tmp_path: Path) -> None:
     def virtual(f: h5py.File) -> None:
         layout = h5py.VirtualLayout(shape=(4,), dtype="f4")

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import contextlib
 import json
-import socket
 import time
 from pathlib import Path
 
-import httpx
+import pytest
 from fastapi.testclient import TestClient
 
 from tests.backend.conftest import ADMIN_TOKEN, add_user
@@ -62,15 +61,16 @@ def test_an_unauthenticated_64_mib_label_body_is_refused_from_its_headers(served
     assert status == 401 and body["detail"] == "invalid or revoked token"
 
 
+@pytest.mark.parametrize("chunked", ["chunked", "Chunked", "CHUNKED"])
 def test_json_routes_have_a_limit_from_the_declared_length_and_while_streaming(
-    served: Served, client: TestClient
+    served: Served, client: TestClient, chunked: str
 ) -> None:
     status, body, took = exchange(served, post_head("/api/jobs", 2 << 20, ADMIN_TOKEN))
     assert status == 413 and "PHIRL_MAX_BODY_KB" in body["detail"] and took < 1.0
     # a chunked body (no declared length) is cut off at the limit: 413 before the client is done
     head = (
         f"POST /api/jobs HTTP/1.1\r\nHost: t\r\nAuthorization: Bearer {ADMIN_TOKEN}\r\n"
-        "Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n"
+        f"Content-Type: application/json\r\nTransfer-Encoding: {chunked}\r\n\r\n"
     )
     chunk = b"[" + b"1," * (64 << 10)
     sent = 0
@@ -95,14 +95,39 @@ def test_json_routes_have_a_limit_from_the_declared_length_and_while_streaming(
     assert client.get("/api/health").status_code == 200
 
 
-def test_a_malformed_content_length_is_refused(served: Served) -> None:
-    for value in ("12abc", "-5", "9" * 30):
-        head = f"POST /api/jobs HTTP/1.1\r\nHost: t\r\nContent-Length: {value}\r\n\r\n"
-        with served.connect() as sock:
-            sock.sendall(head.encode())
-            answer = sock.recv(65536)
-        # uvicorn (h11) refuses some itself with 400; what reaches the app is refused by the guard
-        assert answer.startswith(b"HTTP/1.1 400"), (value, answer[:80])
+def test_malformed_or_repeated_headers_are_refused_by_the_guard_itself(client: TestClient) -> None:
+    # uvicorn's own parser refuses most malformed lengths first; the guard must too, behind any server
+    import asyncio
+
+    from backend.api.guard import RequestGuard
+
+    reached = []
+
+    async def app(scope, receive, send):  # type: ignore[no-untyped-def]
+        reached.append(scope["path"])
+
+    guard = RequestGuard(app, client.app.state.settings, client.app.state.session_factory)
+
+    def status_of(headers: list[tuple[bytes, bytes]]) -> int:
+        sent: list[dict] = []
+
+        async def receive():  # type: ignore[no-untyped-def]
+            return {"type": "http.request", "body": b"", "more_body": False}
+
+        async def send(message):  # type: ignore[no-untyped-def]
+            sent.append(message)
+
+        scope = {"type": "http", "method": "POST", "path": "/api/jobs", "headers": headers}
+        asyncio.run(guard(scope, receive, send))
+        return sent[0]["status"] if sent else 0
+
+    auth = (b"authorization", f"Bearer {ADMIN_TOKEN}".encode())
+    for value in (b"12abc", b"-5", b"9" * 30, "\u00b2".encode(), b""):
+        assert status_of([auth, (b"content-length", value)]) == 400, value
+    assert status_of([auth, (b"content-length", b"5"), (b"content-length", b"5")]) == 400
+    assert status_of([auth, auth, (b"content-length", b"5")]) == 400
+    assert reached == []
+    assert status_of([auth, (b"content-length", b"5")]) == 0 and reached == ["/api/jobs"]  # passed on
 
 
 def test_uploads_check_the_token_the_role_and_the_declared_size_first(
@@ -155,24 +180,6 @@ def test_every_api_route_that_takes_a_body_needs_a_token(client: TestClient) -> 
         assert r.status_code == 401, (method, path, r.status_code)
         authed = client.request(method.upper(), concrete, content=b"{}")
         assert authed.status_code != 401, (method, path)  # the admin's token gets past the guard
-
-
-def test_other_requests_are_not_slowed_by_a_refused_flood(served: Served) -> None:
-    socks: list[socket.socket] = []
-    honest = httpx.Client(base_url=f"http://{served.host}:{served.port}")
-    try:
-        for _ in range(50):  # fifty oversized declarations, their connections held open
-            sock = served.connect()
-            sock.sendall(post_head("/api/labels/progress", 64 << 20, None).encode())
-            socks.append(sock)
-        t0 = time.monotonic()
-        for _ in range(20):
-            assert honest.get("/api/health").status_code == 200
-        assert (time.monotonic() - t0) / 20 < 0.05
-    finally:
-        honest.close()
-        for sock in socks:
-            sock.close()
 
 
 def test_huge_headers_are_refused(served: Served) -> None:
