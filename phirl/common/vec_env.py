@@ -36,6 +36,21 @@ from phirl.common.env_worker import EnvBuildError, Pickled, seeded_env
 from phirl.common.env_worker import episode_worker as _episode_worker
 from phirl.common.env_worker import vec_worker as _worker
 
+#: How long a wait for an env process blocks in C before Python runs again (see :func:`_recv`).
+RECV_SLICE_S = 0.1
+
+
+def _recv(remote: Any) -> Any:
+    """``remote.recv()``, waiting in slices so the waiting thread stays interruptible.
+
+    A plain ``recv`` blocks in C for as long as the env process takes (a whole rollout: seconds);
+    an exception raised into the thread meanwhile (a job's cancel, ``worker.runner``) would wait
+    for it. Polling in slices of :data:`RECV_SLICE_S` lets it land within that.
+    """
+    while not remote.poll(RECV_SLICE_S):
+        pass
+    return remote.recv()
+
 
 def available_cores(cgroup_root: str | os.PathLike[str] = "/sys/fs/cgroup") -> int:
     """CPUs this process may use: its affinity, capped by a cgroup v2 (or v1) CPU quota."""
@@ -124,7 +139,7 @@ class GroupedSubprocVecEnv(VecEnv):
             work.close()
         for remote in self.remotes:
             remote.send(("get_spaces", None))
-        answers = [remote.recv() for remote in self.remotes]
+        answers = [_recv(remote) for remote in self.remotes]
         failed = [a for a in answers if isinstance(a, EnvBuildError)]
         if failed:
             for process in self.processes:
@@ -143,7 +158,7 @@ class GroupedSubprocVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         """Gather the step results, in env order."""
-        results = [r for remote in self.remotes for r in remote.recv()]
+        results = [r for remote in self.remotes for r in _recv(remote)]
         self.waiting = False
         obs, rews, dones, infos, self.reset_infos = zip(*results, strict=True)  # type: ignore[assignment]
         return _stack_obs(obs, self.observation_space), np.stack(rews), np.stack(dones), infos  # type: ignore[return-value]
@@ -169,7 +184,7 @@ class GroupedSubprocVecEnv(VecEnv):
         parts = []
         try:
             for remote in self.remotes:
-                parts.append(remote.recv())
+                parts.append(_recv(remote))
         except BaseException:
             self._broken = True
             raise
@@ -181,7 +196,7 @@ class GroupedSubprocVecEnv(VecEnv):
         """Reset every env with its pending seed and options (used once, as in SB3)."""
         for remote, group in zip(self.remotes, self.groups, strict=True):
             remote.send(("reset", [(self._seeds[i], self._options[i]) for i in group]))
-        results = [r for remote in self.remotes for r in remote.recv()]
+        results = [r for remote in self.remotes for r in _recv(remote)]
         obs, self.reset_infos = zip(*results, strict=True)  # type: ignore[assignment]
         self._reset_seeds()
         self._reset_options()
@@ -201,7 +216,7 @@ class GroupedSubprocVecEnv(VecEnv):
             return
         if self.waiting:
             for remote in self.remotes:
-                remote.recv()
+                _recv(remote)
         _shut_down(self.remotes, self.processes)
         self.closed = True
 
@@ -209,7 +224,7 @@ class GroupedSubprocVecEnv(VecEnv):
         """Each env's ``render()``."""
         for remote in self.remotes:
             remote.send(("render", None))
-        return [img for remote in self.remotes for img in remote.recv()]
+        return [img for remote in self.remotes for img in _recv(remote)]
 
     def _ask(self, cmd: str, indices: VecEnvIndices, *data: Any) -> list[Any]:
         """Send ``cmd`` to the processes holding ``indices``; answers in the order of ``indices``."""
@@ -220,14 +235,14 @@ class GroupedSubprocVecEnv(VecEnv):
             per.setdefault(g, []).append(j)
         for g, local in per.items():
             self.remotes[g].send((cmd, (*data, local)))
-        answers = {g: iter(self.remotes[g].recv()) for g in per}
+        answers = {g: iter(_recv(self.remotes[g])) for g in per}
         return [next(answers[self._where[i][0]]) for i in wanted]
 
     def has_attr(self, attr_name: str) -> bool:
         """Whether every env has ``attr_name``."""
         for remote in self.remotes:
             remote.send(("has_attr", attr_name))
-        return all([remote.recv() for remote in self.remotes])
+        return all([_recv(remote) for remote in self.remotes])
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """An attribute of each env (see ``VecEnv``)."""
@@ -278,7 +293,7 @@ class EpisodePool:
         for remote in venv.remotes:
             remote.send(("eval_env", Pickled(env_fn)))
         for remote in venv.remotes:
-            remote.recv()
+            _recv(remote)
         pool.closed = False
         return pool
 
@@ -365,7 +380,7 @@ class EpisodePool:
             finished = 0
             while busy:
                 for remote in wait(list(busy)):
-                    answer = remote.recv()
+                    answer = _recv(remote)
                     owed.discard(remote)
                     results[busy.pop(remote)] = (float(answer[0]), bool(answer[1]))
                     finished += 1
@@ -380,7 +395,7 @@ class EpisodePool:
         """Read the answers still owed (a run stopped part-way), so the pipes stay in step."""
         for remote in owed:
             try:
-                remote.recv()
+                _recv(remote)
             except (EOFError, OSError):
                 if self._prefix:
                     self._venv._broken = True  # a process died: close() terminates the rest
@@ -401,7 +416,7 @@ class EpisodePool:
         while busy:
             for remote in wait(list(busy)):
                 state = busy[remote]
-                answer = remote.recv()
+                answer = _recv(remote)
                 owed.discard(remote)
                 if state[3]:  # the reset's first observation
                     state[3] = False
@@ -433,7 +448,7 @@ class EpisodePool:
             for remote in self.remotes:
                 remote.send(("eval_close", None))
             for remote in self.remotes:
-                remote.recv()
+                _recv(remote)
             self.closed = True
             return
         _shut_down(self.remotes, self.processes)
