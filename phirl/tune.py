@@ -586,9 +586,9 @@ def run_tune(
     procs = [
         ctx.Process(target=_work, args=(spec, str(out), url, i, heartbeat_s)) for i in range(max(1, workers))
     ]
-    for proc in procs:
-        proc.start()
     try:
+        for proc in procs:  # inside the try: a stop while they start ends the ones started
+            proc.start()
         while any(p.is_alive() for p in procs):
             if on_progress is not None:
                 on_progress(counted(study))  # each second; may raise to stop the study (a cancelled job)
@@ -596,9 +596,10 @@ def run_tune(
     except BaseException:
         # Stopped: the workers end now; their trials are failed (and retried) when the study
         # next starts, as a killed worker's; their env processes end with their pipes.
-        for proc in procs:
+        started = [p for p in procs if p.pid is not None]
+        for proc in started:
             proc.terminate()
-        for proc in procs:
+        for proc in started:
             proc.join()
         raise
     for proc in procs:

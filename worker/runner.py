@@ -37,11 +37,15 @@ from worker.online import CampaignLabelQueue, store_online_round
 ROBOSUITE_TASKS = {"Lift": "lift", "PickPlaceCan": "can"}
 
 
-class JobCancelled(Exception):  # noqa: N818  (a signal, not an error)
-    """Raised inside a run when its job was asked to stop."""
+class JobCancelled(BaseException):
+    """Raised inside a run when its job was asked to stop.
+
+    A ``BaseException``, as ``KeyboardInterrupt``: the library's ``except Exception`` handlers
+    (a scene that fails to load, a trial that fails) must not take a stop for an error.
+    """
 
 
-class JobInterrupted(Exception):  # noqa: N818  (a signal, not an error)
+class JobInterrupted(BaseException):
     """Raised inside a run when its worker is shutting down: the job goes back to the queue."""
 
 
@@ -51,14 +55,16 @@ class JobInterrupted(Exception):  # noqa: N818  (a signal, not an error)
 SHUTTING_DOWN = threading.Event()
 
 
-def raise_in_thread(thread_id: int, exc: type[BaseException]) -> None:
+def raise_in_thread(thread_id: int, exc: type[BaseException] | None) -> None:
     """Raise ``exc`` in thread ``thread_id`` at its next Python instruction.
 
     CPython's ``PyThreadState_SetAsyncExc`` (what a debugger's "interrupt" does): the thread need
     not poll anything, so a job stops in whatever phase it is in. A blocking C call (a sleep, a
     read) finishes first; the job's waits are short (an env step, an evaluation episode).
     """
-    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread_id), ctypes.py_object(exc))
+    # None withdraws one that has not landed yet (a NULL exception).
+    what = ctypes.py_object(exc) if exc is not None else None
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread_id), what)
 
 
 class JobRunner:
@@ -74,6 +80,8 @@ class JobRunner:
         self.heartbeat_s = heartbeat_s if heartbeat_s is not None else max(0.5, settings.job_stale_s / 6)
         #: How often a running job's row is read for a cancel request (and the shutdown flag looked at).
         self.poll_s = min(0.5, self.heartbeat_s)
+        #: The running job's watcher's off switch (see :meth:`_calm`).
+        self._disarm: Any = None
 
     @contextmanager
     def _watch(self, job_id: int) -> Iterator[None]:
@@ -107,15 +115,28 @@ class JobRunner:
                             raise_in_thread(target, reason)
                     return
 
+        def disarm() -> None:
+            with lock:
+                done[0] = True  # from here on the job's end is its own
+                raise_in_thread(target, None)  # one not landed yet is withdrawn
+
         thread = threading.Thread(target=watch, name=f"watch-{job_id}", daemon=True)
         thread.start()
+        self._disarm = disarm
         try:
             yield
         finally:
-            with lock:
-                done[0] = True  # from here on the job's end is its own
+            disarm()
+            self._disarm = None
             stop.set()
             thread.join(timeout=5)
+
+    @contextmanager
+    def _calm(self) -> Iterator[None]:
+        """A job's clean-up (closing env processes), which no cancel or shutdown may interrupt."""
+        if self._disarm is not None:
+            self._disarm()
+        yield
 
     # -- state ----------------------------------------------------------------------------------
     def _read(self, job_id: int) -> Job:
@@ -194,7 +215,7 @@ class JobRunner:
         start (render, evaluate). Where the broker cannot take the message now, the job is left to
         the reaper: running, with a heartbeat old enough to be taken back at once.
         """
-        from backend.services.jobs import enqueue
+        from backend.services.jobs import enqueue, hand_to_reaper
 
         with session_scope(self.factory) as session:
             job = session.get(Job, job_id)
@@ -207,8 +228,7 @@ class JobRunner:
         try:
             enqueue(self.settings.resolved_broker_url, job_id)
         except Exception:
-            stale = utcnow() - timedelta(seconds=2 * self.settings.job_stale_s)
-            self._update(job_id, status=JobStatus.running, heartbeat_at=stale)
+            hand_to_reaper(self.factory, job_id, self.settings.job_stale_s)
             return JobStatus.running
         return JobStatus.queued
 
@@ -286,12 +306,43 @@ class JobRunner:
             }
         )
         trainer = Trainer(config, out)
+        try:
+            queue = self._online_hooks(trainer, config, spec, job_id, out)
+            started = time.monotonic()
+
+            def on_round(line: dict[str, Any]) -> None:
+                # Every round: progress, ETA and the heartbeat (a cancel is the watcher's).
+                done = min(1.0, line["steps"] / config.total_steps)
+                fields: dict[str, Any] = {"progress": done, "heartbeat_at": utcnow()}
+                if done > 0:
+                    fields["eta_s"] = (time.monotonic() - started) / done * (1.0 - done)
+                self._update(job_id, **fields)
+
+            summary = trainer.run(resume=has_checkpoint(out), on_round=on_round)
+        finally:
+            with self._calm():  # no stop may cut the env processes' shut-down short
+                trainer.close()
         online = trainer.online
-        if online is not None:
-            online.vlm = self.settings.vlm_config()
+        (out / "reward_curves.json").write_text(json.dumps({"reward": "g", "demos": trainer.reward_curves()}))
+        result = {k: v for k, v in summary.items() if k != "eval_returns"}
+        if preferences is not None:
+            result["preference_label_ids"] = pref_ids
+        if queue is not None:
+            result["online_label_ids"] = sorted(queue.label_ids)
+            assert online is not None  # a label queue is an online run's
+            result["online_labelled"] = sorted(online.labels)
+        return result
+
+    def _online_hooks(
+        self, trainer: Trainer, config: TrainConfig, spec: dict[str, Any], job_id: int, out: Path
+    ) -> CampaignLabelQueue | None:
+        """Online PHIRL's annotator and where its labels go; the campaign's queue for humans."""
+        online = trainer.online
+        if online is None:
+            return None
+        online.vlm = self.settings.vlm_config()
         annotator = config.online.annotator
-        queue: CampaignLabelQueue | None = None
-        if online is not None and annotator == "human":
+        if annotator == "human":
             size, camera = self._clip_look(spec["dataset_id"])
             queue = CampaignLabelQueue(
                 self.factory,
@@ -303,34 +354,11 @@ class JobRunner:
                 camera=camera,
             )
             online.label_queue = queue  # the queue stores the rounds and reads their labels itself
-        elif online is not None:
-            online.on_labelled = lambda rnd, dataset, labels: store_online_round(
-                self.factory, job_id, out, rnd, dataset, labels, annotator
-            )
-        started = time.monotonic()
-
-        def on_round(line: dict[str, Any]) -> None:
-            # Every round: progress, ETA and the heartbeat; and whether to stop.
-            done = min(1.0, line["steps"] / config.total_steps)
-            fields: dict[str, Any] = {"progress": done, "heartbeat_at": utcnow()}
-            if done > 0:
-                fields["eta_s"] = (time.monotonic() - started) / done * (1.0 - done)
-            if self._update(job_id, **fields).cancel_requested:
-                raise JobCancelled
-
-        try:
-            summary = trainer.run(resume=has_checkpoint(out), on_round=on_round)
-        finally:
-            trainer.close()
-        (out / "reward_curves.json").write_text(json.dumps({"reward": "g", "demos": trainer.reward_curves()}))
-        result = {k: v for k, v in summary.items() if k != "eval_returns"}
-        if preferences is not None:
-            result["preference_label_ids"] = pref_ids
-        if queue is not None:
-            result["online_label_ids"] = sorted(queue.label_ids)
-            assert online is not None  # a label queue is an online run's
-            result["online_labelled"] = sorted(online.labels)
-        return result
+            return queue
+        online.on_labelled = lambda rnd, dataset, labels: store_online_round(
+            self.factory, job_id, out, rnd, dataset, labels, annotator
+        )
+        return None
 
     def _tune(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
         """A hyperparameter search (``phirl.tune``) in this worker.
@@ -366,8 +394,7 @@ class JobRunner:
             fields: dict[str, Any] = {"progress": done, "heartbeat_at": utcnow()}
             if done > 0:
                 fields["eta_s"] = (time.monotonic() - started) / done * (1.0 - done)
-            if self._update(job_id, **fields).cancel_requested:
-                raise JobCancelled
+            self._update(job_id, **fields)  # a cancel is the watcher's
 
         study = run_tune(tune_spec, out, url, workers=workers, on_progress=on_progress)
         summary = write_best(tune_spec, study, out)
@@ -401,9 +428,7 @@ class JobRunner:
 
         def on_demo(_name: str) -> None:
             done[0] += 1
-            job = self._update(job_id, progress=done[0] / max(1, num), heartbeat_at=utcnow())
-            if job.cancel_requested:
-                raise JobCancelled
+            self._update(job_id, progress=done[0] / max(1, num), heartbeat_at=utcnow())
 
         manifest = render_dataset(
             path, clips, RenderSpec(camera=spec["camera"], size=spec["size"]), on_demo=on_demo
@@ -425,9 +450,7 @@ class JobRunner:
         episodes = int(spec["episodes"])
 
         def on_episode(n: int) -> None:
-            job = self._update(job_id, progress=n / episodes, heartbeat_at=utcnow())
-            if job.cancel_requested:
-                raise JobCancelled
+            self._update(job_id, progress=n / episodes, heartbeat_at=utcnow())
 
         # first_seed None: the run's own final seeds (checked against its demos' reset seeds).
         first_seed = spec.get("first_seed")

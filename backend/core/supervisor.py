@@ -1,8 +1,9 @@
 """Keep a child process running (``phirl up``'s embedded worker), and end a child with its parent.
 
 :class:`Supervisor` starts the command, starts it again when it dies (a crash, SIGKILL, the OOM
-killer), waiting longer after each quick death, and stops it on :meth:`Supervisor.close`. A child
-that exits 0 was asked to stop (Ctrl-C reaches the whole process group) and is not started again.
+killer, a plain ``kill``), waiting longer after each quick death, and stops it on
+:meth:`Supervisor.close`. The child runs in its own session, so a terminal's Ctrl-C reaches only
+the parent, which then stops it: any other end of the child is a death, whatever its exit code.
 :func:`exit_with_parent` is the child's half: when the process that started it is gone (even by
 SIGKILL, which runs no clean-up), the child sends itself SIGTERM and shuts down as it would on
 Ctrl-C, instead of living on as an orphan.
@@ -55,13 +56,14 @@ class Supervisor:
         with self._lock:  # close() never misses a child started at the same moment
             if self._stop.is_set():
                 return False
-            self.proc = subprocess.Popen(self.cmd, env=self.env)
+            # Its own session: Ctrl-C in the terminal reaches the parent alone, which stops it.
+            self.proc = subprocess.Popen(self.cmd, env=self.env, start_new_session=True)
             self.starts += 1
         self.on_event(f"{self.name} started (pid {self.proc.pid})")
         return True
 
     def _loop(self) -> None:
-        delay = self.backoff_s
+        delay = self.backoff_s / 2  # the first quick death waits backoff_s
         while True:
             proc = self.proc
             assert proc is not None
@@ -69,11 +71,10 @@ class Supervisor:
             code = proc.wait()
             if self._stop.is_set():
                 return
-            if code == 0:
-                self.on_event(f"{self.name} stopped (exit 0); not restarted")
-                return
-            # A child that dies at once (a bad setting, the database away) is retried ever more slowly.
-            delay = self.backoff_s if time.monotonic() - started > 60 else min(delay * 2, self.max_backoff_s)
+            # A child that dies at once (a bad setting, the database away) is retried ever more
+            # slowly; one that ran a while comes back at once.
+            lived = time.monotonic() - started
+            delay = self.backoff_s if lived > 60 else min(delay * 2, self.max_backoff_s)
             how = f"signal {-code}" if code < 0 else f"exit {code}"
             self.on_event(f"{self.name} died ({how}); starting it again in {delay:.1f} s")
             if self._stop.wait(delay) or not self._spawn():
@@ -101,8 +102,8 @@ def exit_with_parent(poll_s: float = 1.0) -> threading.Thread | None:
     Returns the watching thread, or None when this process was not started by a
     :class:`Supervisor`.
     """
-    raw = os.environ.get(PARENT_PID_ENV, "")
-    if not raw.isdigit():
+    raw = os.environ.pop(PARENT_PID_ENV, "")  # not handed on to this process's own children
+    if not raw.isdigit() or int(raw) != os.getppid():
         return None
     parent = int(raw)
 

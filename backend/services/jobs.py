@@ -13,7 +13,7 @@ from functools import lru_cache
 from typing import Any
 
 from celery import Celery
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
@@ -147,10 +147,31 @@ def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None
         try:
             with session_scope(factory) as session:
                 ids = reap_stale(session, settings.job_stale_s, settings.job_max_attempts)
-            for job_id in ids:
-                enqueue(settings.resolved_broker_url, job_id)
-        except Exception:  # the database or broker is away for a moment: try again next period
+        except Exception:  # the database is away for a moment: try again next period
             continue
+        for job_id in ids:
+            try:
+                enqueue(settings.resolved_broker_url, job_id)
+            except Exception:  # the broker is away: the next pass takes the job back again
+                try:
+                    hand_to_reaper(factory, job_id, settings.job_stale_s)
+                except Exception:
+                    continue
+
+
+def hand_to_reaper(factory: Any, job_id: int, stale_s: float) -> None:
+    """Leave a queued job whose message could not be sent to the reapers.
+
+    It becomes running with a stale heartbeat, so a reaper takes it back (and sends it) on its
+    next pass; only if it is still queued: a job cancelled meanwhile stays cancelled.
+    """
+    stale = utcnow() - timedelta(seconds=2 * stale_s)
+    with session_scope(factory) as session:
+        session.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.status == JobStatus.queued)
+            .values(status=JobStatus.running, heartbeat_at=stale)
+        )
 
 
 def tune_spec(

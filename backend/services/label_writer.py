@@ -42,7 +42,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
-from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.exc import DataError, IntegrityError, SQLAlchemyError
 
 from backend.core.security import hash_token
 from backend.db.models import (
@@ -260,19 +260,20 @@ class ProgressWriter:
         try:
             with self.engine.begin() as conn:
                 outcomes = self._write_batch(conn, [sub for sub, _loop, _fut in batch])
-        except SQLAlchemyError:
-            if len(batch) > 1:
+        except SQLAlchemyError as exc:
+            if len(batch) > 1 and isinstance(exc, IntegrityError | DataError):
                 # One bad submission must not fail the others: each is tried again on its own, in
-                # order (the batch rolled back as a whole, so nothing of it was stored).
+                # order (the batch rolled back as a whole, so nothing of it was stored). Not when
+                # the database itself is away: then every one would wait for it in turn.
                 log.warning("a batch of %d progress labels failed; writing them one by one", len(batch))
                 for item in batch:
                     self._write([item])
                 return
-            log.exception("a progress label could not be stored")
+            log.exception("%d progress label(s) could not be stored", len(batch))
             failed = Outcome(
                 503, {"detail": "the label could not be stored; retry with the same Idempotency-Key"}
             )
-            outcomes = [failed]
+            outcomes = [failed] * len(batch)
         self.batch_sizes.append(len(batch))
         for (_sub, loop, future), outcome in zip(batch, outcomes, strict=True):
             loop.call_soon_threadsafe(_resolve, future, outcome)

@@ -6,6 +6,7 @@ left the worker running (each restart added another).
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import signal
@@ -118,22 +119,24 @@ def test_up_restarts_a_killed_worker_and_its_worker_dies_with_it(tmp_path: Path)
                 os.kill(pid, signal.SIGKILL)
 
 
-def test_the_supervisor_backs_off_a_child_that_keeps_dying_and_leaves_a_clean_exit(tmp_path: Path) -> None:
+def test_the_supervisor_backs_off_a_child_that_keeps_dying_and_stops_on_close(tmp_path: Path) -> None:
     events: list[str] = []
     dying = Supervisor([sys.executable, "-c", "raise SystemExit(3)"], on_event=events.append, backoff_s=0.1)
     dying.start()
-    wait_until(lambda: dying.starts >= 3, 10, "three starts")
+    wait_until(lambda: dying.starts >= 4, 15, "four starts")
     dying.close()
     died = [e for e in events if "died" in e]
     delays = [float(re.search(r"again in ([\d.]+) s", e).group(1)) for e in died]  # type: ignore[union-attr]
-    assert "exit 3" in died[0] and delays == sorted(delays)  # ever more slowly
+    assert "exit 3" in died[0] and delays[0] == 0.1
+    assert all(b > a for a, b in itertools.pairwise(delays[:3]))  # ever more slowly
     starts = dying.starts
     time.sleep(0.5)
     assert dying.starts == starts  # closed: never started again
 
+    # a child that ends "cleanly" without being asked (a plain kill: Celery exits 0) comes back too
     events.clear()
     clean = Supervisor([sys.executable, "-c", "pass"], on_event=events.append, backoff_s=0.1)
     clean.start()
-    wait_until(lambda: any("not restarted" in e for e in events), 10, "the clean exit")
-    assert clean.starts == 1
+    wait_until(lambda: clean.starts >= 2, 10, "a restart")
     clean.close()
+    assert any("exit 0" in e for e in events)

@@ -112,29 +112,47 @@ def test_a_row_that_fails_in_the_database_fails_alone(
     poison = segments[3]
     writer = ProgressWriter.for_url(db_url)
     original = writer._write_batch
+    calls: list[int] = []
 
-    def fail_on_poison(conn, subs):  # type: ignore[no-untyped-def]
-        out = original(conn, subs)  # written in the transaction ...
-        if any(s.segment_id == poison for s in subs):
-            raise writer_error  # ... which then fails, as a too-long value did on Postgres
-        return out
+    def failing(error: Exception):  # type: ignore[no-untyped-def]
+        def write(conn, subs):  # type: ignore[no-untyped-def]
+            calls.append(len(subs))
+            out = original(conn, subs)  # written in the transaction ...
+            if any(s.segment_id == poison for s in subs):
+                raise error  # ... which then fails
+            return out
 
-    from sqlalchemy.exc import DataError
+        return write
 
-    writer_error = DataError("INSERT", {}, Exception("value too long for type character varying(200)"))
-    monkeypatch.setattr(writer, "_write_batch", fail_on_poison)
+    def one_batch(subs: list[ProgressSubmission]) -> list[int]:
+        async def go() -> list[int]:  # the eight as one batch, as the writer thread takes them
+            loop = asyncio.get_running_loop()
+            items = [(sub, loop, loop.create_future()) for sub in subs]
+            await asyncio.to_thread(writer._write, items)
+            return [(await fut).status_code for _s, _l, fut in items]
 
-    async def go() -> list:
-        subs = [
-            ProgressSubmission(tokens[i % 2], seg, campaign, 20.0, f"progress:s{seg}")
+        return asyncio.run(go())
+
+    def subs(tag: str) -> list[ProgressSubmission]:
+        return [
+            ProgressSubmission(tokens[i % 2], seg, campaign, 20.0, f"progress:{tag}{seg}")
             for i, seg in enumerate(segments[:8])
         ]
-        return await asyncio.gather(*(writer.submit(x) for x in subs))
+
+    from sqlalchemy.exc import DataError, OperationalError
 
     try:
-        outcomes = asyncio.run(go())
+        # the database is away: the whole batch fails at once (not 8 tries, each waiting for it)
+        monkeypatch.setattr(
+            writer, "_write_batch", failing(OperationalError("COMMIT", {}, Exception("gone")))
+        )
+        assert one_batch(subs("a")) == [503] * 8 and calls == [8]
+        # one row the database refuses (a too-long value on Postgres): that row alone fails
+        calls.clear()
+        too_long = DataError("INSERT", {}, Exception("value too long for type character varying(200)"))
+        monkeypatch.setattr(writer, "_write_batch", failing(too_long))
+        assert one_batch(subs("b")) == [201, 201, 201, 503, 201, 201, 201, 201]
+        assert calls == [8, 1, 1, 1, 1, 1, 1, 1, 1]
     finally:
         writer.close()
-    codes = [o.status_code for o in outcomes]
-    assert codes == [201, 201, 201, 503, 201, 201, 201, 201]
     assert _count(db_url, ProgressLabel) == 7 and _count(db_url, IdempotencyRecord) == 7
