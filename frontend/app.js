@@ -5,7 +5,7 @@
 // kept in localStorage with its Idempotency-Key and re-sent with the same key after a reload or a
 // dropped connection, so the server answers with the first result instead of storing a second.
 
-import { api, apiAll, ApiError, getToken, media, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
+import { api, ApiError, getToken, media, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 
 const FPS = 20;
 const $ = (id) => document.getElementById(id);
@@ -239,7 +239,7 @@ function submit() {
 
 function undo() {
   return guarded(async () => {
-    const mine = await apiAll(`/labels/progress?campaign_id=${state.campaign.id}`);
+    const mine = await api(`/labels/progress?campaign_id=${state.campaign.id}&limit=1`); // the newest
     if (!mine.length) {
       say("Nothing to undo.");
       return;

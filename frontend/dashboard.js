@@ -42,7 +42,7 @@ function coverageBar(fraction) {
 let datasets = [];
 
 async function refresh() {
-  datasets = await api("/datasets");
+  datasets = await apiAll("/datasets");
   const dsBody = $("datasets").querySelector("tbody");
   dsBody.replaceChildren(
     ...datasets.map((d) =>
@@ -343,7 +343,7 @@ async function refreshExperiments(campaigns) {
     fillSelect(form.querySelector(`[name=campaign_id_${i}]`), progress, true);
     fillSelect(form.querySelector(`[name=preference_campaign_id_${i}]`), prefs, true);
   }
-  const experiments = await api("/experiments");
+  const experiments = await apiAll("/experiments");
   const rows = experiments.map((e) => {
     const finished = e.counts.succeeded + e.counts.failed + e.counts.cancelled;
     const actions = document.createElement("span");
@@ -533,7 +533,7 @@ async function start() {
     $("board").hidden = false;
     $("sign-out").hidden = false;
     try {
-      const people = await api("/annotators");
+      const people = await apiAll("/annotators");
       $("annotator-list").textContent =
         "Accounts: " + people.map((p) => `${p.id} ${p.name} (${p.role})`).join(", ");
     } catch {

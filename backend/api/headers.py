@@ -21,7 +21,9 @@ APP_CSP = (
 #: FastAPI's interactive docs (Swagger UI from jsDelivr, an inline script that starts it).
 DOCS_CSP = (
     "default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-    "style-src 'self' https://cdn.jsdelivr.net; img-src 'self' data: https://fastapi.tiangolo.com; "
+    "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
+    "font-src https://fonts.gstatic.com; worker-src blob:; "
+    "img-src 'self' data: https://fastapi.tiangolo.com https://cdn.redoc.ly; "
     "object-src 'none'; base-uri 'none'; frame-ancestors 'none'"
 )
 _COMMON = [
@@ -30,7 +32,8 @@ _COMMON = [
     # A sign-in link's token must never travel on in a Referer (the app's own requests included).
     (b"referrer-policy", b"no-referrer"),
 ]
-_DOCS = ("/docs", "/redoc")
+#: FastAPI's docs pages, exactly (a prefix would cover any path that starts so).
+_DOCS = frozenset({"/docs", "/docs/oauth2-redirect", "/redoc"})
 
 
 class SecurityHeaders:
@@ -44,7 +47,7 @@ class SecurityHeaders:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        csp = DOCS_CSP if scope["path"].startswith(_DOCS) else APP_CSP
+        csp = DOCS_CSP if scope["path"] in _DOCS else APP_CSP
         extra = [*_COMMON, (b"content-security-policy", csp.encode())]
 
         async def send_with_headers(message: Message) -> None:

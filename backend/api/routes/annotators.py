@@ -7,7 +7,7 @@ from datetime import timedelta
 from fastapi import APIRouter, HTTPException, status
 from sqlalchemy import select
 
-from backend.api.deps import Admin, CurrentAnnotator, PathId, SessionDep
+from backend.api.deps import Admin, CurrentAnnotator, PageDep, PathId, SessionDep
 from backend.api.schemas import AnnotatorCreate, AnnotatorOut, AnnotatorWithToken, TokenCreate, TokenOut
 from backend.db.models import Annotator, utcnow
 from backend.services.accounts import create_annotator, issue_token, revoke_tokens
@@ -33,9 +33,9 @@ def add_annotator(body: AnnotatorCreate, session: SessionDep, _admin: Admin) -> 
 
 
 @router.get("/annotators", response_model=list[AnnotatorOut])
-def list_annotators(session: SessionDep, _admin: Admin) -> list[Annotator]:
-    """Every account."""
-    return list(session.scalars(select(Annotator).order_by(Annotator.id)))
+def list_annotators(session: SessionDep, _admin: Admin, page: PageDep) -> list[Annotator]:
+    """Every account, paged."""
+    return page.rows(session, select(Annotator), Annotator.id)
 
 
 @router.post(

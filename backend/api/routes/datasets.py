@@ -92,9 +92,9 @@ def upload_dataset(
 
 
 @router.get("/datasets", response_model=list[DatasetOut])
-def list_datasets(session: SessionDep, _who: CurrentAnnotator) -> list[Dataset]:
-    """Every registered dataset."""
-    return list(session.scalars(select(Dataset).order_by(Dataset.id)))
+def list_datasets(session: SessionDep, _who: CurrentAnnotator, page: PageDep) -> list[Dataset]:
+    """Every registered dataset, paged."""
+    return page.rows(session, select(Dataset), Dataset.id)
 
 
 @router.get("/datasets/{dataset_id}", response_model=DatasetOut)

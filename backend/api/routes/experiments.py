@@ -10,7 +10,7 @@ from fastapi.responses import Response
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
-from backend.api.deps import PathId, Researcher, SessionDep, SettingsDep
+from backend.api.deps import PageDep, PathId, Researcher, SessionDep, SettingsDep
 from backend.api.routes.datasets import get_or_404
 from backend.api.routes.jobs import check_campaigns
 from backend.api.schemas import ExperimentAccepted, ExperimentCreate, ExperimentOut
@@ -81,10 +81,10 @@ def submit_experiment(
 
 
 @router.get("/experiments", response_model=list[ExperimentOut])
-def list_experiments(session: SessionDep, _who: Researcher) -> list[ExperimentOut]:
-    """Every experiment, newest first, with its runs."""
-    query = select(Experiment).options(selectinload(Experiment.jobs)).order_by(Experiment.id.desc())
-    return [_out(e) for e in session.scalars(query)]
+def list_experiments(session: SessionDep, _who: Researcher, page: PageDep) -> list[ExperimentOut]:
+    """Every experiment, newest first, with its runs; paged."""
+    query = select(Experiment).options(selectinload(Experiment.jobs))
+    return [_out(e) for e in page.rows(session, query, Experiment.id, newest_first=True)]
 
 
 @router.get("/experiments/{experiment_id}", response_model=ExperimentOut)
