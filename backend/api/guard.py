@@ -11,8 +11,8 @@ body:
 2. refuses headers over 16 KiB in all with 431; under ``/api``, refuses a missing, unknown or
    revoked bearer token with 401, and a caller without the researcher role on the large-body
    routes (uploads, label imports) with 403, before reading a byte; the token check is cached
-   for a few seconds (the route's own check still runs after, so a revoked token is refused
-   there at once);
+   for a few seconds on the small-body routes (the route's own check still runs after the small
+   body, so a revoked token is refused there at once), never on the large-body ones;
 3. counts the bytes as they stream in and answers 413 at the limit (chunked bodies, or a
    ``Content-Length`` that lies).
 
@@ -124,7 +124,9 @@ class RequestGuard:
             return 401, "missing bearer token"
         digest = hash_token(token.strip())
         now = time.monotonic()
-        known = self._tokens.get(digest)
+        # The large bodies (uploads, imports) always ask the database: a token revoked or a role
+        # taken away must not get hundreds of MiB spooled in the cache's few seconds.
+        known = None if large else self._tokens.get(digest)
         if known is None or known[0] < now:
             role = await anyio.to_thread.run_sync(self._lookup, digest)
             if role is None:

@@ -38,8 +38,9 @@ class Settings(BaseSettings):
     #: Most data a dataset file may declare (every array's uncompressed size, summed), in GiB:
     #: checked from the file's metadata before it is read (a small file can declare terabytes).
     max_dataset_gb: int = Field(default=4, ge=1)
-    #: Largest body of a label import (inline reference-format labels), in MiB.
-    max_import_mb: int = Field(default=64, ge=1)
+    #: Largest body of a label import (inline reference-format labels), in MiB. The JSON is parsed
+    #: on the event loop (about 0.1 s per MiB): larger sets import from a server path.
+    max_import_mb: int = Field(default=16, ge=1)
     #: Largest body of any other JSON route, in KiB (label submits: 16 KiB, fixed).
     max_body_kb: int = Field(default=1024, ge=1)
     #: Celery broker; default a SQLite file under the data dir (kombu's SQLAlchemy transport, the
