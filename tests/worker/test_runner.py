@@ -173,3 +173,46 @@ def test_a_cancelled_job_that_was_put_back_is_not_run_again(client: TestClient, 
     finally:
         SHUTTING_DOWN.clear()
     assert client.get(f"/api/jobs/{job_id}").json()["status"] == "cancelled"
+
+
+def test_a_stop_lands_inside_a_subprocess_rollout_and_leaves_no_env_process(tmp_path: Path) -> None:
+    # Lift and Can jobs run their envs in processes and collect whole rollouts there; a stop must
+    # land while the job's thread waits for one (the waits poll in 0.1 s slices) and the clean-up
+    # must end every env process. The fast task on a subprocess vec env stands in for robosuite.
+    from phirl.train import PPOConfig, TrainConfig, Trainer
+    from worker.runner import JobCancelled, raise_in_thread
+
+    demos = tmp_path / "fl2.hdf5"
+    write_dataset(demos, generate_fastlift("mh", 2, seed=0))
+    config = TrainConfig(
+        algo="airl",
+        demos=str(demos),
+        total_steps=10_000_000,
+        n_envs=2,
+        vec_env="subproc",
+        vec_processes=2,
+        collector="workers",
+        eval_every=0,
+        ppo=PPOConfig(n_steps=60_000, batch_size=64, n_epochs=1),  # a round of seconds
+    )
+    trainer = Trainer(config, tmp_path / "run")
+    assert trainer.collector_kind == "workers" and multiprocessing.active_children()
+    outcome: list[str] = []
+
+    def run() -> None:
+        try:
+            trainer.run()
+        except JobCancelled:
+            outcome.append("cancelled")
+        finally:
+            trainer.close()
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    time.sleep(1.5)  # inside the first rollout
+    t0 = time.monotonic()
+    raise_in_thread(thread.ident, JobCancelled)  # type: ignore[arg-type]
+    thread.join(timeout=20)
+    assert outcome == ["cancelled"] and time.monotonic() - t0 < 5.0
+    assert multiprocessing.active_children() == []
+    assert not (tmp_path / "run" / "metrics.jsonl").read_text()  # still in its first round
