@@ -58,6 +58,7 @@ import json
 import multiprocessing
 import os
 import socket
+import threading
 import time
 import warnings
 import zlib
@@ -527,9 +528,28 @@ def _sampler_seed(spec: TuneSpec, study: Any, worker: int, url: str) -> int:
     return zlib.crc32(key.encode())
 
 
+def _end_with_parent(poll_s: float = 1.0) -> None:
+    """In a worker process: exit once the process that started it is gone.
+
+    ``phirl tune`` killed by SIGTERM or SIGKILL runs no clean-up, and its workers would train on
+    as orphans; this one's trial is then failed and retried when the study next runs (as a
+    killed worker's), and its env processes end with their pipes.
+    """
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)  # no clean-up to wait for: the study marks the trial failed from its heartbeat
+
+    threading.Thread(target=watch, name="end-with-parent", daemon=True).start()
+
+
 def _work(spec: TuneSpec, out: str, url: str, worker: int, heartbeat_s: int) -> None:
     """One worker: trials of the study until it holds ``spec.trials`` finished or pruned ones."""
     import optuna
+
+    _end_with_parent()
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     study = open_study(spec, url, heartbeat_s=heartbeat_s)

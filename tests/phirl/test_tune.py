@@ -315,3 +315,57 @@ def test_a_stopped_study_stops_its_trial_processes(tmp_path: Path, mh_files) -> 
     assert not any(Path(f"/proc/{pid}").exists() for pid in grandchildren)
     assert calls and calls[-1] == 0
     assert _states(open_study(spec, url)) == ["RUNNING"]  # failed by its heartbeat on the next start
+
+
+def test_a_killed_tune_command_leaves_no_trial_process(tmp_path: Path, mh_files) -> None:
+    """SIGKILL to `phirl tune` (no clean-up runs): its trial workers notice and exit, and their
+    env processes end with their pipes (was: they trained on as orphans)."""
+    import signal
+    import subprocess
+    import sys
+
+    base = {**BASE, "total_steps": 1_000_000, "vec_env": "subproc", "vec_processes": 2}
+    (tmp_path / "spec.json").write_text(json.dumps(_spec(mh_files, trials=2, base=base)))
+    cmd = [
+        sys.executable,
+        "-m",
+        "phirl.cli",
+        "tune",
+        str(tmp_path / "spec.json"),
+        "--out",
+        str(tmp_path / "t"),
+    ]
+    tune = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def descendants(pid: int) -> list[int]:
+        try:
+            kids = [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+        except OSError:
+            return []
+        return kids + [g for k in kids for g in descendants(k)]
+
+    try:
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "t" / "trial0000" / "metrics.jsonl").exists():  # a trial is training
+            assert time.monotonic() < deadline and tune.poll() is None
+            time.sleep(0.2)
+        family = descendants(tune.pid)
+        assert len(family) >= 3  # a trial worker and its env processes (and a resource tracker)
+        tune.send_signal(signal.SIGKILL)
+        tune.wait()
+        deadline = time.monotonic() + 20
+        alive = family
+        while alive and time.monotonic() < deadline:
+            alive = [p for p in family if Path(f"/proc/{p}").exists() and "Z" not in _state(p)]
+            time.sleep(0.2)
+        assert not alive, alive
+    finally:
+        if tune.poll() is None:
+            tune.kill()
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "X"
