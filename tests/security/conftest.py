@@ -6,12 +6,14 @@ app the whole body at once), so those tests talk raw HTTP/1.1 to :func:`served`.
 
 from __future__ import annotations
 
+import asyncio
 import socket
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Coroutine, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import pytest
 import uvicorn
@@ -19,6 +21,31 @@ from fastapi import FastAPI
 
 from tests.backend.conftest import client, db_url, demo_file, settings  # noqa: F401  (fixtures)
 from tests.frontend.live import free_port
+
+T = TypeVar("T")
+
+
+def run_async(coro: Coroutine[Any, Any, T]) -> T:
+    """``asyncio.run(coro)`` in a thread of its own.
+
+    The browser tests' session-wide Playwright (sync API) keeps an event loop running in the main
+    thread for the rest of the session, where ``asyncio.run`` refuses to start another.
+    """
+    box: list[Any] = []
+
+    def run() -> None:
+        try:
+            box.append(("ok", asyncio.run(coro)))
+        except BaseException as exc:  # handed back to the test's thread
+            box.append(("error", exc))
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join()
+    kind, value = box[0]
+    if kind == "error":
+        raise value
+    return value  # type: ignore[no-any-return]
 
 
 @dataclass

@@ -19,6 +19,7 @@ from backend.api.idempotency import MAX_KEY_LENGTH
 from backend.db.models import IdempotencyRecord, ProgressLabel
 from backend.services.label_writer import ProgressSubmission, ProgressWriter
 from tests.backend.conftest import add_user
+from tests.security.conftest import run_async
 
 
 def _campaign(client: TestClient, demo_file: Path, members: int) -> tuple[int, list[int], list[dict]]:
@@ -99,7 +100,7 @@ def test_concurrent_bad_keys_do_not_fail_other_annotators_labels(
                     )
             return await asyncio.gather(*sends)
 
-    codes = [r.status_code for r in asyncio.run(go())]
+    codes = [r.status_code for r in run_async(go())]
     assert codes == [422, 201] * 4
     assert _count(db_url, ProgressLabel) == 4
 
@@ -131,7 +132,7 @@ def test_a_row_that_fails_in_the_database_fails_alone(
             await asyncio.to_thread(writer._write, items)
             return [(await fut).status_code for _s, _l, fut in items]
 
-        return asyncio.run(go())
+        return run_async(go())
 
     def subs(tag: str) -> list[ProgressSubmission]:
         return [

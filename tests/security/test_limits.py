@@ -15,7 +15,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from tests.backend.conftest import ADMIN_TOKEN, add_user
-from tests.security.conftest import Served
+from tests.security.conftest import Served, run_async
 
 
 def exchange(served: Served, head: str, body: bytes = b"", timeout: float = 5.0) -> tuple[int, dict, float]:
@@ -97,7 +97,6 @@ def test_json_routes_have_a_limit_from_the_declared_length_and_while_streaming(
 
 def test_malformed_or_repeated_headers_are_refused_by_the_guard_itself(client: TestClient) -> None:
     # uvicorn's own parser refuses most malformed lengths first; the guard must too, behind any server
-    import asyncio
 
     from backend.api.guard import RequestGuard
 
@@ -118,7 +117,7 @@ def test_malformed_or_repeated_headers_are_refused_by_the_guard_itself(client: T
             sent.append(message)
 
         scope = {"type": "http", "method": "POST", "path": "/api/jobs", "headers": headers}
-        asyncio.run(guard(scope, receive, send))
+        run_async(guard(scope, receive, send))
         return sent[0]["status"] if sent else 0
 
     auth = (b"authorization", f"Bearer {ADMIN_TOKEN}".encode())
