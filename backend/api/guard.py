@@ -31,14 +31,14 @@ from typing import Any
 
 import anyio
 from fastapi import HTTPException
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend.core.config import Settings
 from backend.core.security import hash_token
-from backend.db.models import Annotator, Role, Token, utcnow
+from backend.db.models import Role
 from backend.db.session import session_scope
+from backend.services.accounts import role_for_token_hash
 
 #: Label submits: a body is about 100 bytes.
 LABEL_BODY_LIMIT = 16 << 10
@@ -141,11 +141,7 @@ class RequestGuard:
 
     def _lookup(self, digest: str) -> Role | None:
         with session_scope(self.session_factory) as session:
-            return session.scalar(
-                select(Annotator.role)
-                .join(Token, Token.annotator_id == Annotator.id)
-                .where(Token.token_hash == digest, Token.usable(utcnow()), Annotator.active.is_(True))
-            )
+            return role_for_token_hash(session, digest)
 
 
 def _headers(scope: Scope) -> tuple[dict[str, str], str | None]:

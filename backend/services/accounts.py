@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -29,13 +30,21 @@ def issue_token(
     return token
 
 
+def _owned_by_token(digest: str) -> tuple[Any, ...]:
+    """The conditions of an active account holding a usable token whose hash is ``digest``."""
+    return (Token.token_hash == digest, Token.usable(utcnow()), Annotator.active.is_(True))
+
+
 def annotator_for_token(session: Session, token: str) -> Annotator | None:
-    """The active account a token belongs to, if the token is valid and not revoked."""
-    return session.scalar(
-        select(Annotator)
-        .join(Token, Token.annotator_id == Annotator.id)
-        .where(Token.token_hash == hash_token(token), Token.usable(utcnow()), Annotator.active.is_(True))
-    )
+    """The active account a token belongs to, if the token is valid, not revoked, not expired."""
+    query = select(Annotator).join(Token, Token.annotator_id == Annotator.id)
+    return session.scalar(query.where(*_owned_by_token(hash_token(token))))
+
+
+def role_for_token_hash(session: Session, digest: str) -> Role | None:
+    """The role of the account behind a token's hash, on the same terms (the request guard's)."""
+    query = select(Annotator.role).join(Token, Token.annotator_id == Annotator.id)
+    return session.scalar(query.where(*_owned_by_token(digest)))
 
 
 def revoke_tokens(session: Session, annotator: Annotator) -> int:

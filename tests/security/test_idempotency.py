@@ -13,12 +13,12 @@ from pathlib import Path
 import httpx
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import create_engine, func, select
 
 from backend.api.idempotency import MAX_KEY_LENGTH
 from backend.db.models import IdempotencyRecord, ProgressLabel
 from backend.services.label_writer import ProgressSubmission, ProgressWriter
 from tests.backend.conftest import add_user
+from tests.backend.test_label_writer import _count
 from tests.security.conftest import run_async
 
 
@@ -41,14 +41,6 @@ def _campaign(client: TestClient, demo_file: Path, members: int) -> tuple[int, l
         for s in client.get(f"/api/demos/{d}/segments").json()
     ]
     return camp["id"], segments, [h for _, h in users]
-
-
-def _count(url: str, model: type) -> int:
-    engine = create_engine(url)
-    with engine.connect() as conn:
-        n = conn.scalar(select(func.count()).select_from(model))
-    engine.dispose()
-    return int(n or 0)
 
 
 @pytest.mark.parametrize("key", ["k" * 192, "k" * 200, "k" * (MAX_KEY_LENGTH + 1), "a b", "", "key;drop"])
