@@ -348,28 +348,39 @@ def start_worker(env: dict[str, str], log: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "backend.cli", "worker"], env=env, stdout=out, stderr=out)
 
 
-def test_a_killed_worker_s_job_resumes_on_another(tmp_path: Path, backends: tuple[str, str]) -> None:
-    url, broker = backends
-    upgrade(url)
-    env = {
+def worker_env(tmp_path: Path, url: str, broker: str, **extra: str) -> dict[str, str]:
+    """A worker process's environment on this test's database and broker."""
+    return {
         **os.environ,
         "PHIRL_DATA_DIR": str(tmp_path / "data"),
         "PHIRL_DATABASE_URL": url,
         "PHIRL_BROKER_URL": broker,
-        "PHIRL_JOB_STALE_S": "3",
+        **extra,
     }
+
+
+def long_job_three_rounds_in(client: TestClient, tmp_path: Path) -> int:
+    """A 40-round AIRL job, returned once it has logged three rounds."""
+    dataset_id, _campaign = seed(client, tmp_path)
+    spec = {"kind": "train", "algo": "airl", "dataset_id": dataset_id, **TINY, "steps": 40 * 256}
+    job_id = int(client.post("/api/jobs", json=spec).json()["id"])
+    end = time.monotonic() + 60
+    while len(client.get(f"/api/jobs/{job_id}/metrics").json()) < 3 and time.monotonic() < end:
+        time.sleep(0.1)
+    return job_id
+
+
+def test_a_killed_worker_s_job_resumes_on_another(tmp_path: Path, backends: tuple[str, str]) -> None:
+    url, broker = backends
+    upgrade(url)
+    env = worker_env(tmp_path, url, broker, PHIRL_JOB_STALE_S="3")
     settings = Settings(data_dir=tmp_path / "data", database_url=url, admin_token=ADMIN, broker_url=broker)
     first = start_worker(env, tmp_path / "worker1.log")
     second = None
     try:
         with TestClient(create_app(settings)) as client:
             client.headers["Authorization"] = f"Bearer {ADMIN}"
-            dataset_id, _campaign = seed(client, tmp_path)
-            spec = {"kind": "train", "algo": "airl", "dataset_id": dataset_id, **TINY, "steps": 40 * 256}
-            job_id = client.post("/api/jobs", json=spec).json()["id"]
-            end = time.monotonic() + 60
-            while len(client.get(f"/api/jobs/{job_id}/metrics").json()) < 3 and time.monotonic() < end:
-                time.sleep(0.1)
+            job_id = long_job_three_rounds_in(client, tmp_path)
             first.kill()  # SIGKILL: no clean-up, the message is never acknowledged
             first.wait()
             killed_at = time.monotonic()
@@ -394,24 +405,14 @@ def test_a_stopped_worker_puts_its_job_back_at_once(tmp_path: Path, backends: tu
     # shutdown); now the worker exits within seconds and the next one resumes the job.
     url, broker = backends
     upgrade(url)
-    env = {
-        **os.environ,
-        "PHIRL_DATA_DIR": str(tmp_path / "data"),
-        "PHIRL_DATABASE_URL": url,
-        "PHIRL_BROKER_URL": broker,
-    }
+    env = worker_env(tmp_path, url, broker)
     settings = Settings(data_dir=tmp_path / "data", database_url=url, admin_token=ADMIN, broker_url=broker)
     first = start_worker(env, tmp_path / "worker1.log")
     second = None
     try:
         with TestClient(create_app(settings)) as client:
             client.headers["Authorization"] = f"Bearer {ADMIN}"
-            dataset_id, _campaign = seed(client, tmp_path)
-            spec = {"kind": "train", "algo": "airl", "dataset_id": dataset_id, **TINY, "steps": 40 * 256}
-            job_id = client.post("/api/jobs", json=spec).json()["id"]
-            end = time.monotonic() + 60
-            while len(client.get(f"/api/jobs/{job_id}/metrics").json()) < 3 and time.monotonic() < end:
-                time.sleep(0.1)
+            job_id = long_job_three_rounds_in(client, tmp_path)
             t0 = time.monotonic()
             first.terminate()
             assert first.wait(timeout=15) == 0
