@@ -7,11 +7,9 @@ is ours (the ``jobs`` table): ``running`` with a heartbeat and progress while it
 
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import socket
-import threading
 import time
 import traceback
 from collections.abc import Iterator
@@ -32,39 +30,10 @@ from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
 from phirl.labels.reference_json import write_labels
 from phirl.train import TrainConfig, Trainer, code_version, has_checkpoint, label_set_hash
 from worker.online import CampaignLabelQueue, store_online_round
+from worker.stopping import SHUTTING_DOWN, JobCancelled, JobInterrupted, StopWatch
 
 #: robosuite env names in dataset files -> phirl task aliases.
 ROBOSUITE_TASKS = {"Lift": "lift", "PickPlaceCan": "can"}
-
-
-class JobCancelled(BaseException):
-    """Raised inside a run when its job was asked to stop.
-
-    A ``BaseException``, as ``KeyboardInterrupt``: the library's ``except Exception`` handlers
-    (a scene that fails to load, a trial that fails) must not take a stop for an error.
-    """
-
-
-class JobInterrupted(BaseException):
-    """Raised inside a run when its worker is shutting down: the job goes back to the queue."""
-
-
-#: Set when this worker process is asked to stop (``worker.tasks`` sets it on Celery's
-#: ``worker_shutting_down``): a running job stops within a second and is queued again, to go on
-#: from its last checkpoint on the next worker, instead of holding the shutdown for its whole run.
-SHUTTING_DOWN = threading.Event()
-
-
-def raise_in_thread(thread_id: int, exc: type[BaseException] | None) -> None:
-    """Raise ``exc`` in thread ``thread_id`` at its next Python instruction.
-
-    CPython's ``PyThreadState_SetAsyncExc`` (what a debugger's "interrupt" does): the thread need
-    not poll anything, so a job stops in whatever phase it is in. A blocking C call (a sleep, a
-    read) finishes first; the job's waits are short (an env step, an evaluation episode).
-    """
-    # None withdraws one that has not landed yet (a NULL exception).
-    what = ctypes.py_object(exc) if exc is not None else None
-    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread_id), what)
 
 
 class JobRunner:
@@ -80,62 +49,36 @@ class JobRunner:
         self.heartbeat_s = heartbeat_s if heartbeat_s is not None else max(0.5, settings.job_stale_s / 6)
         #: How often a running job's row is read for a cancel request (and the shutdown flag looked at).
         self.poll_s = min(0.5, self.heartbeat_s)
-        #: The running job's watcher's off switch (see :meth:`_calm`).
-        self._disarm: Any = None
+        #: The running job's stop watch (see :meth:`_stop_watch`, :meth:`_calm`).
+        self._watch: StopWatch | None = None
 
-    @contextmanager
-    def _watch(self, job_id: int) -> Iterator[None]:
+    def _stop_watch(self, job_id: int) -> StopWatch:
         """While the job runs: its heartbeat, and a stop within ``poll_s`` of a cancel or a shutdown.
 
-        A thread reads the job row every ``poll_s`` (writing the heartbeat every ``heartbeat_s``)
+        The watch reads the job row every ``poll_s`` (writing the heartbeat every ``heartbeat_s``)
         and, on a cancel request or :data:`SHUTTING_DOWN`, raises :class:`JobCancelled` or
-        :class:`JobInterrupted` in the job's thread, once, whatever phase the job is in (building,
+        :class:`JobInterrupted` in the job's thread, whatever phase the job is in (building,
         training, evaluating, rendering); the job's own clean-up (``finally``) still runs.
         """
-        stop = threading.Event()
-        target = threading.get_ident()
-        lock = threading.Lock()
-        done = [False]
+        last_beat = [time.monotonic()]
 
-        def watch() -> None:
-            last_beat = time.monotonic()
-            while not stop.wait(self.poll_s):
-                reason: type[BaseException] | None = JobInterrupted if SHUTTING_DOWN.is_set() else None
-                if reason is None:
-                    try:
-                        beat = time.monotonic() - last_beat >= self.heartbeat_s
-                        job = self._update(job_id, heartbeat_at=utcnow()) if beat else self._read(job_id)
-                    except Exception:  # a missed read is retried; the job itself reports real errors
-                        continue
-                    last_beat = time.monotonic() if beat else last_beat
-                    reason = JobCancelled if job.cancel_requested else None
-                if reason is not None:
-                    with lock:
-                        if not done[0]:
-                            raise_in_thread(target, reason)
-                    return
+        def check() -> type[BaseException] | None:
+            if SHUTTING_DOWN.is_set():
+                return JobInterrupted
+            if time.monotonic() - last_beat[0] >= self.heartbeat_s:
+                job = self._write(job_id, heartbeat_at=utcnow())
+                last_beat[0] = time.monotonic()
+            else:
+                job = self._read(job_id)
+            return JobCancelled if job.cancel_requested else None
 
-        def disarm() -> None:
-            with lock:
-                done[0] = True  # from here on the job's end is its own
-                raise_in_thread(target, None)  # one not landed yet is withdrawn
-
-        thread = threading.Thread(target=watch, name=f"watch-{job_id}", daemon=True)
-        thread.start()
-        self._disarm = disarm
-        try:
-            yield
-        finally:
-            disarm()
-            self._disarm = None
-            stop.set()
-            thread.join(timeout=5)
+        return StopWatch(check, self.poll_s)
 
     @contextmanager
     def _calm(self) -> Iterator[None]:
         """A job's clean-up (closing env processes), which no cancel or shutdown may interrupt."""
-        if self._disarm is not None:
-            self._disarm()
+        if self._watch is not None:
+            self._watch.disarm()
         yield
 
     # -- state ----------------------------------------------------------------------------------
@@ -148,6 +91,13 @@ class JobRunner:
             return job
 
     def _update(self, job_id: int, **fields: Any) -> Job:
+        """Write ``fields`` to the job's row; from the job's thread, never cut short by a stop."""
+        if self._watch is None:
+            return self._write(job_id, **fields)
+        with self._watch.shield():
+            return self._write(job_id, **fields)
+
+    def _write(self, job_id: int, **fields: Any) -> Job:
         with session_scope(self.factory) as session:
             job = session.get(Job, job_id)
             if job is None:
@@ -180,8 +130,10 @@ class JobRunner:
             job.out_dir = str((self.settings.data_dir / "jobs" / str(job.id)).resolve())
             job.code_version = code_version()
             kind, spec, out = job.kind, dict(job.spec), Path(job.out_dir)
+        watch = self._stop_watch(job_id)
         try:
-            with self._watch(job_id):
+            with watch:
+                self._watch = watch
                 if kind == JobKind.train:
                     result = self._train(job_id, spec, out)
                 elif kind == JobKind.render:
@@ -193,20 +145,31 @@ class JobRunner:
                 else:
                     raise ValueError(f"jobs of kind {kind.value!r} are not supported yet")
         except JobCancelled:
-            self._update(job_id, status=JobStatus.cancelled, finished_at=utcnow())
-            return JobStatus.cancelled
+            return self._cancelled(job_id)
         except JobInterrupted:
             return self._requeue(job_id)
         except Exception as exc:  # the job failed; the worker goes on
+            # A stop that landed in a library may come out as its error (a rollback that failed):
+            # the stop was asked for, and it is what the job's end says.
+            if watch.fired is JobCancelled:
+                return self._cancelled(job_id)
+            if watch.fired is JobInterrupted:
+                return self._requeue(job_id)
             message = f"{type(exc).__name__}: {exc}"
             (out / "error.txt").parent.mkdir(parents=True, exist_ok=True)
             (out / "error.txt").write_text(traceback.format_exc())
             self._update(job_id, status=JobStatus.failed, error=message, finished_at=utcnow())
             return JobStatus.failed
+        finally:
+            self._watch = None
         self._update(
             job_id, status=JobStatus.succeeded, progress=1.0, eta_s=0.0, result=result, finished_at=utcnow()
         )
         return JobStatus.succeeded
+
+    def _cancelled(self, job_id: int) -> JobStatus:
+        self._update(job_id, status=JobStatus.cancelled, finished_at=utcnow())
+        return JobStatus.cancelled
 
     def _requeue(self, job_id: int) -> JobStatus:
         """A job stopped by its worker's shutdown goes back to the queue (not counted as an attempt).

@@ -181,7 +181,9 @@ def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: i
         time.sleep(0.2)
     assert client.post(f"/api/jobs/{long_id}/cancel").json()["cancel_requested"] is True
     cancelled = wait_for(client, long_id, {"cancelled", "failed", "succeeded"}, timeout=60)
-    assert cancelled["status"] == "cancelled" and cancelled["progress"] < 0.01
+    log = (tmp_path / "worker.log").read_text()
+    assert cancelled["status"] == "cancelled", (cancelled["error"], log[-3000:])
+    assert cancelled["progress"] < 0.01
     assert worker.poll() is None  # the worker goes on after a cancelled job
     assert "phirl: warmed up in" in (tmp_path / "worker.log").read_text()  # before it took jobs
 

@@ -180,7 +180,7 @@ def test_a_stop_lands_inside_a_subprocess_rollout_and_leaves_no_env_process(tmp_
     # land while the job's thread waits for one (the waits poll in 0.1 s slices) and the clean-up
     # must end every env process. The fast task on a subprocess vec env stands in for robosuite.
     from phirl.train import PPOConfig, TrainConfig, Trainer
-    from worker.runner import JobCancelled, raise_in_thread
+    from worker.stopping import JobCancelled, raise_in_thread
 
     demos = tmp_path / "fl2.hdf5"
     write_dataset(demos, generate_fastlift("mh", 2, seed=0))
@@ -216,3 +216,26 @@ def test_a_stop_lands_inside_a_subprocess_rollout_and_leaves_no_env_process(tmp_
     assert outcome == ["cancelled"] and time.monotonic() - t0 < 5.0
     assert multiprocessing.active_children() == []
     assert not (tmp_path / "run" / "metrics.jsonl").read_text()  # still in its first round
+
+
+def test_a_cancel_that_a_library_turned_into_its_own_error_ends_the_job_cancelled(
+    client: TestClient, settings: Settings, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # CI: a cancel landed in a Postgres write, the write's rollback then raised, and the job was
+    # reported "failed". The stop, not the error it became, is the job's end.
+    def train(self: JobRunner, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
+        try:
+            while True:
+                self._update(job_id, progress=0.001)
+                time.sleep(0.01)
+        except BaseException as exc:
+            raise RuntimeError("can't rollback: the connection is in a bad state") from exc
+
+    monkeypatch.setattr(JobRunner, "_train", train)
+    job_id = submit(client, steps=128)
+    running = Running(JobRunner(settings), job_id)
+    wait_until(lambda: client.get(f"/api/jobs/{job_id}").json()["progress"] > 0)
+    client.post(f"/api/jobs/{job_id}/cancel").raise_for_status()
+    running.ended_within(10)
+    job = client.get(f"/api/jobs/{job_id}").json()
+    assert running.status.value == "cancelled" and job["status"] == "cancelled" and job["error"] is None

@@ -1,7 +1,7 @@
 """A thread waiting on an env process stays interruptible (a job's cancel lands within 0.1 s).
 
 Was: ``Connection.recv`` blocked in C for the whole rollout, so an exception raised into the
-job's thread (``worker.runner.raise_in_thread``) waited seconds for the env's answer.
+job's thread (``worker.stopping.raise_in_thread``) waited seconds for the env's answer.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def test_an_exception_reaches_a_thread_waiting_on_a_pipe() -> None:
     thread.start()
     time.sleep(0.3)  # well inside the wait: nothing is ever sent
     t0 = time.monotonic()
-    # what worker.runner.raise_in_thread does on a cancel
+    # what worker.stopping.raise_in_thread does on a cancel
     ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident), ctypes.py_object(Stop))
     thread.join(timeout=5)
     assert outcome == ["stopped"] and time.monotonic() - t0 < 1.0
