@@ -1,13 +1,21 @@
 """Load on the label endpoint: concurrent clients posting progress labels against a real uvicorn.
 
     python bench/api_load.py [--clients 32] [--seconds 30] [--database sqlite|postgres] [--workers 1]
+                             [--attacker] [--import-demos N]
 
 Starts ``phirl api`` (uvicorn) on a fresh, migrated database with one dataset (400 fast-task
 demos, 4,000 segments) and a campaign in which every client is a member and ``k`` equals the
 number of clients, so no client runs out of segments. Each client loops: ``POST
 /api/labels/progress`` with an ``Idempotency-Key``, one request at a time. Reports throughput,
 p50 / p99 latency, and acknowledged (201) labels against the rows stored. Writes
-``bench/out/api_load_<database>.json``.
+``bench/out/api_load_<database>[_attacker][_import].json``.
+
+``--attacker``: one more task sends, as fast as it is answered, bodies over the limits (2 MiB with
+and without a token), an Idempotency-Key of 300 characters and a made-up token; the honest
+clients' numbers are reported apart, and the attacker's status codes counted.
+``--import-demos N``: a worker process runs, and a server-path dataset of ``N`` demos (over
+``PHIRL_IMPORT_INLINE_MB``: a background import job) is registered as the load starts; the
+import's own time and how far it got during the load are reported.
 """
 
 from __future__ import annotations
@@ -178,8 +186,64 @@ async def httpx_client_loop(
     return errors
 
 
+async def attacker_loop(base: str, token: str, campaign: int, segment: int, until: float) -> dict[str, int]:
+    """Bad requests, one at a time, until ``until``: returns how often each status code came."""
+    host, port = base.removeprefix("http://").split(":")
+    big = b"[" + b"0," * (1 << 20) + b"0]"  # 2 MiB
+    label = json.dumps({"segment_id": segment, "campaign_id": campaign, "value": 1.0}).encode()
+    attacks = [
+        (RawClient(host, int(port), "phirl_not-a-token-at-all"), big, {}),
+        (RawClient(host, int(port), token), big, {}),
+        (RawClient(host, int(port), token), label, {"Idempotency-Key": "k" * 300}),
+        (RawClient(host, int(port), "phirl_not-a-token-at-all"), label, {}),
+    ]
+    codes: dict[str, int] = {}
+    i = 0
+    while time.perf_counter() < until:
+        client, body, headers = attacks[i % len(attacks)]
+        i += 1
+        try:
+            code, _ = await client.post("/api/labels/progress", body, headers)
+        except (ConnectionError, asyncio.IncompleteReadError, ValueError, IndexError):
+            code = 0  # the server closed the connection after refusing a body: reconnect
+            await client.close()
+            client.writer = None
+        codes[str(code)] = codes.get(str(code), 0) + 1
+    for client, _, _ in attacks:
+        await client.close()
+    return codes
+
+
+def many_demos_file(path: Path, demos: int) -> None:
+    """A dataset of ``demos`` copies of one fast-task demo (h5py copies: seconds, not minutes)."""
+    import h5py
+
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+
+    write_dataset(path, generate_fastlift("mh", 1, seed=1))
+    with h5py.File(path, "r+") as f:
+        data = f["data"]
+        first = next(iter(data))
+        for i in range(demos):
+            name = f"demo_{i}"
+            if name != first:
+                data.copy(data[first], name)
+        if first not in {f"demo_{i}" for i in range(demos)}:
+            del data[first]
+        data.attrs["total"] = demos
+        if "mask" in f:
+            del f["mask"]
+
+
 async def load(
-    base: str, tokens: list[str], campaign: int, segments: list[int], seconds: float, client: str
+    base: str,
+    tokens: list[str],
+    campaign: int,
+    segments: list[int],
+    seconds: float,
+    client: str,
+    attacker: bool = False,
 ) -> dict:
     lat: list[float] = []
     acked: list[int] = []
@@ -191,7 +255,13 @@ async def load(
         loop_fn(base, tok, campaign, [int(s) for s in rng.permutation(segments)], until, lat, acked)
         for tok in tokens
     ]
+    attack = (
+        asyncio.ensure_future(attacker_loop(base, tokens[0], campaign, segments[0], until))
+        if attacker
+        else None
+    )
     errors = sum(await asyncio.gather(*tasks))
+    attack_codes = await attack if attack is not None else None
     wall = time.perf_counter() - t0
     ms = np.array(lat) * 1000
     return {
@@ -205,6 +275,40 @@ async def load(
         "p99_ms": round(float(np.percentile(ms, 99)), 2),
         "max_ms": round(float(ms.max()), 2),
         "acked_ids": acked,
+        **({"attacker_status_codes": attack_codes} if attack_codes is not None else {}),
+    }
+
+
+def start_import(base: str, path: Path, worker: subprocess.Popen, log: Path) -> dict:
+    """Register ``path`` (a background import, once the worker is up); the answer's time and ids."""
+    admin = {"Authorization": f"Bearer {ADMIN}"}
+    end = time.perf_counter() + 120
+    while "ready." not in log.read_text():  # Celery's "celery@host ready." once it takes tasks
+        assert worker.poll() is None and time.perf_counter() < end, log.read_text()[-2000:]
+        time.sleep(0.2)
+    t0 = time.perf_counter()
+    r = httpx.post(f"{base}/api/datasets", json={"path": str(path), "name": "big"}, headers=admin, timeout=60)
+    answer_ms = (time.perf_counter() - t0) * 1000
+    assert r.status_code == 202, r.text
+    return {"answer_ms": round(answer_ms, 1), "job": r.json()["import_job_id"], "t0": time.perf_counter()}
+
+
+def finish_import(base: str, importing: dict, timeout_s: float = 1800) -> dict:
+    """How far the import got during the load, then its end (waited for)."""
+    admin = {"Authorization": f"Bearer {ADMIN}"}
+    url = f"{base}/api/jobs/{importing['job']}"
+    during = httpx.get(url, headers=admin).json()["progress"]
+    end = time.perf_counter() + timeout_s
+    while (job := httpx.get(url, headers=admin).json())["status"] in ("queued", "running"):
+        assert time.perf_counter() < end, "the import did not end"
+        time.sleep(0.5)
+    return {
+        "answer_ms": importing["answer_ms"],
+        "progress_when_load_ended": round(float(during), 3),
+        "status": job["status"],
+        "error": job["error"],
+        "wall_s": round(time.perf_counter() - importing["t0"], 1),
+        "demos": (job["result"] or {}).get("demos"),
     }
 
 
@@ -229,6 +333,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
     ap.add_argument("--client", choices=("raw", "httpx"), default="raw", help="load generator")
     ap.add_argument("--no-access-log", action="store_true", help="start phirl api --no-access-log")
+    ap.add_argument("--attacker", action="store_true", help="oversized bodies and bad keys meanwhile")
+    ap.add_argument("--import-demos", type=int, default=0, help="a background import of N demos meanwhile")
     args = ap.parse_args()
     from backend.db.migrate import upgrade
     from phirl.demos.generate import generate_fastlift
@@ -248,7 +354,19 @@ def main() -> None:
                 "PHIRL_DATABASE_URL": url,
                 "PHIRL_DATA_DIR": str(root / "data"),
                 "PHIRL_ADMIN_TOKEN": ADMIN,
+                "PHIRL_BROKER_URL": f"sqla+sqlite:///{root / 'broker.db'}",
+                "PHIRL_MAX_DATASET_GB": "64",
+                # the load's own dataset is registered in its request; the big one in the background
+                "PHIRL_IMPORT_INLINE_MB": str((demos.stat().st_size >> 20) + 1),
             }
+            worker = None
+            if args.import_demos:
+                many_demos_file(root / "big.hdf5", args.import_demos)
+                assert (root / "big.hdf5").stat().st_size >> 20 > (demos.stat().st_size >> 20) + 1
+                log = (root / "worker.log").open("w")
+                worker = subprocess.Popen(
+                    [sys.executable, "-m", "backend.cli", "worker"], env=env, stdout=log, stderr=log
+                )
             cmd = [
                 sys.executable,
                 "-m",
@@ -270,10 +388,22 @@ def main() -> None:
                     except httpx.HTTPError:
                         time.sleep(0.2)
                 campaign, tokens, segments = seed(base, demos, args.clients)
-                result = asyncio.run(load(base, tokens, campaign, segments, args.seconds, args.client))
+                importing = (
+                    start_import(base, root / "big.hdf5", worker, root / "worker.log")
+                    if worker is not None
+                    else None
+                )
+                result = asyncio.run(
+                    load(base, tokens, campaign, segments, args.seconds, args.client, args.attacker)
+                )
+                if importing is not None:
+                    result["import"] = finish_import(base, importing)
             finally:
                 server.terminate()
                 server.wait(timeout=30)
+                if worker is not None:
+                    worker.terminate()
+                    worker.wait(timeout=60)
             stored = stored_labels(url)
         finally:
             drop_schema(schema)
@@ -284,12 +414,15 @@ def main() -> None:
         uvicorn_workers=args.workers,
         client=args.client,
         access_log=not args.no_access_log,
+        attacker=args.attacker,
+        import_demos=args.import_demos,
         stored=len(stored),
         # acknowledged ids missing from the database, and rows nobody was told about
         lost=len(acked - stored),
         extra_rows=len(stored - acked),
     )
-    (OUT / f"api_load_{args.database}.json").write_text(json.dumps(result, indent=2))
+    tag = "_attacker" * args.attacker + "_import" * bool(args.import_demos)
+    (OUT / f"api_load_{args.database}{tag}.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
 
 

@@ -24,8 +24,10 @@ from backend.core.config import Settings
 from backend.db.models import Dataset, Job, JobKind, JobStatus, utcnow
 from backend.db.session import make_engine, make_session_factory, session_scope
 from backend.services.clips import link_clips
+from backend.services.datasets import discard_dataset, ingest_dataset
 from backend.services.labels import training_labels
 from phirl.common.vec_env import available_cores
+from phirl.demos.importer import datasets_dir
 from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
 from phirl.labels.reference_json import write_labels
 from phirl.train import TrainConfig, Trainer, code_version, has_checkpoint, label_set_hash
@@ -142,6 +144,8 @@ class JobRunner:
                     result = self._evaluate(job_id, spec, out)
                 elif kind == JobKind.tune:
                     result = self._tune(job_id, spec, out)
+                elif kind == JobKind.import_:
+                    result = self._import(job_id, spec)
                 else:
                     raise ValueError(f"jobs of kind {kind.value!r} are not supported yet")
         except JobCancelled:
@@ -401,6 +405,53 @@ class JobRunner:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps({"clips": str(clips), "linked": linked}, indent=2))
         return {"clips": str(clips), "linked": linked, "demos": len(manifest["demos"])}
+
+    def _import(self, job_id: int, spec: dict[str, Any]) -> dict[str, Any]:
+        """A large dataset file into its reserved dataset, in bounded transactions.
+
+        See :mod:`backend.services.datasets`. A refused file or a cancel leaves nothing (the rows,
+        the registry copy and an upload go; the name is free); a shutdown leaves it to the next
+        worker, which starts over.
+        """
+        dataset_id, source = int(spec["dataset_id"]), Path(spec["source"])
+        started = time.monotonic()
+
+        def on_progress(done: int, total: int) -> None:
+            fraction = done / max(1, total)
+            eta = (time.monotonic() - started) / fraction * (1 - fraction) if fraction else None
+            self._update(job_id, progress=fraction, eta_s=eta, heartbeat_at=utcnow())
+
+        try:
+            ingest_dataset(
+                self.factory,
+                dataset_id,
+                source,
+                self.settings.data_dir,
+                max_bytes=self.settings.max_dataset_gb << 30,
+                on_progress=on_progress,
+            )
+        except BaseException as exc:
+            if isinstance(exc, JobInterrupted) or (
+                self._watch is not None and self._watch.fired is JobInterrupted
+            ):
+                raise  # the next worker imports it again
+            with self._calm():
+                with session_scope(self.factory) as session:
+                    dataset = session.get(Dataset, dataset_id)
+                    name = dataset.name if dataset is not None else None
+                discard_dataset(self.factory, dataset_id)
+                if name is not None:
+                    for suffix in (".hdf5", ".json"):
+                        (datasets_dir(self.settings.data_dir) / f"{name}{suffix}").unlink(missing_ok=True)
+                if spec.get("delete_source"):
+                    source.unlink(missing_ok=True)
+            raise
+        if spec.get("delete_source"):
+            source.unlink(missing_ok=True)
+        with session_scope(self.factory) as session:
+            dataset = session.get(Dataset, dataset_id)
+            assert dataset is not None
+            return {"dataset_id": dataset_id, "name": dataset.name, "demos": dataset.num_demos}
 
     def _evaluate(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
         from phirl.evaluate import evaluate_run

@@ -7,7 +7,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from backend.db.models import Choice, Mode, Role, Source
+from backend.db.models import Choice, DatasetStatus, Mode, Role, Source
 from phirl.algos import NEEDS_PREFERENCES, NEEDS_PROGRESS
 from phirl.common.limits import check_round_size
 from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
@@ -65,6 +65,9 @@ class DatasetOut(ORM):
     num_demos: int
     created_at: datetime
     summary: dict[str, Any]
+    #: ``importing`` while a background import writes its demos (its job: ``import_job_id``).
+    status: DatasetStatus
+    import_job_id: int | None = None
 
 
 class DemoOut(ORM):

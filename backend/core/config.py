@@ -38,6 +38,9 @@ class Settings(BaseSettings):
     #: Most data a dataset file may declare (every array's uncompressed size, summed), in GiB:
     #: checked from the file's metadata before it is read (a small file can declare terabytes).
     max_dataset_gb: int = Field(default=4, ge=1)
+    #: Dataset files up to this size (MiB) are registered inside the request (201); larger ones by
+    #: a background ``import`` job on a worker (202: the dataset is ``importing`` until it ends).
+    import_inline_mb: float = Field(default=8.0, ge=0)
     #: Largest body of a label import (inline reference-format labels), in MiB. The JSON is parsed
     #: on the event loop (about 0.1 s per MiB): larger sets import from a server path.
     max_import_mb: int = Field(default=16, ge=1)

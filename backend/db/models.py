@@ -66,6 +66,7 @@ class JobKind(str, enum.Enum):
     render = "render"
     evaluate = "evaluate"
     tune = "tune"
+    import_ = "import"
 
 
 class JobStatus(str, enum.Enum):
@@ -97,8 +98,21 @@ class Choice(str, enum.Enum):
 
 
 def _enum(cls: type[enum.Enum]) -> Enum:
-    # Stored as strings with a CHECK constraint, the same on SQLite and Postgres.
-    return Enum(cls, native_enum=False, length=16, validate_strings=True)
+    # Stored as strings (the members' values), the same on SQLite and Postgres.
+    return Enum(
+        cls,
+        native_enum=False,
+        length=16,
+        validate_strings=True,
+        values_callable=lambda members: [m.value for m in members],
+    )
+
+
+class DatasetStatus(str, enum.Enum):
+    """``importing`` while a background import writes its rows (nothing may use it yet)."""
+
+    importing = "importing"
+    ready = "ready"
 
 
 class Dataset(Base):
@@ -113,6 +127,9 @@ class Dataset(Base):
     num_demos: Mapped[int] = mapped_column(Integer)
     summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     clips_dir: Mapped[str | None] = mapped_column(Text, nullable=True)
+    status: Mapped[DatasetStatus] = mapped_column(_enum(DatasetStatus), default=DatasetStatus.ready)
+    #: The background ``import`` job that writes its rows (None for a file registered in a request).
+    import_job_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     demos: Mapped[list[Demo]] = relationship(back_populates="dataset", cascade="all, delete-orphan")
 

@@ -1,21 +1,36 @@
-"""Registering datasets: the file goes under the data dir (phirl's importer), rows into the DB."""
+"""Registering datasets: the file goes under the data dir (phirl's importer), rows into the DB.
+
+Small files are registered inside the request (:func:`register_dataset`). A large one is ingested
+in the background by a worker (:func:`ingest_dataset`, an ``import`` job): its dataset row is
+reserved at once (``status`` ``importing``, the name taken), and its demos and segments go in
+bounded transactions of :data:`ROWS_PER_TRANSACTION` demos, so SQLite's one writer is never held
+for longer than a batch and labelling goes on meanwhile. A failed or cancelled import leaves
+nothing: :func:`discard_dataset` removes its rows, the name is free again.
+"""
 
 from __future__ import annotations
 
 import itertools
 import os
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy import delete, insert, select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
 
-from backend.db.models import Dataset, Demo, Segment
-from phirl.demos.hdf5 import MAX_DECLARED_BYTES, read_dataset
+from backend.db.models import Dataset, DatasetStatus, Demo, Segment
+from backend.db.session import session_scope
+from phirl.demos.hdf5 import MAX_DECLARED_BYTES, DemoEntry, read_demo_index
 from phirl.demos.importer import import_dataset
 from phirl.labels.progress import equal_segments
 
 #: Default segments per demo (the paper's 10).
 SEGMENTS_PER_DEMO = 10
+
+#: Demos (with their segments) written per transaction by a background import: about 50 ms of
+#: SQLite's write lock each, the longest a label write waits behind an import.
+ROWS_PER_TRANSACTION = 500
 
 
 class DatasetExistsError(ValueError):
@@ -46,24 +61,117 @@ def add_dataset_rows(session: Session, path: Path, name: str, summary: dict) -> 
     """Rows for a file already in the registry: the dataset, its demos, their equal segments."""
     if session.scalar(select(Dataset).where(Dataset.name == name)) is not None:
         raise DatasetExistsError(f"a dataset named {name!r} exists")
-    ds = read_dataset(path, load_obs=False)
-    dataset = Dataset(
-        name=name,
-        env_name=ds.env_name,
-        env_type=int(ds.env_args.get("type", 0)),
-        path=str(path),
-        num_demos=len(ds.demos),
-        summary=summary,
-    )
-    for d in ds.demos:
-        demo = Demo(name=d.name, length=len(d), operator=d.operator)
-        if len(d) >= 2:
-            bounds = equal_segments(len(d), SEGMENTS_PER_DEMO)
-            demo.segments = [
-                Segment(index=i, start_frame=int(a), end_frame=int(b))
-                for i, (a, b) in enumerate(itertools.pairwise(bounds))
-            ]
-        dataset.demos.append(demo)
+    entries = read_demo_index(path)
+    dataset = Dataset(name=name, status=DatasetStatus.ready, **_described(path, summary, len(entries)))
     session.add(dataset)
     session.flush()
+    insert_demo_rows(session, dataset.id, entries)
+    session.expire(dataset, ["demos"])  # loaded from the rows just written when next read
     return dataset
+
+
+def _described(path: Path, summary: dict, num_demos: int) -> dict:
+    return {
+        "env_name": str(summary.get("env_name", "")),
+        "env_type": int(summary.get("env_type") or 0),
+        "path": str(path),
+        "num_demos": num_demos,
+        "summary": summary,
+    }
+
+
+def insert_demo_rows(session: Session, dataset_id: int, entries: Iterable[DemoEntry]) -> int:
+    """The demos' rows and their equal segments, in two bulk inserts; returns how many demos."""
+    entries = list(entries)
+    if not entries:
+        return 0
+    ids = session.scalars(
+        insert(Demo).returning(Demo.id, sort_by_parameter_order=True),
+        [
+            {"dataset_id": dataset_id, "name": e.name, "length": e.length, "operator": e.operator}
+            for e in entries
+        ],
+    ).all()
+    segments = [
+        {"demo_id": demo_id, "index": i, "start_frame": int(a), "end_frame": int(b)}
+        for demo_id, e in zip(ids, entries, strict=True)
+        if e.length >= 2
+        for i, (a, b) in enumerate(itertools.pairwise(equal_segments(e.length, SEGMENTS_PER_DEMO)))
+    ]
+    if segments:
+        session.execute(insert(Segment), segments)
+    return len(entries)
+
+
+def reserve_dataset(session: Session, name: str) -> Dataset:
+    """A dataset row that holds ``name`` while its file is imported in the background."""
+    if session.scalar(select(Dataset).where(Dataset.name == name)) is not None:
+        raise DatasetExistsError(f"a dataset named {name!r} exists")
+    dataset = Dataset(
+        name=name, status=DatasetStatus.importing, env_name="", env_type=0, path="", num_demos=0, summary={}
+    )
+    session.add(dataset)
+    try:
+        session.flush()
+    except IntegrityError as exc:  # taken between the check and the insert
+        raise DatasetExistsError(f"a dataset named {name!r} exists") from exc
+    return dataset
+
+
+def ingest_dataset(
+    factory: sessionmaker[Session],
+    dataset_id: int,
+    source: str | os.PathLike[str],
+    data_dir: Path,
+    max_bytes: int = MAX_DECLARED_BYTES,
+    on_progress: Callable[[int, int], None] | None = None,
+    batch: int | None = None,
+) -> None:
+    """Import ``source`` into the reserved dataset ``dataset_id`` in bounded transactions.
+
+    The file is checked and copied first (as :func:`register_dataset` does); then rows go in
+    ``batch`` demos per transaction, ``on_progress(done, total)`` after each; the dataset becomes
+    ``ready`` in the last. Run again after an interruption, it starts over from no rows.
+    """
+    batch = batch or ROWS_PER_TRANSACTION
+    with session_scope(factory) as session:
+        dataset = session.get(Dataset, dataset_id)
+        if dataset is None:
+            raise LookupError(f"dataset {dataset_id} not found")
+        name = dataset.name
+    result = import_dataset(source, data_dir, name=name, force=True, max_bytes=max_bytes)
+    entries = read_demo_index(result.path)
+    _delete_demo_rows(factory, dataset_id, batch)
+    done = 0
+    for start in range(0, len(entries), batch):
+        chunk = entries[start : start + batch]
+        with session_scope(factory) as session:
+            done += insert_demo_rows(session, dataset_id, chunk)
+        if on_progress is not None:
+            on_progress(done, len(entries))
+    with session_scope(factory) as session:
+        dataset = session.get(Dataset, dataset_id)
+        if dataset is None:
+            raise LookupError(f"dataset {dataset_id} not found")
+        for key, value in _described(result.path, result.summary, len(entries)).items():
+            setattr(dataset, key, value)
+        dataset.status = DatasetStatus.ready
+
+
+def discard_dataset(
+    factory: sessionmaker[Session], dataset_id: int, batch: int | None = None
+) -> None:
+    """Remove an unfinished import's rows (in bounded transactions) and its dataset row."""
+    _delete_demo_rows(factory, dataset_id, batch or ROWS_PER_TRANSACTION)
+    with session_scope(factory) as session:
+        session.execute(delete(Dataset).where(Dataset.id == dataset_id))
+
+
+def _delete_demo_rows(factory: sessionmaker[Session], dataset_id: int, batch: int) -> None:
+    while True:
+        with session_scope(factory) as session:
+            ids = session.scalars(select(Demo.id).where(Demo.dataset_id == dataset_id).limit(batch)).all()
+            if not ids:
+                return
+            session.execute(delete(Segment).where(Segment.demo_id.in_(ids)))
+            session.execute(delete(Demo).where(Demo.id.in_(ids)))

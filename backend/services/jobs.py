@@ -13,11 +13,11 @@ from functools import lru_cache
 from typing import Any
 
 from celery import Celery
-from sqlalchemy import select, update
+from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
-from backend.db.models import Annotator, Job, JobKind, JobStatus, utcnow
+from backend.db.models import Annotator, Dataset, DatasetStatus, Job, JobKind, JobStatus, utcnow
 from backend.db.session import make_engine, make_session_factory, session_scope
 from phirl.demos.hdf5 import DatasetFormatError, read_reset_seeds
 from phirl.evaluate import SELECTION_EPISODES, check_seeds, seed_range
@@ -128,6 +128,12 @@ def reap_stale(session: Session, stale_s: float, max_attempts: int) -> list[int]
         elif job.attempts >= max_attempts:
             job.status, job.finished_at = JobStatus.failed, utcnow()
             job.error = f"its worker was lost {job.attempts} times (no heartbeat for {stale_s:.0f} s)"
+            if job.kind == JobKind.import_:  # its dataset will never be ready: the name is free again
+                session.execute(
+                    delete(Dataset).where(
+                        Dataset.id == job.spec["dataset_id"], Dataset.status == DatasetStatus.importing
+                    )
+                )
         else:
             job.status = JobStatus.queued
             job.worker = None

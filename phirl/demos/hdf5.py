@@ -327,6 +327,41 @@ def _read_demo(g: h5py.Group, name: str, where: str, load_obs: bool) -> Demo:
     )
 
 
+@dataclass(frozen=True)
+class DemoEntry:
+    """A demo's name, length (transitions) and operator, read without its arrays."""
+
+    name: str
+    length: int
+    operator: str | None
+
+
+def read_demo_index(path: str | os.PathLike[str]) -> list[DemoEntry]:
+    """The file's demos in order, from array shapes and attributes only (no array is read).
+
+    What a registry needs for its rows (70k demos: a second, where :func:`read_dataset` takes
+    minutes); check the file with :func:`read_dataset` or the importer first.
+    """
+    try:
+        f = h5py.File(Path(path), "r")
+    except OSError as exc:
+        raise DatasetFormatError(f"{path}: not an HDF5 file ({exc})") from exc
+    with f:
+        data = _require(f, "data", str(path))
+        names = sorted((k for k in data if isinstance(data[k], h5py.Group)), key=demo_sort_key)
+        entries = []
+        for name in names:
+            g = data[name]
+            actions = _require(g, "actions", f"{path}: data/{name}")
+            if not isinstance(actions, h5py.Dataset) or actions.ndim != 2:
+                raise DatasetFormatError(f"{path}: data/{name}/actions: a 2-d array expected")
+            operator = g.attrs.get("operator")
+            entries.append(
+                DemoEntry(name, int(actions.shape[0]), None if operator is None else str(operator))
+            )
+    return entries
+
+
 def read_reset_seeds(path: str | os.PathLike[str]) -> list[int] | None:
     """The demos' reset seeds from a file's attributes only (no arrays read); None if any lacks one."""
     try:

@@ -49,6 +49,12 @@ def datasets_dir(data_dir: str | os.PathLike[str]) -> Path:
     return Path(data_dir) / "datasets"
 
 
+def check_dataset_name(name: str) -> None:
+    """Raise :class:`DatasetFormatError` unless ``name`` can name a registry file."""
+    if not _NAME.match(name):
+        raise DatasetFormatError(f"dataset name {name!r}: use letters, digits, '_', '-' or '.'")
+
+
 def import_dataset(
     source: str | os.PathLike[str],
     data_dir: str | os.PathLike[str],
@@ -66,8 +72,7 @@ def import_dataset(
     """
     source = Path(source)
     name = name or source.stem
-    if not _NAME.match(name):
-        raise DatasetFormatError(f"dataset name {name!r}: use letters, digits, '_', '-' or '.'")
+    check_dataset_name(name)
     dest = datasets_dir(data_dir) / f"{name}.hdf5"
     if dest.exists() and not force:
         raise FileExistsError(f"a dataset named {name!r} is already registered at {dest} (use --force)")

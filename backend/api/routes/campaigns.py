@@ -9,7 +9,7 @@ from pydantic import Field
 from sqlalchemy import func, select
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
-from backend.api.routes.datasets import segment_out
+from backend.api.routes.datasets import ready_dataset, segment_out
 from backend.api.schemas import (
     INT_MAX,
     CampaignCreate,
@@ -22,7 +22,6 @@ from backend.api.schemas import (
 from backend.db.models import (
     Annotator,
     Campaign,
-    Dataset,
     Demo,
     Mode,
     PreferenceLabel,
@@ -64,9 +63,7 @@ def _members(session: SessionDep, ids: list[int]) -> list[Annotator]:
 @router.post("/campaigns", response_model=CampaignOut, status_code=status.HTTP_201_CREATED)
 def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) -> CampaignOut:
     """A campaign over a seeded random fraction of a dataset's demos, or an explicit list."""
-    dataset = session.get(Dataset, body.dataset_id)
-    if dataset is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {body.dataset_id} not found")
+    dataset = ready_dataset(session, body.dataset_id)
     demos = list(dataset.demos)
     if body.demo_names is not None:
         by_name = {d.name: d for d in demos}

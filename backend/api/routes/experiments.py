@@ -11,10 +11,10 @@ from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
 from backend.api.deps import PageDep, PathId, Researcher, SessionDep, SettingsDep
-from backend.api.routes.datasets import get_or_404
+from backend.api.routes.datasets import get_or_404, ready_dataset
 from backend.api.routes.jobs import check_campaigns
 from backend.api.schemas import ExperimentAccepted, ExperimentCreate, ExperimentOut
-from backend.db.models import Dataset, Experiment, JobKind
+from backend.db.models import Experiment, JobKind
 from backend.services import experiments as svc
 from backend.services.jobs import QueueError, create_job, dataset_reset_seeds, request_cancel, send_all
 
@@ -54,7 +54,7 @@ def submit_experiment(
     """
     demo_seeds = {}
     for ds in body.datasets:
-        dataset: Dataset = get_or_404(session, Dataset, ds.dataset_id, "dataset")  # type: ignore[assignment]
+        dataset = ready_dataset(session, ds.dataset_id)
         check_campaigns(session, ds.dataset_id, ds.campaign_id, ds.preference_campaign_id)
         demo_seeds[ds.dataset_id] = dataset_reset_seeds(dataset.path)
     try:

@@ -11,7 +11,7 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from backend.api.deps import PageDep, PathId, Researcher, SessionDep, SettingsDep
-from backend.api.routes.datasets import get_or_404
+from backend.api.routes.datasets import get_or_404, ready_dataset
 from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec, TrainJob, TuneJob
 from backend.db.models import Campaign, Dataset, Job, JobKind, JobStatus, Mode
 from backend.services.jobs import (
@@ -141,7 +141,7 @@ def submit_job(
     if body.kind == "evaluate":
         _check_evaluable(session, body.train_job_id, body.policy, body.episodes, body.first_seed)
     else:
-        dataset: Dataset = get_or_404(session, Dataset, body.dataset_id, "dataset")  # type: ignore[assignment]
+        dataset = ready_dataset(session, body.dataset_id)
         if body.kind == "train":
             check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
             _check_train_seeds(body, dataset)
