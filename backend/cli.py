@@ -24,7 +24,7 @@ def _register_in_database(result: Any, data_dir: Path) -> str | None:
     from backend.services.datasets import DatasetExistsError, add_dataset_rows
 
     settings = Settings(data_dir=data_dir)
-    engine = make_engine(settings.resolved_database_url)
+    engine = make_engine(settings.resolved_database_url, settings.sqlite_synchronous)
     try:
         if "datasets" not in inspect(engine).get_table_names():
             return "(no service database here yet: `phirl db upgrade`, then import again to add it)"
@@ -90,7 +90,7 @@ def seed(
     from phirl.render.clips import RenderSpec, render_dataset
 
     settings = get_settings()
-    factory = make_session_factory(make_engine(settings.resolved_database_url))
+    factory = make_session_factory(make_engine(settings.resolved_database_url, settings.sqlite_synchronous))
     with session_scope(factory) as session:
         made = bootstrap_admin(session, settings.admin_token)
         if made is not None and not settings.admin_token:
@@ -203,7 +203,9 @@ def api(
     from backend.services.accounts import bootstrap_admin
 
     settings = get_settings()
-    with session_scope(make_session_factory(make_engine(settings.resolved_database_url))) as session:
+    with session_scope(
+        make_session_factory(make_engine(settings.resolved_database_url, settings.sqlite_synchronous))
+    ) as session:
         made = bootstrap_admin(session, settings.admin_token)
     if made is not None and not settings.admin_token:
         console.print(f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]")

@@ -110,7 +110,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(
         title="phirl", version="0.1.0", docs_url="/docs", openapi_url="/openapi.json", lifespan=lifespan
     )
-    engine = make_engine(settings.resolved_database_url)
+    engine = make_engine(settings.resolved_database_url, settings.sqlite_synchronous)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.state.settings = settings
     app.state.engine = engine
@@ -122,7 +122,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     scrub_access_log()
     # Progress labels are written in batches by one thread (see backend.services.label_writer).
     app.state.progress_writer = ProgressWriter.for_url(
-        settings.resolved_database_url, render=lambda fields: ProgressOut(**fields).model_dump(mode="json")
+        settings.resolved_database_url,
+        render=lambda fields: ProgressOut(**fields).model_dump(mode="json"),
+        synchronous=settings.sqlite_synchronous,
     )
     if settings.admin_token:
         with session_scope(app.state.session_factory) as session:

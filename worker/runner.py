@@ -44,7 +44,7 @@ class JobRunner:
     def __init__(self, settings: Settings, heartbeat_s: float | None = None) -> None:
         self.settings = settings
         self.factory: sessionmaker[Session] = make_session_factory(
-            make_engine(settings.resolved_database_url)
+            make_engine(settings.resolved_database_url, settings.sqlite_synchronous)
         )
         self.worker = f"{socket.gethostname()}:{os.getpid()}"
         #: How often a running job's heartbeat is written (well inside the stale limit).

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -38,6 +38,10 @@ class Settings(BaseSettings):
     #: Most data a dataset file may declare (every array's uncompressed size, summed), in GiB:
     #: checked from the file's metadata before it is read (a small file can declare terabytes).
     max_dataset_gb: int = Field(default=4, ge=1)
+    #: SQLite only: FULL (default) syncs every commit, so an acknowledged label survives an OS crash
+    #: or power loss; NORMAL syncs at checkpoints only (survives a killed process). Measured cost:
+    #: docs/BENCHMARKS.md, "Label load".
+    sqlite_synchronous: Literal["FULL", "NORMAL"] = "FULL"
     #: Dataset files up to this size (MiB) are registered inside the request (201); larger ones by
     #: a background ``import`` job on a worker (202: the dataset is ``importing`` until it ends).
     import_inline_mb: float = Field(default=8.0, ge=0)

@@ -10,9 +10,16 @@ from typing import Any
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
+#: SQLite's ``synchronous`` settings: FULL syncs the write-ahead log at every commit (an
+#: acknowledged label survives an OS crash or a power cut); NORMAL only at checkpoints (it survives
+#: a killed process, and may lose the last commits to a power cut).
+SQLITE_SYNCHRONOUS = ("FULL", "NORMAL")
 
-def make_engine(url: str) -> Engine:
-    """An engine for ``url``; SQLite gets WAL, foreign keys and a busy timeout."""
+
+def make_engine(url: str, synchronous: str = "FULL") -> Engine:
+    """An engine for ``url``; SQLite gets WAL, foreign keys, a busy timeout and ``synchronous``."""
+    if synchronous not in SQLITE_SYNCHRONOUS:
+        raise ValueError(f"synchronous must be one of {SQLITE_SYNCHRONOUS}, not {synchronous!r}")
     if url.startswith("sqlite"):
         path = url.split("///", 1)[-1]
         if path and path != ":memory:":
@@ -24,7 +31,7 @@ def make_engine(url: str) -> Engine:
             cur = conn.cursor()
             cur.execute("PRAGMA journal_mode=WAL")
             cur.execute("PRAGMA foreign_keys=ON")
-            cur.execute("PRAGMA synchronous=NORMAL")
+            cur.execute(f"PRAGMA synchronous={synchronous}")
             cur.close()
 
         return engine

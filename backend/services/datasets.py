@@ -158,9 +158,7 @@ def ingest_dataset(
         dataset.status = DatasetStatus.ready
 
 
-def discard_dataset(
-    factory: sessionmaker[Session], dataset_id: int, batch: int | None = None
-) -> None:
+def discard_dataset(factory: sessionmaker[Session], dataset_id: int, batch: int | None = None) -> None:
     """Remove an unfinished import's rows (in bounded transactions) and its dataset row."""
     _delete_demo_rows(factory, dataset_id, batch or ROWS_PER_TRANSACTION)
     with session_scope(factory) as session:

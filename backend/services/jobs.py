@@ -147,7 +147,7 @@ def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None
 
     Every worker runs one, and so does ``phirl up`` (its embedded worker may be the one that died).
     """
-    factory = make_session_factory(make_engine(settings.resolved_database_url))
+    factory = make_session_factory(make_engine(settings.resolved_database_url, settings.sqlite_synchronous))
     period = every_s if every_s is not None else max(0.5, settings.job_stale_s / 4)
     while not stop.wait(period):
         try:

@@ -148,7 +148,7 @@ _INSERT_EDITS = insert(_edits)
 _DELETE_LABELS = delete(_labels).where(_labels.c.id.in_(bindparam("ids", expanding=True)))
 
 
-def writer_engine(url: str) -> Engine:
+def writer_engine(url: str, synchronous: str = "FULL") -> Engine:
     """An engine for the writer thread; on SQLite its transactions start with ``BEGIN IMMEDIATE``.
 
     No pre-ping (a round trip per batch): a dropped connection fails its batch with a 503 and the
@@ -159,7 +159,7 @@ def writer_engine(url: str) -> Engine:
     if parsed.get_backend_name() != "sqlite":
         args = {"prepare_threshold": None} if parsed.get_driver_name() == "psycopg" else {}
         return create_engine(url, pool_size=1, max_overflow=0, connect_args=args)
-    engine = make_engine(url)
+    engine = make_engine(url, synchronous)
 
     # pysqlite opens transactions itself (and never as IMMEDIATE); take that over.
     @event.listens_for(engine, "connect")
@@ -205,9 +205,11 @@ class ProgressWriter:
         self.batch_sizes: deque[int] = deque(maxlen=1000)
 
     @classmethod
-    def for_url(cls, url: str, render: Render = _plain, max_batch: int = 256) -> ProgressWriter:
-        """A writer on its own engine for ``url``."""
-        return cls(writer_engine(url), render=render, max_batch=max_batch)
+    def for_url(
+        cls, url: str, render: Render = _plain, max_batch: int = 256, synchronous: str = "FULL"
+    ) -> ProgressWriter:
+        """A writer on its own engine for ``url`` (``synchronous``: SQLite's, see ``make_engine``)."""
+        return cls(writer_engine(url, synchronous), render=render, max_batch=max_batch)
 
     # -- the event-loop side ----------------------------------------------------------------------
     async def submit(self, sub: ProgressSubmission) -> Outcome:

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
-from sqlalchemy import create_engine, inspect
+import pytest
+from pydantic import ValidationError
+from sqlalchemy import create_engine, inspect, text
 
+from backend.core.config import Settings
 from backend.db.migrate import downgrade, upgrade
 from backend.db.models import Base
+from backend.db.session import make_engine
+from backend.services.label_writer import writer_engine
 
 
 def test_upgrade_downgrade_upgrade(db_url: str) -> None:
@@ -35,3 +40,22 @@ def test_the_migrations_build_exactly_the_models(db_url: str) -> None:
         assert diff == []
     finally:
         engine.dispose()
+
+
+def test_sqlite_syncs_every_commit_unless_told_otherwise(tmp_path: Path) -> None:
+    # issue 17: NORMAL lost the last acknowledged labels to a power cut; FULL is the default
+    url = f"sqlite:///{tmp_path / 'phirl.db'}"
+    for engine, expected in [
+        (make_engine(url), 2),  # FULL
+        (make_engine(url, Settings(data_dir=tmp_path).sqlite_synchronous), 2),
+        (writer_engine(url), 2),
+        (make_engine(url, "NORMAL"), 1),
+        (writer_engine(url, "NORMAL"), 1),
+    ]:
+        with engine.connect() as conn:
+            assert conn.execute(text("PRAGMA synchronous")).scalar() == expected
+        engine.dispose()
+    with pytest.raises(ValueError, match="synchronous"):
+        make_engine(url, "OFF")
+    with pytest.raises(ValidationError, match="sqlite_synchronous"):
+        Settings(data_dir=tmp_path, sqlite_synchronous="OFF")  # type: ignore[arg-type]
