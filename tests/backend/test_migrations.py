@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from pydantic import ValidationError
 from sqlalchemy import create_engine, inspect, text
@@ -43,7 +45,7 @@ def test_the_migrations_build_exactly_the_models(db_url: str) -> None:
 
 
 def test_sqlite_syncs_every_commit_unless_told_otherwise(tmp_path: Path) -> None:
-    # issue 17: NORMAL lost the last acknowledged labels to a power cut; FULL is the default
+    # issue 17: NORMAL keeps acknowledged labels through a killed process, not an OS crash: FULL
     url = f"sqlite:///{tmp_path / 'phirl.db'}"
     for engine, expected in [
         (make_engine(url), 2),  # FULL
