@@ -103,6 +103,10 @@ class PPOConfig:
     sde_sample_freq: int = -1
     #: Initial log std of the Gaussian policy.
     log_std_init: float = -0.5
+    #: Stop an update's epochs once the approximate KL to the collecting policy passes this
+    #: (SB3's ``target_kl``; None: every epoch runs). It bounds how far one update moves the policy
+    #: without tying the step size to the run's budget, as a decaying learning rate would.
+    target_kl: float | None = None
 
 
 @dataclass
@@ -407,6 +411,7 @@ class Trainer:
             gamma=self.config.gamma,
             gae_lambda=p.gae_lambda,
             clip_range=p.clip_range,
+            target_kl=p.target_kl,
             ent_coef=p.ent_coef,
             use_sde=p.use_sde,
             sde_sample_freq=p.sde_sample_freq,

@@ -308,6 +308,7 @@ class PPOParams(_Strict):
     clip_range: float = Field(default=0.2, gt=0.0, le=1.0)
     ent_coef: float = Field(default=0.0, ge=0.0, le=1.0)
     log_std_init: float = Field(default=-0.5, ge=-5.0, le=2.0)
+    target_kl: float | None = Field(default=None, gt=0.0, le=10.0)
 
 
 class AIRLParams(_Strict):

@@ -595,3 +595,18 @@ def test_worker_collection_does_not_depend_on_the_process_count(tmp_path: Path, 
         ]
         runs.append([{k: v for k, v in ln.items() if k not in ("time_s", "fps")} for ln in lines])
     assert runs[0] == runs[1]
+
+
+def test_target_kl_stops_an_update_s_epochs_early(tmp_path: Path, mh_files) -> None:
+    # 512 transitions a round in minibatches of 128: the first minibatch of the first epoch is at
+    # the collecting policy (KL 0); any step after it passes a KL of 1e-9, so one epoch runs.
+    counts = {}
+    for target_kl in (None, 1e-9):
+        ppo = PPOConfig(n_steps=256, batch_size=128, n_epochs=4, target_kl=target_kl)
+        trainer = Trainer(
+            config(mh_files, algo="airl", labels=None, total_steps=1024, ppo=ppo, eval_every=0),
+            tmp_path / str(target_kl),
+        )
+        trainer.run()
+        counts[target_kl] = trainer.model._n_updates
+    assert counts == {None: 2 * 4, 1e-9: 2 * 1}
