@@ -14,15 +14,18 @@ p50 / p99 latency, and acknowledged (201) labels against the rows stored. Writes
 and without a token), an Idempotency-Key of 300 characters and a made-up token; the honest
 clients' numbers are reported apart, and the attacker's status codes counted.
 ``--import-demos N``: a worker process runs, and a server-path dataset of ``N`` demos (over
-``PHIRL_IMPORT_INLINE_MB``: a background import job) is registered as the load starts; the
-import's own time and how far it got during the load are reported.
+``PHIRL_IMPORT_INLINE_MB``: a background import job) is registered as the load starts, and the
+load runs until the import ends (``--seconds`` caps it); latencies are also reported per phase of
+the import ("checking" the file, writing "rows"), with the import's own time.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import concurrent.futures
 import json
+import multiprocessing
 import os
 import socket
 import subprocess
@@ -36,6 +39,8 @@ import httpx
 import numpy as np
 
 OUT = Path(__file__).resolve().parent / "out"
+#: What the server is doing besides the load: "load" alone, or an import's "checking" / "rows".
+PHASE = ["load"]
 ADMIN = "phirl_bench-admin"
 POSTGRES = os.environ.get("PHIRL_TEST_POSTGRES", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 
@@ -109,7 +114,8 @@ class RawClient:
             f"POST {path} HTTP/1.1\r\nHost: {self.host}\r\nAuthorization: Bearer {self.token}\r\n"
             f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n{extra}\r\n"
         )
-        self.writer.write(head.encode() + body)
+        self.writer.write(head.encode())
+        self.writer.write(body)
         assert self.reader is not None
         status_line = await self.reader.readline()
         status_code = int(status_line.split()[1])
@@ -130,8 +136,8 @@ async def raw_client_loop(
     token: str,
     campaign: int,
     segments: list[int],
-    until: float,
-    lat: list[float],
+    until: list[float],
+    lat: list[tuple[float, str]],
     acked: list[int],
 ) -> int:
     host, port = base.removeprefix("http://").split(":")
@@ -139,14 +145,14 @@ async def raw_client_loop(
     errors = 0
     try:
         for seg in segments:
-            if time.perf_counter() >= until:
+            if time.perf_counter() >= until[0]:
                 break
             body = json.dumps({"segment_id": seg, "campaign_id": campaign, "value": float(seg % 101)})
             t0 = time.perf_counter()
             code, payload = await client.post(
                 "/api/labels/progress", body.encode(), {"Idempotency-Key": f"{token[-8:]}-{seg}"}
             )
-            lat.append(time.perf_counter() - t0)
+            lat.append((time.perf_counter() - t0, PHASE[0]))
             if code == 201:
                 acked.append(json.loads(payload)["id"])
             else:
@@ -161,8 +167,8 @@ async def httpx_client_loop(
     token: str,
     campaign: int,
     segments: list[int],
-    until: float,
-    lat: list[float],
+    until: list[float],
+    lat: list[tuple[float, str]],
     acked: list[int],
 ) -> int:
     errors = 0
@@ -170,7 +176,7 @@ async def httpx_client_loop(
         base_url=base, headers={"Authorization": f"Bearer {token}"}, timeout=30
     ) as c:
         for seg in segments:
-            if time.perf_counter() >= until:
+            if time.perf_counter() >= until[0]:
                 break
             t0 = time.perf_counter()
             r = await c.post(
@@ -178,7 +184,7 @@ async def httpx_client_loop(
                 json={"segment_id": seg, "campaign_id": campaign, "value": float(seg % 101)},
                 headers={"Idempotency-Key": f"{token[-8:]}-{seg}"},
             )
-            lat.append(time.perf_counter() - t0)
+            lat.append((time.perf_counter() - t0, PHASE[0]))
             if r.status_code == 201:
                 acked.append(r.json()["id"])
             else:
@@ -214,6 +220,11 @@ async def attacker_loop(base: str, token: str, campaign: int, segment: int, unti
     return codes
 
 
+def run_attacker(base: str, token: str, campaign: int, segment: int, seconds: float) -> dict[str, int]:
+    """:func:`attacker_loop` for ``seconds``, in a process of its own."""
+    return asyncio.run(attacker_loop(base, token, campaign, segment, time.perf_counter() + seconds))
+
+
 def many_demos_file(path: Path, demos: int) -> None:
     """A dataset of ``demos`` copies of one fast-task demo (h5py copies: seconds, not minutes)."""
     import h5py
@@ -244,27 +255,47 @@ async def load(
     seconds: float,
     client: str,
     attacker: bool = False,
+    import_job: int | None = None,
 ) -> dict:
     lat: list[float] = []
     acked: list[int] = []
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
-    until = t0 + seconds
+    until = [t0 + seconds]
+    watcher = asyncio.ensure_future(watch_import(base, import_job, until)) if import_job else None
     loop_fn = raw_client_loop if client == "raw" else httpx_client_loop
     tasks = [
         loop_fn(base, tok, campaign, [int(s) for s in rng.permutation(segments)], until, lat, acked)
         for tok in tokens
     ]
-    attack = (
-        asyncio.ensure_future(attacker_loop(base, tokens[0], campaign, segments[0], until))
-        if attacker
-        else None
-    )
+    attack, pool = None, None
+    if attacker:  # its own process: its sends must not hold the honest clients' event loop
+        pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        attack = asyncio.get_running_loop().run_in_executor(
+            pool, run_attacker, base, tokens[0], campaign, segments[0], seconds
+        )
     errors = sum(await asyncio.gather(*tasks))
-    attack_codes = await attack if attack is not None else None
+    attack_codes = None
+    if attack is not None:
+        attack_codes = await attack
+        assert pool is not None
+        pool.shutdown()
+    PHASE[0] = "load"
+    if watcher is not None:
+        await watcher
     wall = time.perf_counter() - t0
-    ms = np.array(lat) * 1000
+    ms = np.array([t for t, _ in lat]) * 1000
+    phases = {}
+    for phase in sorted({p for _, p in lat}):
+        during = np.array([t for t, p in lat if p == phase]) * 1000
+        phases[phase] = {
+            "requests": len(during),
+            "p50_ms": round(float(np.percentile(during, 50)), 2),
+            "p99_ms": round(float(np.percentile(during, 99)), 2),
+            "max_ms": round(float(during.max()), 2),
+        }
     return {
+        "phases": phases,
         "requests": len(lat),
         "acknowledged": len(acked),
         "errors": errors,
@@ -310,6 +341,19 @@ def finish_import(base: str, importing: dict, timeout_s: float = 1800) -> dict:
         "wall_s": round(time.perf_counter() - importing["t0"], 1),
         "demos": (job["result"] or {}).get("demos"),
     }
+
+
+async def watch_import(base: str, job_id: int, until: list[float]) -> None:
+    """Tag the load with the import's phase; end the load when the import ends."""
+    async with httpx.AsyncClient(base_url=base, headers={"Authorization": f"Bearer {ADMIN}"}) as c:
+        while time.perf_counter() < until[0]:
+            job = (await c.get(f"/api/jobs/{job_id}")).json()
+            if job["status"] not in ("queued", "running"):
+                PHASE[0] = "after"
+                until[0] = time.perf_counter()
+                return
+            PHASE[0] = "rows" if job["progress"] > 0 else "checking"
+            await asyncio.sleep(0.2)
 
 
 def stored_labels(url: str) -> set[int]:
@@ -394,7 +438,16 @@ def main() -> None:
                     else None
                 )
                 result = asyncio.run(
-                    load(base, tokens, campaign, segments, args.seconds, args.client, args.attacker)
+                    load(
+                        base,
+                        tokens,
+                        campaign,
+                        segments,
+                        args.seconds,
+                        args.client,
+                        args.attacker,
+                        importing["job"] if importing else None,
+                    )
                 )
                 if importing is not None:
                     result["import"] = finish_import(base, importing)
