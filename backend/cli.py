@@ -137,10 +137,13 @@ def worker_cmd(
     # Each job's env processes get an equal share of the cores (the job processes inherit this).
     if not int(os.environ.get("PHIRL_WORKER_CORES", "0") or 0):
         os.environ["PHIRL_WORKER_CORES"] = str(max(1, available_cores() // max(1, concurrency)))
+    from backend.core.config import get_settings
     from backend.core.supervisor import exit_with_parent
     from worker.tasks import app as celery_app
 
     exit_with_parent()  # under `phirl up`: no orphan worker if it is killed
+    if get_settings().worker_nice:
+        os.nice(get_settings().worker_nice)  # jobs yield the cores to the API (PHIRL_WORKER_NICE)
 
     pool = "solo" if concurrency == 1 else "prefork"
     celery_app.worker_main(

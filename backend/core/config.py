@@ -66,6 +66,10 @@ class Settings(BaseSettings):
     #: container allows (CPU affinity, capped by a cgroup quota), shared out over the worker's
     #: ``--concurrency``. Set it when several workers share a machine.
     worker_cores: int = Field(default=0, ge=0)
+    #: The worker's niceness (added at start; its jobs' processes inherit it): background work
+    #: (training, imports) yields the cores to the API, so labelling stays fast on the one machine
+    #: ``phirl up`` runs on. 0 keeps the scheduler's default.
+    worker_nice: int = Field(default=10, ge=0, le=19)
     #: Online PHIRL's ``vlm`` annotator: an OpenAI-compatible API base URL (``http://host:8001/v1``,
     #: vLLM or Ollama serving the user's own model); unset means jobs cannot ask for it.
     vlm_url: str | None = None

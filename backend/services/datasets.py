@@ -28,9 +28,10 @@ from phirl.labels.progress import equal_segments
 #: Default segments per demo (the paper's 10).
 SEGMENTS_PER_DEMO = 10
 
-#: Demos (with their segments) written per transaction by a background import: about 50 ms of
-#: SQLite's write lock each, the longest a label write waits behind an import.
-ROWS_PER_TRANSACTION = 500
+#: Demos (with their segments) written per transaction by a background import: tens of ms of
+#: SQLite's write lock each, the longest a label write waits behind an import (500 held it for
+#: hundreds of ms under load: docs/BENCHMARKS.md, "Label load").
+ROWS_PER_TRANSACTION = 50
 
 
 class DatasetExistsError(ValueError):

@@ -161,16 +161,24 @@ def writer_engine(url: str, synchronous: str = "FULL") -> Engine:
         return create_engine(url, pool_size=1, max_overflow=0, connect_args=args)
     engine = make_engine(url, synchronous)
 
-    # pysqlite opens transactions itself (and never as IMMEDIATE); take that over.
+    # pysqlite opens transactions itself (and never as IMMEDIATE); take that over. No automatic
+    # checkpoint in this connection's commits: one that comes after a large write (a dataset
+    # import) copies the whole log back, and every label queued behind that commit waited for it
+    # (about 1 s measured); the writer's checkpointer thread does it beside the writes instead.
     @event.listens_for(engine, "connect")
     def _no_implicit_begin(dbapi_conn: Any, _record: Any) -> None:
         dbapi_conn.isolation_level = None
+        dbapi_conn.execute("PRAGMA wal_autocheckpoint=0")
 
     @event.listens_for(engine, "begin")
     def _begin_immediate(conn: Connection) -> None:
         conn.exec_driver_sql("BEGIN IMMEDIATE")
 
     return engine
+
+
+#: Seconds between the label writer's WAL checkpoints on SQLite (see ``ProgressWriter._checkpoint``).
+CHECKPOINT_EVERY_S = 1.0
 
 
 #: Turns a stored label's fields into the response body (the API passes its schema's serialiser;
@@ -203,6 +211,8 @@ class ProgressWriter:
         )
         #: Sizes of the batches committed so far (kept short; for tests and diagnostics).
         self.batch_sizes: deque[int] = deque(maxlen=1000)
+        self._checkpointer: threading.Thread | None = None
+        self._closing = threading.Event()
 
     @classmethod
     def for_url(
@@ -227,6 +237,11 @@ class ProgressWriter:
             if self._thread is None or not self._thread.is_alive():
                 self._thread = threading.Thread(target=self._run, name="phirl-label-writer", daemon=True)
                 self._thread.start()
+            if self.engine.dialect.name == "sqlite" and self._checkpointer is None:
+                self._checkpointer = threading.Thread(
+                    target=self._checkpoint, name="phirl-wal-checkpoint", daemon=True
+                )
+                self._checkpointer.start()
 
     def close(self) -> None:
         """Stop the thread after what is queued is written; dispose of the engine."""
@@ -234,7 +249,26 @@ class ProgressWriter:
             self._queue.put(None)
             self._thread.join(timeout=30)
         self._thread = None
+        self._closing.set()
+        if self._checkpointer is not None:
+            self._checkpointer.join(timeout=30)
+            self._checkpointer = None
         self.engine.dispose()
+
+    def _checkpoint(self, every_s: float = CHECKPOINT_EVERY_S) -> None:
+        """SQLite: copy the write-ahead log back into the database every ``every_s``, beside the writes.
+
+        PASSIVE: it never waits for or blocks a writer (what readers still need stays in the log).
+        """
+        conn = self.engine.raw_connection()  # autocommit (see writer_engine): no BEGIN, no lock
+        try:
+            while not self._closing.wait(every_s):
+                try:
+                    conn.cursor().execute("PRAGMA wal_checkpoint(PASSIVE)")
+                except Exception:  # a busy moment: the next period tries again
+                    continue
+        finally:
+            conn.close()
 
     # -- the writer thread --------------------------------------------------------------------
     def _run(self) -> None:

@@ -4,6 +4,9 @@ commit acknowledges nothing; concurrent clients through the real app lose nothin
 from __future__ import annotations
 
 import asyncio
+import shutil
+import sqlite3
+import time
 from pathlib import Path
 
 import httpx
@@ -13,6 +16,7 @@ from sqlalchemy import create_engine, func, select
 from sqlalchemy.exc import OperationalError
 
 from backend.db.models import IdempotencyRecord, ProgressLabel, ProgressLabelEdit
+from backend.services import label_writer
 from backend.services.label_writer import ProgressSubmission, ProgressWriter
 from tests.backend.conftest import ADMIN_TOKEN, add_user
 
@@ -145,3 +149,31 @@ def test_concurrent_clients_lose_nothing_and_share_commits(
     writer: ProgressWriter = app.state.progress_writer
     assert max(writer.batch_sizes) > 1  # concurrent submissions shared a transaction
     assert client.headers["Authorization"] == f"Bearer {ADMIN_TOKEN}"
+
+
+def test_on_sqlite_the_writer_never_checkpoints_in_a_commit_and_its_thread_does(
+    client: TestClient, demo_file: Path, db_url: str, tmp_path: Path
+) -> None:
+    # A checkpoint inside the writer's commit after a dataset import held every queued label for
+    # about 1 s (bench/api_load.py --import-demos): the writer's connection does none; a thread
+    # beside it copies the log back every CHECKPOINT_EVERY_S.
+    if not db_url.startswith("sqlite"):
+        pytest.skip("SQLite's write-ahead log")
+    s = _setup(client, demo_file)
+    writer: ProgressWriter = client.app.state.progress_writer
+    with writer.engine.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA wal_autocheckpoint").scalar() == 0
+    headers = {"Authorization": f"Bearer {s['token']['a']}"}
+    for n, seg in enumerate(s["inside"]):
+        body = {"segment_id": seg, "campaign_id": s["campaign"], "value": float(n)}
+        assert client.post("/api/labels/progress", json=body, headers=headers).status_code == 201
+    time.sleep(2.5 * label_writer.CHECKPOINT_EVERY_S)
+    # The database file alone (without its -wal log) holds the labels: they were copied back.
+    alone = tmp_path / "alone.db"
+    shutil.copyfile(db_url.removeprefix("sqlite:///"), alone)
+    raw = sqlite3.connect(alone)
+    try:
+        assert raw.execute("SELECT count(*) FROM progress_labels").fetchone()[0] == len(s["inside"])
+    finally:
+        raw.close()
+    assert writer._checkpointer is not None and writer._checkpointer.is_alive()

@@ -185,6 +185,8 @@ def test_train_cancel_and_bad_specs(service, tmp_path: Path) -> None:  # type: i
     assert cancelled["status"] == "cancelled", (cancelled["error"], log[-3000:])
     assert cancelled["progress"] < 0.01
     assert worker.poll() is None  # the worker goes on after a cancelled job
+    # background work yields the cores to the API (PHIRL_WORKER_NICE, default 10)
+    assert os.getpriority(os.PRIO_PROCESS, worker.pid) == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 10)
     assert "phirl: warmed up in" in (tmp_path / "worker.log").read_text()  # before it took jobs
 
     # a render job draws the dataset's clips and links them to its segments
