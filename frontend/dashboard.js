@@ -40,19 +40,26 @@ function coverageBar(fraction) {
 }
 
 let datasets = [];
+// Datasets a campaign or a job may use: not those a background import is still writing.
+const readyDatasets = () => datasets.filter((d) => d.status !== "importing");
 
 async function refresh() {
   datasets = await apiAll("/datasets");
   const dsBody = $("datasets").querySelector("tbody");
   dsBody.replaceChildren(
     ...datasets.map((d) =>
-      cells(document.createElement("tr"), [d.name, d.env_name, d.num_demos, d.summary?.steps ?? ""]),
+      cells(document.createElement("tr"), [
+        d.status === "importing" ? `${d.name} (importing, job ${d.import_job_id})` : d.name,
+        d.env_name,
+        d.num_demos,
+        d.summary?.steps ?? "",
+      ]),
     ),
   );
   const select = document.querySelector("#new-campaign [name=dataset_id]");
   const chosen = select.value;
   select.replaceChildren(
-    ...datasets.map((d) => Object.assign(document.createElement("option"), { value: d.id, textContent: d.name })),
+    ...readyDatasets().map((d) => Object.assign(document.createElement("option"), { value: d.id, textContent: d.name })),
   );
   if (chosen) select.value = chosen;
 
@@ -233,7 +240,7 @@ function fillSelect(select, options, keepFirst = false) {
 
 async function refreshJobs(campaigns) {
   const form = $("new-job");
-  fillSelect(form.querySelector("[name=dataset_id]"), datasets.map((d) => [d.id, d.name]));
+  fillSelect(form.querySelector("[name=dataset_id]"), readyDatasets().map((d) => [d.id, d.name]));
   fillSelect(
     form.querySelector("[name=campaign_id]"),
     campaigns.filter((c) => c.mode === "progress").map((c) => [c.id, c.name]),
@@ -335,7 +342,7 @@ let reportRequest = 0; // only the latest request draws (a slower, older one mus
 
 async function refreshExperiments(campaigns) {
   const form = $("new-experiment");
-  const dsOptions = datasets.map((d) => [d.id, d.name]);
+  const dsOptions = readyDatasets().map((d) => [d.id, d.name]);
   const progress = campaigns.filter((c) => c.mode === "progress").map((c) => [c.id, c.name]);
   const prefs = campaigns.filter((c) => c.mode === "preference").map((c) => [c.id, c.name]);
   for (const i of [0, 1]) {

@@ -79,3 +79,21 @@ def test_researcher_creates_a_campaign_and_sees_coverage_move(
     shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path
     shots.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(shots / "dashboard.png"), full_page=True)
+
+
+def test_a_dataset_still_importing_is_marked_and_offered_to_no_form(
+    page, live_server: LiveServer, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
+    # issue 17, 5: a large file is imported by a worker; until then nothing may build on it
+    from backend.db.session import make_engine, make_session_factory, session_scope
+    from backend.services.datasets import reserve_dataset
+
+    with session_scope(make_session_factory(make_engine(f"sqlite:///{tmp_path / 'phirl.db'}"))) as session:
+        reserve_dataset(session, "big-import").import_job_id = 7
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    row = page.locator("#datasets tbody tr", has_text="big-import")
+    row.wait_for()
+    assert "importing, job 7" in row.inner_text()
+    for select in ("#new-campaign [name=dataset_id]", "#new-job [name=dataset_id]"):
+        offered = page.locator(f"{select} option").all_inner_texts()
+        assert "big-import" not in offered and "fl2" in offered, (select, offered)
