@@ -13,7 +13,7 @@ import socket
 import time
 import traceback
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from datetime import timedelta
 from pathlib import Path
 from typing import Any
@@ -24,10 +24,9 @@ from backend.core.config import Settings
 from backend.db.models import Dataset, Job, JobKind, JobStatus, utcnow
 from backend.db.session import make_engine, make_session_factory, session_scope
 from backend.services.clips import link_clips
-from backend.services.datasets import discard_dataset, ingest_dataset
+from backend.services.datasets import abandon_import, ingest_dataset, sweep_abandoned_imports
 from backend.services.labels import training_labels
 from phirl.common.vec_env import available_cores
-from phirl.demos.importer import datasets_dir
 from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
 from phirl.labels.reference_json import write_labels
 from phirl.train import TrainConfig, Trainer, code_version, has_checkpoint, label_set_hash
@@ -190,8 +189,13 @@ class JobRunner:
                 raise LookupError(f"job {job_id} not found")
             if job.cancel_requested:  # asked to stop as well: it stays stopped
                 job.status, job.finished_at = JobStatus.cancelled, utcnow()
-                return JobStatus.cancelled
-            job.status, job.worker, job.attempts = JobStatus.queued, None, max(0, job.attempts - 1)
+                ended = True
+            else:
+                ended = False
+                job.status, job.worker, job.attempts = JobStatus.queued, None, max(0, job.attempts - 1)
+        if ended:
+            sweep_abandoned_imports(self.factory, self.settings.data_dir)  # an import's leftovers
+            return JobStatus.cancelled
         try:
             enqueue(self.settings.resolved_broker_url, job_id)
         except Exception:
@@ -421,6 +425,7 @@ class JobRunner:
             eta = (time.monotonic() - started) / fraction * (1 - fraction) if fraction else None
             self._update(job_id, progress=fraction, eta_s=eta, heartbeat_at=utcnow())
 
+        atomic = self._watch.shield if self._watch is not None else nullcontext
         try:
             ingest_dataset(
                 self.factory,
@@ -429,6 +434,7 @@ class JobRunner:
                 self.settings.data_dir,
                 max_bytes=self.settings.max_dataset_gb << 30,
                 on_progress=on_progress,
+                atomic=atomic,
             )
         except BaseException as exc:
             if isinstance(exc, JobInterrupted) or (
@@ -436,22 +442,15 @@ class JobRunner:
             ):
                 raise  # the next worker imports it again
             with self._calm():
-                with session_scope(self.factory) as session:
-                    dataset = session.get(Dataset, dataset_id)
-                    name = dataset.name if dataset is not None else None
-                discard_dataset(self.factory, dataset_id)
-                if name is not None:
-                    for suffix in (".hdf5", ".json"):
-                        (datasets_dir(self.settings.data_dir) / f"{name}{suffix}").unlink(missing_ok=True)
-                if spec.get("delete_source"):
-                    source.unlink(missing_ok=True)
+                abandon_import(self.factory, self.settings.data_dir, dataset_id, spec)
             raise
-        if spec.get("delete_source"):
-            source.unlink(missing_ok=True)
-        with session_scope(self.factory) as session:
-            dataset = session.get(Dataset, dataset_id)
-            assert dataset is not None
-            return {"dataset_id": dataset_id, "name": dataset.name, "demos": dataset.num_demos}
+        with self._calm():  # the dataset is ready: a stop from here on changes nothing
+            if spec.get("delete_source"):
+                source.unlink(missing_ok=True)
+            with session_scope(self.factory) as session:
+                dataset = session.get(Dataset, dataset_id)
+                assert dataset is not None
+                return {"dataset_id": dataset_id, "name": dataset.name, "demos": dataset.num_demos}
 
     def _evaluate(self, job_id: int, spec: dict[str, Any], out: Path) -> dict[str, Any]:
         from phirl.evaluate import evaluate_run

@@ -81,15 +81,18 @@ class StopWatch:
         self._thread = threading.Thread(target=self._watch, name="stop-watch", daemon=True)
 
     def __enter__(self) -> StopWatch:
+        # The watch waits poll_s before its first look, so no stop can land before this returns.
         self._thread.start()
         return self
 
     def __exit__(
         self, _t: type[BaseException] | None, _e: BaseException | None, _tb: TracebackType | None
     ) -> None:
-        self.disarm()
-        self._stop.set()
-        self._thread.join(timeout=5)
+        try:
+            self.disarm()
+        finally:
+            self._stop.set()
+            self._thread.join(timeout=5)
 
     def _watch(self) -> None:
         fired_at = 0.0
@@ -104,11 +107,11 @@ class StopWatch:
             with self._lock:
                 if self._done:
                     return
+                self.fired, fired_at = reason, time.monotonic()  # before it can land
                 if self._shielded:
                     self._pending = reason  # raised when the shielded write ends
                 else:
                     raise_in_thread(self._target, reason)
-                self.fired, fired_at = reason, time.monotonic()
 
     @contextmanager
     def shield(self) -> Iterator[None]:
@@ -120,13 +123,14 @@ class StopWatch:
         if threading.get_ident() != self._target:
             yield
             return
-        with self._lock:
-            self._shielded += 1
+        entered = False
         try:
+            with self._lock:
+                self._shielded, entered = self._shielded + 1, True
             yield
         finally:
             with self._lock:
-                self._shielded -= 1
+                self._shielded -= 1 if entered else 0
                 reason = self._pending if not self._shielded and not self._done else None
                 if reason is not None:
                     self._pending = None
@@ -134,8 +138,17 @@ class StopWatch:
                 raise reason()
 
     def disarm(self) -> None:
-        """No stop from here on; one raised that has not landed yet is withdrawn."""
-        with self._lock:
-            self._done = True
-            self._pending = None
-            raise_in_thread(self._target, None)
+        """No stop from here on; one raised that has not landed yet is withdrawn.
+
+        A stop can land inside this call (fired while it waited for the lock); it is taken here,
+        and the call repeated, so that disarming always completes. ``fired`` still records it.
+        """
+        while True:
+            try:
+                with self._lock:
+                    self._done = True
+                    self._pending = None
+                    raise_in_thread(self._target, None)
+                return
+            except (JobCancelled, JobInterrupted):
+                continue

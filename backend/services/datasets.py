@@ -5,7 +5,7 @@ in the background by a worker (:func:`ingest_dataset`, an ``import`` job): its d
 reserved at once (``status`` ``importing``, the name taken), and its demos and segments go in
 bounded transactions of :data:`ROWS_PER_TRANSACTION` demos, so SQLite's one writer is never held
 for longer than a batch and labelling goes on meanwhile. A failed or cancelled import leaves
-nothing: :func:`discard_dataset` removes its rows, the name is free again.
+nothing: :func:`abandon_import` removes its rows and files, and the name is free again.
 """
 
 from __future__ import annotations
@@ -13,16 +13,17 @@ from __future__ import annotations
 import itertools
 import os
 from collections.abc import Callable, Iterable
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
 from sqlalchemy import delete, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from backend.db.models import Dataset, DatasetStatus, Demo, Segment
+from backend.db.models import Dataset, DatasetStatus, Demo, Job, JobStatus, Segment
 from backend.db.session import session_scope
 from phirl.demos.hdf5 import MAX_DECLARED_BYTES, DemoEntry, read_demo_index
-from phirl.demos.importer import import_dataset
+from phirl.demos.importer import datasets_dir, import_dataset
 from phirl.labels.progress import equal_segments
 
 #: Default segments per demo (the paper's 10).
@@ -65,7 +66,10 @@ def add_dataset_rows(session: Session, path: Path, name: str, summary: dict) -> 
     entries = read_demo_index(path)
     dataset = Dataset(name=name, status=DatasetStatus.ready, **_described(path, summary, len(entries)))
     session.add(dataset)
-    session.flush()
+    try:
+        session.flush()
+    except IntegrityError as exc:  # taken between the check and the insert (a reservation)
+        raise DatasetExistsError(f"a dataset named {name!r} exists") from exc
     insert_demo_rows(session, dataset.id, entries)
     session.expire(dataset, ["demos"])  # loaded from the rows just written when next read
     return dataset
@@ -127,48 +131,100 @@ def ingest_dataset(
     max_bytes: int = MAX_DECLARED_BYTES,
     on_progress: Callable[[int, int], None] | None = None,
     batch: int | None = None,
-) -> None:
+    atomic: Callable[[], AbstractContextManager[object]] = nullcontext,
+) -> bool:
     """Import ``source`` into the reserved dataset ``dataset_id`` in bounded transactions.
 
     The file is checked and copied first (as :func:`register_dataset` does); then rows go in
     ``batch`` demos per transaction, ``on_progress(done, total)`` after each; the dataset becomes
-    ``ready`` in the last. Run again after an interruption, it starts over from no rows.
+    ``ready`` in the last. Each transaction runs inside ``atomic()`` (the worker's shield: a stop
+    waits for a commit to end). Run again after an interruption, it starts over from no rows; on a
+    dataset that is ready already (the job was lost after finishing) it does nothing and returns
+    False.
     """
     batch = batch or ROWS_PER_TRANSACTION
     with session_scope(factory) as session:
         dataset = session.get(Dataset, dataset_id)
         if dataset is None:
             raise LookupError(f"dataset {dataset_id} not found")
+        if dataset.status == DatasetStatus.ready:
+            return False
         name = dataset.name
     result = import_dataset(source, data_dir, name=name, force=True, max_bytes=max_bytes)
     entries = read_demo_index(result.path)
-    _delete_demo_rows(factory, dataset_id, batch)
+    _delete_demo_rows(factory, dataset_id, batch, atomic)
     done = 0
     for start in range(0, len(entries), batch):
         chunk = entries[start : start + batch]
-        with session_scope(factory) as session:
+        with atomic(), session_scope(factory) as session:
             done += insert_demo_rows(session, dataset_id, chunk)
         if on_progress is not None:
             on_progress(done, len(entries))
-    with session_scope(factory) as session:
+    with atomic(), session_scope(factory) as session:
         dataset = session.get(Dataset, dataset_id)
         if dataset is None:
             raise LookupError(f"dataset {dataset_id} not found")
         for key, value in _described(result.path, result.summary, len(entries)).items():
             setattr(dataset, key, value)
         dataset.status = DatasetStatus.ready
+    return True
 
 
-def discard_dataset(factory: sessionmaker[Session], dataset_id: int, batch: int | None = None) -> None:
-    """Remove an unfinished import's rows (in bounded transactions) and its dataset row."""
-    _delete_demo_rows(factory, dataset_id, batch or ROWS_PER_TRANSACTION)
+def abandon_import(
+    factory: sessionmaker[Session],
+    data_dir: Path,
+    dataset_id: int,
+    spec: dict,
+    atomic: Callable[[], AbstractContextManager[object]] = nullcontext,
+) -> bool:
+    """An import that will not finish leaves nothing: its rows, registry copy and owned upload.
+
+    Only while the dataset is still ``importing`` (its row is what makes the files under its name
+    its own); returns whether there was anything to remove. ``spec`` is the import job's.
+    """
     with session_scope(factory) as session:
-        session.execute(delete(Dataset).where(Dataset.id == dataset_id))
+        dataset = session.get(Dataset, dataset_id)
+        if dataset is None or dataset.status != DatasetStatus.importing:
+            return False
+        name = dataset.name
+    for suffix in (".hdf5", ".json"):
+        (datasets_dir(data_dir) / f"{name}{suffix}").unlink(missing_ok=True)
+    if spec.get("delete_source") and spec.get("source"):
+        Path(spec["source"]).unlink(missing_ok=True)
+    _delete_demo_rows(factory, dataset_id, ROWS_PER_TRANSACTION, atomic)
+    with atomic(), session_scope(factory) as session:
+        session.execute(
+            delete(Dataset).where(Dataset.id == dataset_id, Dataset.status == DatasetStatus.importing)
+        )
+    return True
 
 
-def _delete_demo_rows(factory: sessionmaker[Session], dataset_id: int, batch: int) -> None:
+def sweep_abandoned_imports(factory: sessionmaker[Session], data_dir: Path) -> list[int]:
+    """:func:`abandon_import` for every importing dataset whose job has ended.
+
+    A job cancelled while queued, cancelled during a worker's shutdown, or failed by the reaper
+    after lost workers never reaches its own clean-up; the reapers run this every period.
+    """
+    with session_scope(factory) as session:
+        rows = session.execute(
+            select(Dataset.id, Job.spec)
+            .join(Job, Job.id == Dataset.import_job_id)
+            .where(
+                Dataset.status == DatasetStatus.importing,
+                Job.status.in_((JobStatus.cancelled, JobStatus.failed, JobStatus.succeeded)),
+            )
+        ).all()
+    return [dataset_id for dataset_id, spec in rows if abandon_import(factory, data_dir, dataset_id, spec)]
+
+
+def _delete_demo_rows(
+    factory: sessionmaker[Session],
+    dataset_id: int,
+    batch: int,
+    atomic: Callable[[], AbstractContextManager[object]] = nullcontext,
+) -> None:
     while True:
-        with session_scope(factory) as session:
+        with atomic(), session_scope(factory) as session:
             ids = session.scalars(select(Demo.id).where(Demo.dataset_id == dataset_id).limit(batch)).all()
             if not ids:
                 return

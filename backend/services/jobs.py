@@ -13,12 +13,13 @@ from functools import lru_cache
 from typing import Any
 
 from celery import Celery
-from sqlalchemy import delete, select, update
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
-from backend.db.models import Annotator, Dataset, DatasetStatus, Job, JobKind, JobStatus, utcnow
+from backend.db.models import Annotator, Job, JobKind, JobStatus, utcnow
 from backend.db.session import make_engine, make_session_factory, session_scope
+from backend.services.datasets import sweep_abandoned_imports
 from phirl.demos.hdf5 import DatasetFormatError, read_reset_seeds
 from phirl.evaluate import SELECTION_EPISODES, check_seeds, seed_range
 
@@ -128,12 +129,6 @@ def reap_stale(session: Session, stale_s: float, max_attempts: int) -> list[int]
         elif job.attempts >= max_attempts:
             job.status, job.finished_at = JobStatus.failed, utcnow()
             job.error = f"its worker was lost {job.attempts} times (no heartbeat for {stale_s:.0f} s)"
-            if job.kind == JobKind.import_:  # its dataset will never be ready: the name is free again
-                session.execute(
-                    delete(Dataset).where(
-                        Dataset.id == job.spec["dataset_id"], Dataset.status == DatasetStatus.importing
-                    )
-                )
         else:
             job.status = JobStatus.queued
             job.worker = None
@@ -153,6 +148,7 @@ def reaper_loop(settings: Settings, stop: threading.Event, every_s: float | None
         try:
             with session_scope(factory) as session:
                 ids = reap_stale(session, settings.job_stale_s, settings.job_max_attempts)
+            sweep_abandoned_imports(factory, settings.data_dir)  # imports whose job ended elsewhere
         except Exception:  # the database is away for a moment: try again next period
             continue
         for job_id in ids:

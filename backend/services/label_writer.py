@@ -237,7 +237,9 @@ class ProgressWriter:
             if self._thread is None or not self._thread.is_alive():
                 self._thread = threading.Thread(target=self._run, name="phirl-label-writer", daemon=True)
                 self._thread.start()
-            if self.engine.dialect.name == "sqlite" and self._checkpointer is None:
+            alive = self._checkpointer is not None and self._checkpointer.is_alive()
+            if self.engine.dialect.name == "sqlite" and not alive:
+                self._closing.clear()
                 self._checkpointer = threading.Thread(
                     target=self._checkpoint, name="phirl-wal-checkpoint", daemon=True
                 )
@@ -260,15 +262,20 @@ class ProgressWriter:
 
         PASSIVE: it never waits for or blocks a writer (what readers still need stays in the log).
         """
-        conn = self.engine.raw_connection()  # autocommit (see writer_engine): no BEGIN, no lock
+        conn: Any = None
         try:
             while not self._closing.wait(every_s):
                 try:
+                    if conn is None:  # autocommit (see writer_engine): no BEGIN, no lock taken
+                        conn = self.engine.raw_connection()
                     conn.cursor().execute("PRAGMA wal_checkpoint(PASSIVE)")
-                except Exception:  # a busy moment: the next period tries again
-                    continue
+                except Exception:  # a busy moment or a lost connection: the next period tries again
+                    if conn is not None:
+                        conn.invalidate()
+                    conn = None
         finally:
-            conn.close()
+            if conn is not None:
+                conn.close()
 
     # -- the writer thread --------------------------------------------------------------------
     def _run(self) -> None:

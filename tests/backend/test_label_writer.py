@@ -167,13 +167,21 @@ def test_on_sqlite_the_writer_never_checkpoints_in_a_commit_and_its_thread_does(
     for n, seg in enumerate(s["inside"]):
         body = {"segment_id": seg, "campaign_id": s["campaign"], "value": float(n)}
         assert client.post("/api/labels/progress", json=body, headers=headers).status_code == 201
-    time.sleep(2.5 * label_writer.CHECKPOINT_EVERY_S)
+
     # The database file alone (without its -wal log) holds the labels: they were copied back.
-    alone = tmp_path / "alone.db"
-    shutil.copyfile(db_url.removeprefix("sqlite:///"), alone)
-    raw = sqlite3.connect(alone)
-    try:
-        assert raw.execute("SELECT count(*) FROM progress_labels").fetchone()[0] == len(s["inside"])
-    finally:
-        raw.close()
+    def in_the_file_alone() -> int:
+        alone = tmp_path / "alone.db"
+        shutil.copyfile(db_url.removeprefix("sqlite:///"), alone)
+        raw = sqlite3.connect(alone)
+        try:
+            return int(raw.execute("SELECT count(*) FROM progress_labels").fetchone()[0])
+        except sqlite3.DatabaseError:  # copied in the middle of a checkpoint: look again
+            return -1
+        finally:
+            raw.close()
+
+    end = time.monotonic() + 20 * label_writer.CHECKPOINT_EVERY_S
+    while in_the_file_alone() != len(s["inside"]) and time.monotonic() < end:
+        time.sleep(0.2)
+    assert in_the_file_alone() == len(s["inside"])
     assert writer._checkpointer is not None and writer._checkpointer.is_alive()

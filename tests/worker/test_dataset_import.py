@@ -26,6 +26,7 @@ from backend.db.migrate import upgrade
 from backend.db.models import Dataset, Demo, Job, JobStatus, Segment, utcnow
 from backend.db.session import make_engine, make_session_factory, session_scope
 from backend.main import create_app
+from backend.services.datasets import sweep_abandoned_imports
 from backend.services.jobs import reap_stale
 from phirl.demos.generate import generate_fastlift
 from phirl.demos.hdf5 import write_dataset
@@ -185,9 +186,11 @@ def test_an_import_whose_workers_keep_dying_frees_its_name(
         job.status, job.attempts, job.heartbeat_at = JobStatus.running, 3, utcnow() - timedelta(hours=1)
     with session_scope(factory) as session:
         assert reap_stale(session, stale_s=45, max_attempts=3) == []
+    sweep_abandoned_imports(factory, settings.data_dir)  # what every reaper does each period
     with session_scope(factory) as session:
         assert session.get(Job, body["import_job_id"]).status == JobStatus.failed  # type: ignore[union-attr]
         assert session.scalar(select(Dataset).where(Dataset.name == "lost")) is None
+    assert leftovers(settings) == []  # its upload went too
 
 
 def test_a_small_file_is_still_registered_in_its_request(
@@ -201,3 +204,73 @@ def test_a_small_file_is_still_registered_in_its_request(
         and body["num_demos"] == 30
         and body["import_job_id"] is None
     )
+
+
+def test_an_import_run_again_after_it_finished_leaves_the_dataset_as_it_is(
+    client: TestClient, settings: Settings, demos: Path
+) -> None:
+    # The worker was lost between the dataset's "ready" and the job's "succeeded": the reaper
+    # queues the job again, and the rerun must not touch what is done (its upload is gone).
+    code, body = upload(client, demos, "done")
+    assert code == 202 and JobRunner(settings).run(body["import_job_id"]) == JobStatus.succeeded
+    camp = client.post("/api/campaigns", json={"name": "c", "dataset_id": body["id"], "fraction": 0.2})
+    assert camp.status_code == 201
+    factory = make_session_factory(make_engine(settings.resolved_database_url))
+    with session_scope(factory) as session:
+        job = session.get(Job, body["import_job_id"])
+        assert job is not None
+        job.status, job.result = JobStatus.queued, None
+    assert JobRunner(settings).run(body["import_job_id"]) == JobStatus.succeeded
+    again = client.get(f"/api/datasets/{body['id']}").json()
+    assert again["status"] == "ready" and again["num_demos"] == 30
+    assert client.get(f"/api/campaigns/{camp.json()['id']}").status_code == 200
+    assert leftovers(settings) == ["done.hdf5", "done.json"]
+
+
+def test_an_import_cancelled_while_queued_leaves_nothing(
+    client: TestClient, settings: Settings, demos: Path
+) -> None:
+    code, body = upload(client, demos, "queued")
+    assert code == 202 and leftovers(settings) != []  # the upload waits for its job
+    labels = client.post(f"/api/datasets/{body['id']}/labels/import", json={"labels": {}})
+    assert labels.status_code == 409  # nor labels, clips or demos before it is ready
+    assert client.post(f"/api/datasets/{body['id']}/clips", json={"dir": "/tmp"}).status_code == 409
+    assert client.get(f"/api/datasets/{body['id']}/demos").status_code == 409
+    cancelled = client.post(f"/api/jobs/{body['import_job_id']}/cancel").json()
+    assert cancelled["status"] == "cancelled"
+    assert client.get(f"/api/datasets/{body['id']}").status_code == 404
+    assert leftovers(settings) == []
+    assert upload(client, demos, "queued")[0] == 202  # the name is free again
+
+
+def test_an_import_whose_worker_shut_down_and_was_cancelled_leaves_nothing(
+    client: TestClient, settings: Settings, demos: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from worker.runner import SHUTTING_DOWN
+
+    monkeypatch.setattr(datasets_service, "ROWS_PER_TRANSACTION", 1)
+    slow = datasets_service.insert_demo_rows
+
+    def insert_slowly(*args: object) -> int:
+        time.sleep(0.1)
+        return slow(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(datasets_service, "insert_demo_rows", insert_slowly)
+    code, body = upload(client, demos, "shut")
+    assert code == 202
+    job_id = body["import_job_id"]
+    outcome: list[JobStatus] = []
+    thread = threading.Thread(target=lambda: outcome.append(JobRunner(settings).run(job_id)))
+    thread.start()
+    end = time.monotonic() + 30
+    while client.get(f"/api/jobs/{job_id}").json()["progress"] < 0.1 and time.monotonic() < end:
+        time.sleep(0.05)
+    client.post(f"/api/jobs/{job_id}/cancel").raise_for_status()
+    SHUTTING_DOWN.set()  # the shutdown's stop comes first: the import is left for the next worker...
+    try:
+        thread.join(timeout=10)
+    finally:
+        SHUTTING_DOWN.clear()
+    assert outcome == [JobStatus.cancelled]  # ...but it was cancelled too: nothing is left
+    assert client.get(f"/api/datasets/{body['id']}").status_code == 404
+    assert leftovers(settings) == []

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from worker.stopping import JobCancelled, JobInterrupted, StopWatch
+from worker.stopping import JobCancelled, JobInterrupted, StopWatch, raise_in_thread
 
 
 class Job:
@@ -120,3 +120,27 @@ def test_after_disarm_no_stop_lands() -> None:
     job.start()
     job.ended_within(3)
     assert job.outcome == "returned" and job.fired is None
+
+
+def test_a_stop_that_lands_inside_disarm_does_not_escape_it() -> None:
+    # Fired while the job's thread waited for the watch's lock in disarm(): it lands in there.
+    def body(watch: StopWatch) -> None:
+        watch._lock.acquire()  # the watcher "holds" the lock
+        ready = threading.Event()
+
+        def fire() -> None:
+            ready.wait()
+            time.sleep(0.1)  # the job's thread is blocked in disarm() by now
+            raise_in_thread(job.thread.ident, JobCancelled)  # type: ignore[arg-type]
+            watch._lock.release()
+
+        threading.Thread(target=fire).start()
+        ready.set()
+        watch.disarm()
+        job.events.append("disarmed")
+        spin(0.5)  # and no stop comes after it
+
+    job = Job(body)
+    job.start()
+    job.ended_within(5)
+    assert job.events == ["disarmed"] and job.outcome == "returned"

@@ -166,8 +166,8 @@ def get_dataset(dataset_id: PathId, session: SessionDep, _who: CurrentAnnotator)
 
 @router.get("/datasets/{dataset_id}/demos", response_model=list[DemoOut])
 def list_demos(dataset_id: PathId, session: SessionDep, _who: CurrentAnnotator, page: PageDep) -> list[Demo]:
-    """The dataset's demos, paged."""
-    get_or_404(session, Dataset, dataset_id, "dataset")
+    """The dataset's demos, paged (409 while a background import is still writing them)."""
+    ready_dataset(session, dataset_id)
     return page.rows(session, select(Demo).where(Demo.dataset_id == dataset_id), Demo.id)
 
 

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Annotated
 
-from fastapi import APIRouter, Body, HTTPException, Query, status
+from fastapi import APIRouter, Body, HTTPException, Query, Request, status
 from fastapi.responses import FileResponse
 from sqlalchemy import select
 
@@ -14,6 +14,7 @@ from backend.api.deps import PageDep, PathId, Researcher, SessionDep, SettingsDe
 from backend.api.routes.datasets import get_or_404, ready_dataset
 from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec, TrainJob, TuneJob
 from backend.db.models import Campaign, Dataset, Job, JobKind, JobStatus, Mode
+from backend.services.datasets import sweep_abandoned_imports
 from backend.services.jobs import (
     QueueError,
     check_train_seeds,
@@ -200,11 +201,15 @@ def job_metrics(
 
 
 @router.post("/jobs/{job_id}/cancel", response_model=JobOut)
-def cancel_job(job_id: PathId, session: SessionDep, _who: Researcher) -> Job:
-    """Stop a job: a queued one at once, a running one at the end of its current round."""
+def cancel_job(
+    job_id: PathId, session: SessionDep, settings: SettingsDep, request: Request, _who: Researcher
+) -> Job:
+    """Stop a job: a queued one at once, a running one within a second."""
     job = _job(session, job_id)
     request_cancel(job)
-    session.flush()
+    session.commit()
+    if job.kind == JobKind.import_ and job.status == JobStatus.cancelled:  # never started: its dataset goes
+        sweep_abandoned_imports(request.app.state.session_factory, settings.data_dir)
     return job
 
 

@@ -20,6 +20,7 @@ from backend.api.deps import (
 )
 from backend.api.idempotency import IdempotencyKey, scoped_key
 from backend.api.routes.campaigns import get_campaign, labelling_campaign
+from backend.api.routes.datasets import ready_dataset
 from backend.api.schemas import (
     INT_MAX,
     ImportOut,
@@ -180,10 +181,7 @@ def undo_progress(label_id: PathId, session: SessionDep, who: CurrentAnnotator) 
 
 
 def _dataset(session: SessionDep, dataset_id: int) -> Dataset:
-    dataset = session.get(Dataset, dataset_id)
-    if dataset is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {dataset_id} not found")
-    return dataset
+    return ready_dataset(session, dataset_id)  # 404, or 409 while a background import writes it
 
 
 @router.post(

@@ -9,9 +9,9 @@ from fastapi.responses import FileResponse
 from pydantic import BaseModel
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep, SettingsDep, server_path
-from backend.api.routes.datasets import get_or_404
+from backend.api.routes.datasets import get_or_404, ready_dataset
 from backend.api.schemas import ServerPath
-from backend.db.models import Dataset, Demo, Segment
+from backend.db.models import Demo, Segment
 from backend.services.clips import ClipsError, link_clips
 
 router = APIRouter(tags=["media"])
@@ -31,9 +31,7 @@ def attach_clips(
     dataset_id: PathId, body: ClipsLink, session: SessionDep, settings: SettingsDep, _who: Researcher
 ) -> dict[str, int]:
     """Link a rendered clips folder to the dataset's segments (all of them, or none)."""
-    dataset = session.get(Dataset, dataset_id)
-    if dataset is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"dataset {dataset_id} not found")
+    dataset = ready_dataset(session, dataset_id)
     try:
         return {"linked": link_clips(session, dataset, Path(server_path(settings, body.dir)))}
     except (ClipsError, OSError) as exc:
