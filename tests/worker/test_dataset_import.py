@@ -75,6 +75,31 @@ def leftovers(settings: Settings) -> list[str]:
     return sorted(p.name for root in roots if root.is_dir() for p in root.iterdir())
 
 
+def slow_rows(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One demo per transaction, 0.1 s each: an import that is writing rows for seconds."""
+    monkeypatch.setattr(datasets_service, "ROWS_PER_TRANSACTION", 1)
+    fast = datasets_service.insert_demo_rows
+
+    def insert_slowly(*args: object) -> int:
+        time.sleep(0.1)
+        return fast(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(datasets_service, "insert_demo_rows", insert_slowly)
+
+
+def run_until_rows(
+    client: TestClient, settings: Settings, job_id: int
+) -> tuple[list[JobStatus], threading.Thread]:
+    """The import job in a thread, returned once a tenth of its rows are written."""
+    outcome: list[JobStatus] = []
+    thread = threading.Thread(target=lambda: outcome.append(JobRunner(settings).run(job_id)))
+    thread.start()
+    end = time.monotonic() + 30
+    while client.get(f"/api/jobs/{job_id}").json()["progress"] < 0.1 and time.monotonic() < end:
+        time.sleep(0.05)
+    return outcome, thread
+
+
 def test_a_large_upload_is_imported_by_a_job_and_nothing_uses_it_before(
     client: TestClient, settings: Settings, demos: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -146,23 +171,11 @@ def test_a_file_refused_by_the_import_job_leaves_nothing(
 def test_a_cancelled_import_leaves_nothing(
     client: TestClient, settings: Settings, demos: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(datasets_service, "ROWS_PER_TRANSACTION", 1)
-    slow = datasets_service.insert_demo_rows
-
-    def insert_slowly(*args: object) -> int:
-        time.sleep(0.1)
-        return slow(*args)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(datasets_service, "insert_demo_rows", insert_slowly)
+    slow_rows(monkeypatch)
     code, body = upload(client, demos, "cancelled")
     assert code == 202
     job_id = body["import_job_id"]
-    outcome: list[JobStatus] = []
-    thread = threading.Thread(target=lambda: outcome.append(JobRunner(settings).run(job_id)))
-    thread.start()
-    end = time.monotonic() + 30
-    while client.get(f"/api/jobs/{job_id}").json()["progress"] < 0.1 and time.monotonic() < end:
-        time.sleep(0.05)
+    outcome, thread = run_until_rows(client, settings, job_id)
     assert client.post(f"/api/jobs/{job_id}/cancel").status_code == 200
     thread.join(timeout=10)
     assert outcome == [JobStatus.cancelled]
@@ -248,23 +261,11 @@ def test_an_import_whose_worker_shut_down_and_was_cancelled_leaves_nothing(
 ) -> None:
     from worker.runner import SHUTTING_DOWN
 
-    monkeypatch.setattr(datasets_service, "ROWS_PER_TRANSACTION", 1)
-    slow = datasets_service.insert_demo_rows
-
-    def insert_slowly(*args: object) -> int:
-        time.sleep(0.1)
-        return slow(*args)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(datasets_service, "insert_demo_rows", insert_slowly)
+    slow_rows(monkeypatch)
     code, body = upload(client, demos, "shut")
     assert code == 202
     job_id = body["import_job_id"]
-    outcome: list[JobStatus] = []
-    thread = threading.Thread(target=lambda: outcome.append(JobRunner(settings).run(job_id)))
-    thread.start()
-    end = time.monotonic() + 30
-    while client.get(f"/api/jobs/{job_id}").json()["progress"] < 0.1 and time.monotonic() < end:
-        time.sleep(0.05)
+    outcome, thread = run_until_rows(client, settings, job_id)
     client.post(f"/api/jobs/{job_id}/cancel").raise_for_status()
     SHUTTING_DOWN.set()  # the shutdown's stop comes first: the import is left for the next worker...
     try:
