@@ -113,6 +113,10 @@ def test_a_dropped_answer_is_resent_without_doubling(page, live_server: LiveServ
 def test_skip_passes_a_segment_over_and_keys_reach_every_control(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
     open_app(page, live_server)
     wait_count(page, "0 / 10")
+    # The count shows before the first item's media have loaded; read its poster once it is set,
+    # or the skip's wait below can end on the first item's own poster, and the second item's load
+    # then moves focus to the slider in the middle of the Tab walk (seen once on a loaded CI).
+    page.wait_for_function("document.getElementById('poster').getAttribute('src')")
     first_poster = page.locator("#poster").get_attribute("src")
     page.keyboard.press("s")
     page.wait_for_function(
