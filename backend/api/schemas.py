@@ -146,6 +146,22 @@ class CampaignCreate(BaseModel):
         default_factory=list, max_length=1000, description="Annotator ids who may label."
     )
     pairs: int = Field(default=100, ge=1, le=100_000, description="Preference campaigns: pairs to judge.")
+    min_dwell_ms: int | None = Field(
+        default=None,
+        ge=0,
+        le=60_000,
+        description=(
+            "The annotator's screen takes an answer once the clip has played this long (ms); "
+            "null: only once the clip has been seen to its last frame."
+        ),
+    )
+    slider_start: Literal["previous", "zero", "empty"] = Field(
+        default="previous",
+        description=(
+            "Where the slider starts on each segment: the annotator's value for the demo's "
+            "previous segment (0 on a demo's first), 0, or empty (a value must be entered)."
+        ),
+    )
 
     @model_validator(mode="after")
     def _one_selection(self) -> CampaignCreate:
@@ -165,8 +181,14 @@ class CampaignOut(ORM):
     seed: int
     k: int
     blind: bool
+    min_dwell_ms: int | None = None
+    slider_start: str = "previous"
     demo_ids: list[int]
     member_ids: list[int]
+    #: The chosen demos' segments that have no clip yet: annotators cannot label them.
+    segments_without_clip: int = 0
+    #: What the researcher should know (e.g. segments without clips), in words.
+    warnings: list[str] = Field(default_factory=list)
 
 
 class CampaignMembers(BaseModel):
@@ -226,6 +248,10 @@ class QueueItem(BaseModel):
     remaining: int
     #: The caller's live labels in the campaign so far (the app shows done / (done + remaining)).
     done: int = 0
+    #: The demo's default segments (the app shows "segment 3 of 10").
+    segments_in_demo: int = 0
+    #: The caller's live value in this campaign for the demo's previous segment, if any.
+    previous_value: float | None = None
 
 
 class PairItem(BaseModel):

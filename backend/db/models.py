@@ -216,6 +216,12 @@ class Campaign(Base):
     k: Mapped[int] = mapped_column(Integer, default=1)
     #: Blind: annotators never see others' labels.
     blind: Mapped[bool] = mapped_column(Boolean, default=True)
+    #: The annotator's screen takes a label once the clip has played this long (ms); None: only
+    #: once it has been seen to its last frame.
+    min_dwell_ms: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    #: Where the annotator's slider starts on each segment: "previous" (the annotator's value for
+    #: the demo's previous segment; progress only grows along a demo), "zero", or "empty".
+    slider_start: Mapped[str] = mapped_column(String(16), default="previous", server_default="previous")
     created_by: Mapped[int] = mapped_column(ForeignKey("annotators.id"))
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     demos: Mapped[list[Demo]] = relationship(secondary="campaign_demos", order_by="Demo.id")

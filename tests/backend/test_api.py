@@ -352,3 +352,43 @@ def test_a_job_the_broker_refuses_is_503_and_failed_not_queued(
     assert r.status_code == 503 and "broker unreachable" in r.text
     [job] = client.get("/api/jobs").json()
     assert job["status"] == "failed" and "could not queue" in job["error"]
+
+
+def test_campaign_screen_settings_and_missing_clips(client: TestClient, demo_file: Path) -> None:
+    ds = _register(client, demo_file)
+    i1, _ = add_user(client, "s1")
+    camp = _campaign(client, ds["id"], [i1], fraction=1 / 12, min_dwell_ms=250, slider_start="zero")
+    assert (camp["min_dwell_ms"], camp["slider_start"]) == (250, "zero")
+    # no clips are linked to this dataset: said in numbers and in words, at creation and in lists
+    assert camp["segments_without_clip"] == 10
+    assert len(camp["warnings"]) == 1 and "10 segment(s)" in camp["warnings"][0]
+    listed = {c["id"]: c for c in client.get("/api/campaigns").json()}
+    assert listed[camp["id"]]["segments_without_clip"] == 10
+    assert client.get(f"/api/campaigns/{camp['id']}").json()["slider_start"] == "zero"
+    default = _campaign(client, ds["id"], [i1], fraction=1 / 12)
+    assert (default["min_dwell_ms"], default["slider_start"]) == (None, "previous")
+    for bad in ({"min_dwell_ms": -1}, {"min_dwell_ms": 60_001}, {"slider_start": "middle"}):
+        body = {"name": "c", "dataset_id": ds["id"], "fraction": 0.1, **bad}
+        r = client.post("/api/campaigns", json=body)
+        assert r.status_code == 422, (bad, r.text)
+        assert next(iter(bad)) in r.text
+
+
+def test_queue_item_says_where_the_segment_is_and_the_previous_value(
+    client: TestClient, demo_file: Path
+) -> None:
+    ds = _register(client, demo_file)
+    i1, h1 = add_user(client, "p1")
+    camp = _campaign(client, ds["id"], [i1], fraction=1 / 12)
+    q = {"campaign_id": camp["id"]}
+    first = client.get("/api/queue/next", params=q, headers=h1).json()
+    assert first["segment"]["index"] == 0
+    assert (first["segments_in_demo"], first["previous_value"]) == (10, None)
+    body = {"segment_id": first["segment"]["id"], "campaign_id": camp["id"], "value": 35.0}
+    label = client.post("/api/labels/progress", json=body, headers=h1).json()
+    second = client.get("/api/queue/next", params=q, headers=h1).json()
+    assert second["segment"]["index"] == 1 and second["previous_value"] == 35.0
+    client.delete(f"/api/labels/progress/{label['id']}", headers=h1)  # undone: no previous value
+    skip_first = {**q, "exclude": [first["segment"]["id"]]}
+    again = client.get("/api/queue/next", params=skip_first, headers=h1).json()
+    assert again["segment"]["index"] == 1 and again["previous_value"] is None

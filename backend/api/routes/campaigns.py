@@ -7,6 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Query, Response, status
 from pydantic import Field
 from sqlalchemy import func, select
+from sqlalchemy.orm import Session, object_session
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.routes.datasets import ready_dataset, segment_out
@@ -22,6 +23,7 @@ from backend.api.schemas import (
 from backend.db.models import (
     Annotator,
     Campaign,
+    CampaignDemo,
     Demo,
     Mode,
     PreferenceLabel,
@@ -36,8 +38,34 @@ from backend.services.campaigns import choose_demos, is_member, make_pairs, next
 router = APIRouter(tags=["campaigns"])
 
 
-def campaign_out(c: Campaign) -> CampaignOut:
-    """A campaign's response body."""
+def clipless_segments(session: Session, campaign_ids: list[int]) -> dict[int, int]:
+    """Per campaign: its demos' default segments that have no clip (one grouped query)."""
+    if not campaign_ids:
+        return {}
+    rows = session.execute(
+        select(CampaignDemo.campaign_id, func.count(Segment.id))
+        .join(Segment, Segment.demo_id == CampaignDemo.demo_id)
+        .where(
+            CampaignDemo.campaign_id.in_(campaign_ids),
+            Segment.index.is_not(None),
+            Segment.clip.is_(None),
+        )
+        .group_by(CampaignDemo.campaign_id)
+    )
+    return {int(cid): int(n) for cid, n in rows}
+
+
+def campaign_out(c: Campaign, clipless: int | None = None) -> CampaignOut:
+    """A campaign's response body (``clipless``: its segments without a clip, if known)."""
+    if clipless is None:
+        session = object_session(c)
+        clipless = clipless_segments(session, [c.id]).get(c.id, 0) if session is not None else 0
+    warnings = []
+    if clipless:
+        warnings.append(
+            f"{clipless} segment(s) of this campaign's demos have no clip yet: annotators cannot "
+            "label them until clips are rendered or linked to the dataset."
+        )
     return CampaignOut(
         id=c.id,
         name=c.name,
@@ -47,8 +75,12 @@ def campaign_out(c: Campaign) -> CampaignOut:
         seed=c.seed,
         k=c.k,
         blind=c.blind,
+        min_dwell_ms=c.min_dwell_ms,
+        slider_start=c.slider_start,
         demo_ids=[d.id for d in c.demos],
         member_ids=[m.id for m in c.members],
+        segments_without_clip=clipless,
+        warnings=warnings,
     )
 
 
@@ -83,6 +115,8 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
         seed=body.seed,
         k=body.k,
         blind=body.blind,
+        min_dwell_ms=body.min_dwell_ms,
+        slider_start=body.slider_start,
         created_by=who.id,
     )
     campaign.demos = chosen
@@ -101,7 +135,9 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
 def list_campaigns(session: SessionDep, who: CurrentAnnotator) -> list[CampaignOut]:
     """Researchers see every campaign; annotators the ones they belong to."""
     rows = session.scalars(select(Campaign).order_by(Campaign.id))
-    return [campaign_out(c) for c in rows if who.role != Role.annotator or is_member(c, who)]
+    shown = [c for c in rows if who.role != Role.annotator or is_member(c, who)]
+    clipless = clipless_segments(session, [c.id for c in shown])
+    return [campaign_out(c, clipless.get(c.id, 0)) for c in shown]
 
 
 def get_campaign(session: SessionDep, campaign_id: int, who: Annotator) -> Campaign:
@@ -180,6 +216,19 @@ def queue_next(
             )
         )
     demo = session.get(Demo, segment.demo_id)
+    previous = None
+    if segment.index:
+        previous = session.scalar(
+            select(ProgressLabel.value)
+            .join(Segment, Segment.id == ProgressLabel.segment_id)
+            .where(
+                Segment.demo_id == segment.demo_id,
+                Segment.index == segment.index - 1,
+                ProgressLabel.campaign_id == campaign.id,
+                ProgressLabel.annotator_id == who.id,
+                ProgressLabel.deleted_at.is_(None),
+            )
+        )
     return QueueItem(
         campaign_id=campaign.id,
         segment=segment_out(segment),
@@ -194,6 +243,11 @@ def queue_next(
             )
         )
         or 0,
+        segments_in_demo=session.scalar(
+            select(func.count()).where(Segment.demo_id == segment.demo_id, Segment.index.is_not(None))
+        )
+        or 0,
+        previous_value=previous,
     )
 
 
