@@ -5,7 +5,8 @@
 Serves a fresh database (real uvicorn, one process) with rendered fast-task demos and a progress
 campaign over six of them (60 segments); headless Debian Chromium opens the annotator screen and
 submits ``--labels`` labels with the keyboard (a digit, then Enter), each once the previous
-one's next clip plays. For each, the page
+one's next clip plays and has been seen to its last frame (the screen takes no label before;
+that wait is not part of the latency). For each, the page
 records ``performance.mark("phirl:submit")`` when Submit fires and ``"phirl:clip-playing"`` when
 the next segment's video starts playing; the script reports the median, p90 and max of the
 difference. Clips come at ``--size`` pixels (the seed dataset uses 192). Writes
@@ -26,6 +27,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 OUT = ROOT / "bench" / "out"
+
+WAIT_SEEN = """() => new Promise((ok) => {
+  const check = () => (document.getElementById("annotate").dataset.ready === "true" ? ok(true) : setTimeout(check, 5));
+  check();
+})"""
 
 WAIT_PLAYING = """(n) => new Promise((ok) => {
   const check = () => {
@@ -59,6 +65,7 @@ def main() -> None:
             lat = []
             t0 = time.perf_counter()
             for i in range(args.labels):
+                page.wait_for_function(WAIT_SEEN)
                 page.keyboard.press(str(i % 10))
                 page.keyboard.press("Enter")
                 if i == args.labels - 1:

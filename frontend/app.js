@@ -3,7 +3,13 @@
 //
 // Nothing acknowledged is ever lost and nothing is ever doubled: a label waiting for the server is
 // kept in localStorage with its Idempotency-Key and re-sent with the same key after a reload or a
-// dropped connection, so the server answers with the first result instead of storing a second.
+// dropped connection (and when the person tries again), so the server answers with the first
+// result instead of storing a second or refusing a "second" label for the segment.
+//
+// Nothing is stored that the person did not mean: a label is taken only for a clip that is on
+// screen and has been seen to its last frame (or played for the campaign's minimum dwell), only
+// with a value the person set on that clip, and never from a held (auto-repeated) key; Enter on a
+// focused button presses that button.
 
 import { api, ApiError, getToken, media, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 
@@ -17,6 +23,12 @@ const state = {
   skipped: [], // segment ids skipped this session, per campaign
   busy: false,
   awaitingPlay: false, // a new clip was set and has not started playing yet
+  seen: false, // the clip on screen has been seen to its end (or for the campaign's dwell)
+  touched: false, // the person set a value on the item on screen
+  confirming: false, // Enter was pressed once on the starting value: a second press keeps it
+  noClip: null, // why the item on screen cannot be judged (its clip is missing or broken)
+  shown: null, // the item whose clip(s) the players hold (the clip of the item before, until set)
+  dwellTimer: null,
 };
 
 function say(message, isError = false) {
@@ -34,11 +46,115 @@ function show(section) {
 function setValue(v) {
   const value = Math.max(0, Math.min(100, Math.round(Number(v) || 0)));
   $("progress").value = String(value);
+  $("progress").classList.remove("empty");
   $("progress-number").value = String(value);
   return value;
 }
 
+// "empty" campaigns: no value until the person gives one (the slider shows no thumb).
+function setEmpty() {
+  setValue(0);
+  $("progress").classList.add("empty");
+  $("progress-number").value = "";
+}
+
+// Where the slider starts on a new segment, as the campaign says (progress only grows along a
+// demo, so by default it starts from the annotator's value for the previous segment).
+function startValue(item) {
+  const mode = state.campaign.slider_start ?? "previous";
+  if (mode === "empty") setEmpty();
+  else setValue(mode === "previous" && item.previous_value != null ? item.previous_value : 0);
+  const seg = item.segment;
+  $("where").textContent =
+    seg.index == null ? `Demo ${item.demo.name}` : `Segment ${seg.index + 1} of ${item.segments_in_demo} · demo ${item.demo.name}`;
+  $("previous").textContent =
+    seg.index === 0
+      ? "(the demo's first segment)"
+      : item.previous_value != null
+        ? `(you gave the previous segment ${item.previous_value})`
+        : "(you have not labelled the previous segment)";
+}
+
 const value = () => Number($("progress").value);
+
+// A value the person gave (keys, slider, number box): only these make an item submittable.
+function setByPerson(v) {
+  if (state.shown === null || state.shown !== state.item) {
+    // Keys that arrive before the next clip is on screen were meant for the clip before it.
+    say("The next clip is still loading.");
+    return setValue(value());
+  }
+  state.touched = true;
+  return setValue(v);
+}
+
+// -- readiness: what must hold before an answer is taken -------------------------------------
+function setSeen(seen) {
+  state.seen = seen;
+  clearTimeout(state.dwellTimer);
+  state.dwellTimer = null;
+  const ready = String(seen);
+  for (const id of ["annotate", "prefer"]) $(id).dataset.ready = ready;
+  for (const b of [$("submit"), ...document.querySelectorAll("[data-choice]:not([data-choice=skip])")]) {
+    b.setAttribute("aria-disabled", String(!seen));
+  }
+}
+
+function notReady() {
+  if (state.noClip) return state.noClip;
+  return state.campaign.mode === "preference"
+    ? "Watch both clips to their end first."
+    : "Watch the segment to its last frame first.";
+}
+
+// The clip on screen counts as seen once its last frame has shown (played, looped or stepped to),
+// or once it has played for the campaign's minimum dwell.
+function watchForEnd(video) {
+  // Between a new source's "loadstart" and its "playing", events and frame callbacks still come
+  // from the clip before (its last frames among them): they say nothing about the new one.
+  let loaded = false;
+  const isCurrent = () => loaded && state.shown !== null && state.shown === state.item;
+  const check = (mediaTime) => {
+    if (state.seen || !isCurrent() || !video.duration) return;
+    if (mediaTime >= video.duration - 1.5 / FPS) setSeen(true);
+  };
+  let last = 0;
+  video.addEventListener("loadstart", () => {
+    loaded = false;
+    last = 0;
+  });
+  video.addEventListener("playing", () => (loaded = true));
+  video.addEventListener("timeupdate", () => {
+    // Without frame callbacks: playing on from near the end back to the start is a loop round.
+    const looped = !video.paused && !video.seeking && video.currentTime + 0.05 < last;
+    if (looped && last >= video.duration - 0.3) check(video.duration);
+    last = video.currentTime;
+    check(video.currentTime);
+  });
+  video.addEventListener("seeked", () => check(video.currentTime));
+  if ("requestVideoFrameCallback" in video) {
+    const frame = (_now, meta) => {
+      check(meta.mediaTime);
+      video.requestVideoFrameCallback(frame);
+    };
+    video.requestVideoFrameCallback(frame);
+  }
+  video.addEventListener("playing", () => {
+    const dwell = state.campaign?.min_dwell_ms;
+    if (state.seen || !isCurrent() || dwell == null || state.dwellTimer) return;
+    state.dwellTimer = setTimeout(() => {
+      state.dwellTimer = null;
+      if (isCurrent() && !video.paused) setSeen(true);
+    }, dwell);
+  });
+}
+
+function clipProblem(item, message) {
+  if (state.item !== item) return;
+  state.noClip = message;
+  setSeen(false);
+  say(message, true);
+}
 
 // -- the queue ---------------------------------------------------------------------------------
 function skippedKey() {
@@ -71,17 +187,32 @@ async function load() {
   show("annotate");
   const total = item.done + item.remaining;
   $("queue-count").textContent = `${item.done} / ${total}`;
-  setValue(0);
+  startValue(item);
+  state.touched = false;
+  state.confirming = false;
+  state.noClip = null;
+  state.shown = null;
+  setSeen(false);
   // The media load in the background: keys and buttons already act on this item.
   showItem(item).catch((err) => say(err.message, true));
 }
 
 async function showItem(item) {
   const seg = item.segment;
-  const [clip, poster] = await Promise.all([media(seg.id, "clip"), media(seg.id, "poster")]);
+  let clip, poster;
+  try {
+    [clip, poster] = await Promise.all([media(seg.id, "clip"), media(seg.id, "poster")]);
+  } catch {
+    clipProblem(
+      item,
+      `Segment ${seg.id} has no clip to watch, so it cannot be labelled here. Skip it (S) and tell your researcher.`,
+    );
+    return;
+  }
   if (state.item !== item) return; // a newer item replaced this one meanwhile
   const video = $("clip");
   state.awaitingPlay = true;
+  state.shown = item;
   video.src = clip;
   video.playbackRate = currentSpeed();
   video.play().catch(() => {});
@@ -95,23 +226,47 @@ async function showItem(item) {
   $("progress").focus();
 }
 
+// The demo strip: kept as it is while the next segment is from the same demo (only the mark moves),
+// and replaced in one go otherwise, so nothing below it moves while a new clip comes in.
 async function drawStrip(item) {
   const strip = $("strip");
-  strip.replaceChildren();
+  const mark = () => {
+    for (const li of strip.children) {
+      const current = Number(li.dataset.segment) === item.segment.id;
+      li.classList.toggle("current", current);
+      if (current) li.setAttribute("aria-current", "step");
+      else li.removeAttribute("aria-current");
+    }
+  };
+  if (strip.dataset.demo === String(item.demo.id)) {
+    mark();
+    return;
+  }
   const segments = await api(`/demos/${item.demo.id}/segments`);
   if (state.item !== item) return;
-  for (const s of segments.filter((x) => x.index !== null)) {
-    const li = document.createElement("li");
-    const img = document.createElement("img");
-    img.alt = `Segment ${s.index + 1} of demo ${item.demo.name}`;
-    li.append(img);
-    if (s.id === item.segment.id) {
-      li.classList.add("current");
-      li.setAttribute("aria-current", "step");
-    }
-    strip.append(li);
-    media(s.id, "poster").then((url) => (img.src = url), () => li.classList.add("missing"));
-  }
+  const items = segments
+    .filter((x) => x.index !== null)
+    .map((s) => {
+      const li = document.createElement("li");
+      li.dataset.segment = String(s.id);
+      const img = document.createElement("img");
+      img.alt = `Segment ${s.index + 1} of demo ${item.demo.name}`;
+      li.append(img);
+      media(s.id, "poster").then((url) => (img.src = url), () => li.classList.add("missing"));
+      return li;
+    });
+  strip.replaceChildren(...items);
+  strip.dataset.demo = String(item.demo.id);
+  mark();
+}
+
+// "frame 3 of 10 · 0.15 s" under the player, for the frame on screen.
+function showReadout(mediaTime) {
+  const video = $("clip");
+  if (!video.duration || !state.item?.segment) return;
+  const frames = Math.max(1, Math.round(video.duration * FPS));
+  const frame = Math.min(frames, Math.floor(mediaTime * FPS + 1e-6) + 1);
+  $("readout").textContent = `frame ${frame} of ${frames} · ${mediaTime.toFixed(2)} s`;
 }
 
 async function preloadNext(item) {
@@ -137,15 +292,25 @@ async function loadPair() {
     return;
   }
   show("prefer");
+  state.noClip = null;
+  state.shown = null;
+  setSeen(false);
   $("queue-count").textContent = `${pair.done} / ${pair.done + pair.remaining}`;
   showPair(pair).catch((err) => say(err.message, true));
 }
 
 async function showPair(pair) {
-  const [left, right] = await Promise.all([media(pair.left.id, "clip"), media(pair.right.id, "clip")]);
+  let left, right;
+  try {
+    [left, right] = await Promise.all([media(pair.left.id, "clip"), media(pair.right.id, "clip")]);
+  } catch {
+    clipProblem(pair, `Pair ${pair.pair_id} is missing a clip, so it cannot be judged here. Skip it (0).`);
+    return;
+  }
   if (state.item !== pair) return;
   const lv = $("left-clip");
   const rv = $("right-clip");
+  state.shown = pair;
   lv.src = left;
   rv.src = right;
   await Promise.all([lv, rv].map((v) => new Promise((ok) => v.addEventListener("canplay", ok, { once: true }))));
@@ -172,8 +337,19 @@ function answer(choice) {
   return guarded(async () => {
     const pair = state.item;
     if (!pair || state.campaign.mode !== "preference") return;
+    if (choice !== "skip" && !state.seen) {
+      say(notReady(), true);
+      return;
+    }
     performance.mark("phirl:submit");
-    await send({ key: newKey(), path: "/labels/preference", body: { pair_id: pair.pair_id, choice } });
+    const pending = readPending();
+    if (pending?.path === "/labels/preference" && pending.body.pair_id === pair.pair_id) {
+      // The last try's answer was lost: ask again with its key (the server may have stored it).
+      await send({ ...pending, body: { pair_id: pair.pair_id, choice } });
+    } else {
+      await resendPending();
+      await send({ key: newKey(), path: "/labels/preference", body: { pair_id: pair.pair_id, choice } });
+    }
     say(`Answered ${choice} for pair ${pair.pair_id}.`);
     await load();
   });
@@ -196,12 +372,20 @@ async function send(pending) {
   return label;
 }
 
-async function resendPending() {
-  const raw = localStorage.getItem(PENDING_KEY);
-  if (!raw) return;
+function readPending() {
   try {
-    await send(JSON.parse(raw));
-    say("A label from before the reload was saved.");
+    return JSON.parse(localStorage.getItem(PENDING_KEY) ?? "null");
+  } catch {
+    return null;
+  }
+}
+
+async function resendPending() {
+  const pending = readPending();
+  if (!pending) return;
+  try {
+    await send(pending);
+    say("A label whose answer was lost earlier is saved.");
   } catch (err) {
     if (err instanceof ApiError && err.status >= 400 && err.status < 500) {
       localStorage.removeItem(PENDING_KEY); // refused for good (e.g. labelled already): drop it
@@ -228,10 +412,40 @@ async function guarded(fn) {
 
 function submit() {
   return guarded(async () => {
-    if (!state.item) return;
+    const item = state.item;
+    if (!item) return;
+    if (!state.seen) {
+      say(notReady(), true);
+      return;
+    }
+    if (!state.touched) {
+      if ((state.campaign.slider_start ?? "previous") === "empty") {
+        say("Set a value for this segment first: a digit, the arrows, the slider or the number box.", true);
+        return;
+      }
+      if (!state.confirming) {
+        // The value is where the slider started, not one the person gave: a second press keeps it.
+        state.confirming = true;
+        say(`Press Enter (or Submit) again to keep ${value()} for this segment, or set another value.`, true);
+        return;
+      }
+    }
     performance.mark("phirl:submit");
-    const body = { segment_id: state.item.segment.id, campaign_id: state.campaign.id, value: value() };
-    const label = await send({ key: newKey(), body });
+    const v = value();
+    const pending = readPending();
+    let label;
+    if (pending && !pending.path && pending.body.segment_id === item.segment.id) {
+      // The last try's answer was lost: ask again with its key, so a label the server did store
+      // comes back instead of "labelled already"; a value changed since then is an edit of it.
+      label = await send(pending);
+      if (label.value !== v) {
+        label = await api(`/labels/progress/${label.id}`, { method: "PATCH", body: { value: v } });
+      }
+    } else {
+      await resendPending();
+      const body = { segment_id: item.segment.id, campaign_id: state.campaign.id, value: v };
+      label = await send({ key: newKey(), body });
+    }
     say(`Saved ${label.value} for segment ${label.segment_id}.`);
     await load();
   });
@@ -254,6 +468,7 @@ function undo() {
 function skip() {
   return guarded(async () => {
     if (!state.item) return;
+    await resendPending(); // a lost answer for this segment is settled before it is passed over
     state.skipped.push(state.item.segment.id);
     sessionStorage.setItem(skippedKey(), JSON.stringify(state.skipped));
     say(`Skipped segment ${state.item.segment.id}; it comes back at the end.`);
@@ -295,6 +510,14 @@ function togglePlay() {
 // -- keys --------------------------------------------------------------------------------------
 function onKey(event) {
   if (event.ctrlKey || event.metaKey || event.altKey) return;
+  const control = event.target instanceof Element && event.target.closest("button, select, a, summary");
+  if (control && (event.key === "Enter" || event.key === " ")) return; // the control's own key wins
+  const arrow = event.key === "ArrowLeft" || event.key === "ArrowRight";
+  if (event.repeat && !arrow) {
+    // A held key repeats: only the arrows may (to sweep the value); never Enter, digits or U / S.
+    if (event.key === "Enter" || /^[0-9uUsS]$/.test(event.key)) event.preventDefault();
+    return;
+  }
   if (!$("prefer").hidden) {
     const choice = { 1: "left", 2: "right", 3: "equal", 0: "skip" }[event.key];
     if (choice) {
@@ -307,19 +530,19 @@ function onKey(event) {
   const inNumber = event.target === $("progress-number");
   const typing = event.target instanceof HTMLInputElement && event.target.type !== "range";
   const step = event.shiftKey ? 10 : 1;
-  if (event.key === "ArrowLeft" || event.key === "ArrowRight") {
+  if (arrow) {
     if (inNumber && !event.shiftKey) return; // let the caret move in the number box
     event.preventDefault();
-    setValue(value() + (event.key === "ArrowRight" ? step : -step));
+    setByPerson(value() + (event.key === "ArrowRight" ? step : -step));
   } else if (event.key === "Enter") {
     event.preventDefault();
-    if (inNumber) setValue($("progress-number").value);
+    if (inNumber) setByPerson($("progress-number").value);
     submit();
-  } else if (typing || event.target instanceof HTMLButtonElement && event.key === " ") {
-    // digits and letters belong to the focused text field / button
+  } else if (typing) {
+    // digits and letters belong to the focused text field
   } else if (/^[0-9]$/.test(event.key)) {
     event.preventDefault();
-    setValue(Number(event.key) * 10);
+    setByPerson(Number(event.key) * 10);
   } else if (event.key === "u" || event.key === "U") {
     event.preventDefault();
     undo();
@@ -380,8 +603,11 @@ function wire() {
       await load();
     });
   });
-  $("progress").addEventListener("input", (e) => setValue(e.target.value));
-  $("progress-number").addEventListener("change", (e) => setValue(e.target.value));
+  $("progress").addEventListener("input", (e) => setByPerson(e.target.value));
+  $("progress-number").addEventListener("input", () => {
+    if (state.shown !== null && state.shown === state.item) state.touched = true;
+  });
+  $("progress-number").addEventListener("change", (e) => setByPerson(e.target.value));
   $("submit").addEventListener("click", submit);
   $("undo").addEventListener("click", undo);
   $("undo-done").addEventListener("click", undo);
@@ -397,6 +623,24 @@ function wire() {
     if (state.awaitingPlay) performance.mark("phirl:clip-playing");
     state.awaitingPlay = false;
   });
+  $("clip").addEventListener("error", () => {
+    const item = state.item;
+    if (item?.segment && state.shown === item) {
+      clipProblem(item, `The clip of segment ${item.segment.id} does not play, so it cannot be labelled here. Skip it (S).`);
+    }
+  });
+  watchForEnd($("clip"));
+  for (const ev of ["timeupdate", "seeked"]) $("clip").addEventListener(ev, () => showReadout($("clip").currentTime));
+  if ("requestVideoFrameCallback" in HTMLVideoElement.prototype) {
+    const clip = $("clip");
+    const frame = (_now, meta) => {
+      showReadout(meta.mediaTime);
+      clip.requestVideoFrameCallback(frame);
+    };
+    clip.requestVideoFrameCallback(frame);
+  }
+  // A pair is seen once the leading (left) clip, which the right one follows, has reached its end.
+  watchForEnd($("left-clip"));
   for (const b of document.querySelectorAll("[data-choice]")) {
     b.addEventListener("click", () => answer(b.dataset.choice));
   }

@@ -78,8 +78,9 @@ async function refresh() {
       if (c.mode === "progress") {
         more = rowButton("Agreement", `Agreement of ${c.name}`, () => showAgreement(c));
       }
+      const name = c.segments_without_clip ? `${c.name} (${c.segments_without_clip} segments without clips)` : c.name;
       const tr = cells(document.createElement("tr"), [
-        c.name, c.mode, ds ? ds.name : c.dataset_id, c.demo_ids.length, c.k, c.member_ids.length, coverage, more,
+        name, c.mode, ds ? ds.name : c.dataset_id, c.demo_ids.length, c.k, c.member_ids.length, coverage, more,
       ]);
       tr.dataset.campaignId = c.id;
       return tr;
@@ -514,9 +515,12 @@ async function createCampaign(event) {
     blind: f.get("blind") === "on",
     members,
   };
+  if (f.get("min_dwell_ms") !== "") body.min_dwell_ms = Number(f.get("min_dwell_ms"));
+  if (body.mode === "progress") body.slider_start = f.get("slider_start");
   try {
     const c = await api("/campaigns", { method: "POST", body });
-    say(`Created campaign "${c.name}" with ${c.demo_ids.length} demos.`);
+    const warned = c.warnings.length ? ` Warning: ${c.warnings.join(" ")}` : "";
+    say(`Created campaign "${c.name}" with ${c.demo_ids.length} demos.${warned}`, warned !== "");
     event.target.reset();
     await refresh();
   } catch (err) {

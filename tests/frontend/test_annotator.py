@@ -36,6 +36,11 @@ def wait_count(page, text: str) -> None:  # type: ignore[no-untyped-def]
     page.wait_for_function(f"document.getElementById('queue-count').textContent === {json.dumps(text)}")
 
 
+def wait_seen(page, section: str = "annotate") -> None:  # type: ignore[no-untyped-def]
+    """Until the item on screen has been seen to its end (the screen then takes an answer)."""
+    page.wait_for_function(f"document.getElementById({json.dumps(section)}).dataset.ready === 'true'")
+
+
 def test_label_with_mouse_and_keys_reload_and_undo(page, live_server: LiveServer, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     with live_server.as_annotator() as c:
         offered = c.get("/api/queue/next", params={"campaign_id": live_server.campaign_id}).json()
@@ -55,10 +60,12 @@ def test_label_with_mouse_and_keys_reload_and_undo(page, live_server: LiveServer
     page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + box["height"] / 2)
     first = int(page.get_by_label("Progress value").input_value())
     assert 60 <= first <= 90
+    wait_seen(page)
     page.get_by_role("button", name="Submit").click()
     wait_count(page, "1 / 10")
 
     # 2. keyboard only: 7 -> 70, Right -> 71, Shift+Left -> 61, Enter
+    wait_seen(page)
     page.keyboard.press("7")
     page.keyboard.press("ArrowRight")
     page.keyboard.press("Shift+ArrowLeft")
@@ -67,6 +74,7 @@ def test_label_with_mouse_and_keys_reload_and_undo(page, live_server: LiveServer
     wait_count(page, "2 / 10")
 
     # 3. the number box, then Enter
+    wait_seen(page)
     page.get_by_label("Progress value").fill("42")
     page.get_by_label("Progress value").press("Enter")
     wait_count(page, "3 / 10")
@@ -98,6 +106,7 @@ def test_a_dropped_answer_is_resent_without_doubling(page, live_server: LiveServ
         route.abort("connectionreset")
 
     page.route("**/api/labels/progress", drop_answer)
+    wait_seen(page)
     page.keyboard.press("5")
     page.keyboard.press("Enter")
     page.locator("#status.error").wait_for()
@@ -160,6 +169,7 @@ def test_preference_campaign_answered_with_keys(page, live_server: LiveServer) -
         page.wait_for_function(f"document.getElementById('{v}').readyState >= 2")
     assert page.get_by_role("button", name="Left").is_visible()
     for key, done in (("1", "1 / 3"), ("2", "2 / 3"), ("3", "")):
+        wait_seen(page, "prefer")
         page.keyboard.press(key)
         if done:
             wait_count(page, done)
@@ -178,6 +188,7 @@ def test_usable_at_tablet_width(browser, live_server: LiveServer) -> None:  # ty
         assert page.evaluate("document.scrollingElement.scrollWidth <= window.innerWidth")
         for name in ("Submit", "Undo", "Skip"):
             page.get_by_role("button", name=name).wait_for()
+        wait_seen(page)
         page.get_by_label("Progress value").fill("35")
         page.get_by_role("button", name="Submit").tap()
         wait_count(page, "1 / 10")
