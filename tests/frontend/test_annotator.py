@@ -189,6 +189,19 @@ def test_usable_at_tablet_width(browser, live_server: LiveServer) -> None:  # ty
         for name in ("Submit", "Undo", "Skip"):
             page.get_by_role("button", name=name).wait_for()
         wait_seen(page)
+        # the clip, the slider and Submit all in view at once, without scrolling
+        for sel in ("#clip", "#progress", "#submit"):
+            box = page.locator(sel).bounding_box()
+            assert box is not None and box["y"] >= 0 and box["y"] + box["height"] <= 1024, (sel, box)
+        # touch targets of 44 px, and no keyboard hints on a touch-only screen
+        slider = page.locator("#progress").bounding_box()
+        assert slider is not None and slider["height"] >= 44
+        assert page.locator("#submit").bounding_box()["height"] >= 44  # type: ignore[index]
+        assert not page.locator("#annotate .keys").is_visible()
+        # a tap 20 px off the track's line still lands on the slider (the thumb's reach)
+        page.touchscreen.tap(slider["x"] + 0.35 * slider["width"], slider["y"] + slider["height"] / 2 - 20)
+        tapped = int(page.get_by_label("Progress value").input_value())
+        assert 25 <= tapped <= 45, tapped
         page.get_by_label("Progress value").fill("35")
         page.get_by_role("button", name="Submit").tap()
         wait_count(page, "1 / 10")
