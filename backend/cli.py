@@ -103,7 +103,7 @@ def seed(
             dataset = register_dataset(session, source, settings.data_dir, name="demo-fastlift-mh")
             clips = settings.data_dir / "clips" / dataset.name
             with tqdm(total=demos, unit="demo", desc="rendering clips") as bar:
-                render_dataset(dataset.path, clips, RenderSpec(size=192), on_demo=lambda _n: bar.update(1))
+                render_dataset(dataset.path, clips, RenderSpec(), on_demo=lambda _n: bar.update(1))
             link_clips(session, dataset, clips)
             annotator, token = create_annotator(session, "demo-annotator", Role.annotator)
             campaign = Campaign(

@@ -29,7 +29,8 @@ sys.path.insert(0, str(ROOT))
 OUT = ROOT / "bench" / "out"
 
 WAIT_SEEN = """() => new Promise((ok) => {
-  const check = () => (document.getElementById("annotate").dataset.ready === "true" ? ok(true) : setTimeout(check, 5));
+  const seen = () => document.getElementById("annotate").dataset.ready === "true";
+  const check = () => (seen() ? ok(true) : setTimeout(check, 5));
   check();
 })"""
 

@@ -69,6 +69,22 @@ export function media(segmentId, kind) {
   return mediaCache.get(key);
 }
 
+// A whole demo's clip (the annotator's lead-in playback), fetched once into an object URL.
+export function demoMedia(demoId) {
+  const key = `demo:${demoId}`;
+  if (!mediaCache.has(key)) {
+    const url = fetch(`/api/demos/${demoId}/clip`, { headers: { Authorization: `Bearer ${getToken()}` } }).then(
+      async (r) => {
+        if (!r.ok) throw new ApiError(r.status, `no clip for demo ${demoId}`);
+        return URL.createObjectURL(await r.blob());
+      },
+    );
+    url.catch(() => mediaCache.delete(key));
+    mediaCache.set(key, url);
+  }
+  return mediaCache.get(key);
+}
+
 // Sign-in shared by both pages: a "#token=" link (a fragment: the server, its logs and Referer
 // headers never see it; older "?token=" links still work) is stored and dropped from the address
 // bar, so it stays out of the history and of screenshots; the form and the sign-out button.

@@ -11,11 +11,14 @@
 // with a value the person set on that clip, and never from a held (auto-repeated) key; Enter on a
 // focused button presses that button.
 
-import { api, ApiError, getToken, media, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
+import { api, ApiError, demoMedia, getToken, media, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 
 const FPS = 20;
 const $ = (id) => document.getElementById(id);
 const PENDING_KEY = "phirl.pending";
+const PLAYBACK_KEY = "phirl.playback";
+//: How long the segment's end frame holds before a lead-in playback starts over (ms).
+const END_HOLD_MS = 400;
 
 const state = {
   campaign: null, // CampaignOut
@@ -29,6 +32,11 @@ const state = {
   noClip: null, // why the item on screen cannot be judged (its clip is missing or broken)
   shown: null, // the item whose clip(s) the players hold (the clip of the item before, until set)
   dwellTimer: null,
+  // What the player plays: the segment's own clip, or the whole demo's from 1 s before the segment
+  // ("lead") or from its start, stopping at (and holding) the segment's end frame.
+  playback: localStorage.getItem(PLAYBACK_KEY) ?? "segment",
+  window: null, // {t0, tEnd, endFrame} in the whole demo's clip, when the playback is not "segment"
+  holding: null, // the timer of the end-frame hold
 };
 
 function say(message, isError = false) {
@@ -109,14 +117,19 @@ function notReady() {
 
 // The clip on screen counts as seen once its last frame has shown (played, looped or stepped to),
 // or once it has played for the campaign's minimum dwell.
-function watchForEnd(video) {
+function watchForEnd(video, windowed = false) {
   // Between a new source's "loadstart" and its "playing", events and frame callbacks still come
   // from the clip before (its last frames among them): they say nothing about the new one.
   let loaded = false;
   const isCurrent = () => loaded && state.shown !== null && state.shown === state.item;
   const check = (mediaTime) => {
-    if (state.seen || !isCurrent() || !video.duration) return;
-    if (mediaTime >= video.duration - 1.5 / FPS) setSeen(true);
+    if (!isCurrent() || !video.duration) return;
+    if (windowed && state.window) {
+      keepInWindow(video, mediaTime);
+      if (!state.seen && mediaTime >= state.window.tEnd - 0.25 / FPS) setSeen(true);
+      return;
+    }
+    if (!state.seen && mediaTime >= video.duration - 1.5 / FPS) setSeen(true);
   };
   let last = 0;
   video.addEventListener("loadstart", () => {
@@ -127,7 +140,7 @@ function watchForEnd(video) {
   video.addEventListener("timeupdate", () => {
     // Without frame callbacks: playing on from near the end back to the start is a loop round.
     const looped = !video.paused && !video.seeking && video.currentTime + 0.05 < last;
-    if (looped && last >= video.duration - 0.3) check(video.duration);
+    if (looped && last >= video.duration - 0.3 && !(windowed && state.window)) check(video.duration);
     last = video.currentTime;
     check(video.currentTime);
   });
@@ -147,6 +160,36 @@ function watchForEnd(video) {
       if (isCurrent() && !video.paused) setSeen(true);
     }, dwell);
   });
+}
+
+// Lead-in playback: the whole demo's clip from t0, held at the segment's end frame for a moment,
+// then from t0 again; never a frame past the segment's end.
+function keepInWindow(video, mediaTime) {
+  const w = state.window;
+  if (mediaTime > w.tEnd + 0.5 / FPS || mediaTime < w.t0 - 0.5 / FPS) {
+    video.currentTime = Math.min(Math.max(mediaTime, w.t0), w.tEnd); // stepped or ran out of it
+    return;
+  }
+  if (mediaTime >= w.tEnd - 0.25 / FPS && !video.paused && state.holding === null) {
+    video.pause();
+    state.holding = setTimeout(() => {
+      state.holding = null;
+      if (state.window !== w || $("play").textContent !== "Pause") return; // paused by the person
+      video.currentTime = w.t0;
+      video.play().catch(() => {});
+    }, END_HOLD_MS);
+  }
+}
+
+function setPlayback(mode) {
+  state.playback = mode;
+  localStorage.setItem(PLAYBACK_KEY, mode);
+  for (const b of document.querySelectorAll(".playback button")) {
+    b.setAttribute("aria-pressed", String(b.dataset.playback === mode));
+  }
+  if (state.item?.segment && state.shown === state.item) {
+    showItem(state.item).catch((err) => say(err.message, true));
+  }
 }
 
 function clipProblem(item, message) {
@@ -199,9 +242,13 @@ async function load() {
 
 async function showItem(item) {
   const seg = item.segment;
+  const windowed = state.playback !== "segment";
   let clip, poster;
   try {
-    [clip, poster] = await Promise.all([media(seg.id, "clip"), media(seg.id, "poster")]);
+    [clip, poster] = await Promise.all([
+      windowed ? demoMedia(item.demo.id) : media(seg.id, "clip"),
+      media(seg.id, "poster"),
+    ]);
   } catch {
     clipProblem(
       item,
@@ -212,8 +259,22 @@ async function showItem(item) {
   if (state.item !== item) return; // a newer item replaced this one meanwhile
   const video = $("clip");
   state.awaitingPlay = true;
+  clearTimeout(state.holding);
+  state.holding = null;
+  state.window = windowed
+    ? {
+        t0: state.playback === "start" ? 0 : Math.max(0, seg.start_frame / FPS - 1.0),
+        tEnd: seg.end_frame / FPS,
+        endFrame: seg.end_frame,
+      }
+    : null;
+  video.loop = !windowed;
   state.shown = item;
   video.src = clip;
+  if (windowed) {
+    const w = state.window;
+    video.addEventListener("loadedmetadata", () => state.window === w && (video.currentTime = w.t0), { once: true });
+  }
   video.playbackRate = currentSpeed();
   video.play().catch(() => {});
   $("play").textContent = "Pause";
@@ -264,6 +325,11 @@ async function drawStrip(item) {
 function showReadout(mediaTime) {
   const video = $("clip");
   if (!video.duration || !state.item?.segment) return;
+  if (state.window) {
+    const f = Math.floor(mediaTime * FPS + 1e-6);
+    $("readout").textContent = `demo frame ${f} · the segment ends at frame ${state.window.endFrame}`;
+    return;
+  }
   const frames = Math.max(1, Math.round(video.duration * FPS));
   const frame = Math.min(frames, Math.floor(mediaTime * FPS + 1e-6) + 1);
   $("readout").textContent = `frame ${frame} of ${frames} · ${mediaTime.toFixed(2)} s`;
@@ -288,7 +354,7 @@ async function loadPair() {
   if (pair === null) {
     $("queue-count").textContent = "";
     show("done");
-    $("undo-done").hidden = true;
+    $("undo-done").hidden = false;
     return;
   }
   show("prefer");
@@ -313,6 +379,18 @@ async function showPair(pair) {
   state.shown = pair;
   lv.src = left;
   rv.src = right;
+  for (const [side, seg, demo, of] of [
+    ["left", pair.left, pair.left_demo, pair.left_of],
+    ["right", pair.right, pair.right_demo, pair.right_of],
+  ]) {
+    $(`${side}-where`).textContent =
+      seg.index == null ? `demo ${demo?.name ?? seg.demo_id}` : `segment ${seg.index + 1} of ${of} · demo ${demo?.name ?? seg.demo_id}`;
+    const end = $(`${side}-end`);
+    end.removeAttribute("src");
+    media(seg.id, "poster").then((url) => state.shown === pair && (end.src = url), () => {});
+  }
+  for (const v of [lv, rv]) v.playbackRate = pairSpeed();
+  $("pair-play").textContent = "Pause";
   await Promise.all([lv, rv].map((v) => new Promise((ok) => v.addEventListener("canplay", ok, { once: true }))));
   if (state.item !== pair) return;
   lv.currentTime = 0;
@@ -351,6 +429,44 @@ function answer(choice) {
       await send({ key: newKey(), path: "/labels/preference", body: { pair_id: pair.pair_id, choice } });
     }
     say(`Answered ${choice} for pair ${pair.pair_id}.`);
+    await load();
+  });
+}
+
+function pairSpeed() {
+  return Number(document.querySelector(".pair-speed [aria-pressed=true]")?.dataset.speed ?? 1);
+}
+
+function setPairSpeed(speed) {
+  for (const b of document.querySelectorAll(".pair-speed button")) {
+    b.setAttribute("aria-pressed", String(Number(b.dataset.speed) === speed));
+  }
+  for (const id of ["left-clip", "right-clip"]) $(id).playbackRate = speed;
+}
+
+function togglePair() {
+  const lv = $("left-clip");
+  const rv = $("right-clip");
+  if (lv.paused) {
+    rv.currentTime = Math.min(lv.currentTime, rv.duration || 0);
+    Promise.all([lv.play(), rv.play()]).catch(() => {});
+    $("pair-play").textContent = "Pause";
+  } else {
+    lv.pause();
+    rv.pause();
+    $("pair-play").textContent = "Play";
+  }
+}
+
+function undoAnswer() {
+  return guarded(async () => {
+    const mine = await api(`/labels/preference?campaign_id=${state.campaign.id}&limit=1`); // the newest
+    if (!mine.length) {
+      say("Nothing to undo.");
+      return;
+    }
+    const undone = await api(`/labels/preference/${mine[0].id}`, { method: "DELETE" });
+    say(`Undid your answer "${undone.choice}" for pair ${undone.pair_id}.`);
     await load();
   });
 }
@@ -478,11 +594,11 @@ function skip() {
 
 // -- playback ----------------------------------------------------------------------------------
 function currentSpeed() {
-  return Number(document.querySelector(".speed [aria-pressed=true]")?.dataset.speed ?? 1);
+  return Number(document.querySelector(".player .speed [aria-pressed=true]")?.dataset.speed ?? 1);
 }
 
 function setSpeed(speed) {
-  for (const b of document.querySelectorAll(".speed button")) {
+  for (const b of document.querySelectorAll(".player .speed button")) {
     b.setAttribute("aria-pressed", String(Number(b.dataset.speed) === speed));
   }
   $("clip").playbackRate = speed;
@@ -493,12 +609,20 @@ function stepFrame(direction) {
   video.pause();
   $("play").textContent = "Play";
   const t = video.currentTime + direction / FPS;
-  video.currentTime = Math.max(0, Math.min(video.duration || 0, t));
+  const [low, high] = state.window ? [state.window.t0, state.window.tEnd] : [0, video.duration || 0];
+  video.currentTime = Math.max(low, Math.min(high, t));
 }
 
 function togglePlay() {
   const video = $("clip");
+  if (state.holding !== null) {
+    clearTimeout(state.holding); // paused at the end frame on purpose: stay there
+    state.holding = null;
+    $("play").textContent = "Play";
+    return;
+  }
   if (video.paused) {
+    if (state.window && video.currentTime >= state.window.tEnd - 0.25 / FPS) video.currentTime = state.window.t0;
     video.play().catch(() => {});
     $("play").textContent = "Pause";
   } else {
@@ -507,9 +631,50 @@ function togglePlay() {
   }
 }
 
+// -- instructions ------------------------------------------------------------------------------
+const GENERIC_INSTRUCTIONS =
+  "Watch each segment to its end and judge how far the task has come at its last frame: " +
+  "0 = nothing done yet, 100 = the task complete. Progress only grows along a demo, so the " +
+  "slider starts from your value for the segment before.";
+
+function instructionsKey() {
+  return `phirl.instructions-seen.${state.campaign.id}`;
+}
+
+async function openInstructions() {
+  const c = state.campaign;
+  $("instructions-text").textContent = c.instructions || GENERIC_INSTRUCTIONS; // text, never HTML
+  for (const [id, segment] of [["example-0", c.example_0_segment_id], ["example-100", c.example_100_segment_id]]) {
+    const figure = $(id);
+    figure.hidden = segment == null;
+    if (segment != null) {
+      media(segment, "poster").then(
+        (url) => (figure.querySelector("img").src = url),
+        () => (figure.hidden = true),
+      );
+    }
+  }
+  if (!$("instructions").open) $("instructions").showModal();
+  localStorage.setItem(instructionsKey(), "1");
+}
+
+// On a campaign's first opening, its own instructions (if the researcher wrote any).
+function instructionsOnFirstOpening() {
+  const c = state.campaign;
+  $("help").hidden = false;
+  const has = c.instructions || c.example_0_segment_id != null || c.example_100_segment_id != null;
+  if (has && !localStorage.getItem(instructionsKey())) openInstructions();
+}
+
 // -- keys --------------------------------------------------------------------------------------
 function onKey(event) {
   if (event.ctrlKey || event.metaKey || event.altKey) return;
+  if ($("instructions").open) return; // the dialog's own keys (Escape, Enter on "Got it")
+  if (event.key === "?" && !(event.target instanceof HTMLInputElement && event.target.type === "number")) {
+    event.preventDefault();
+    if (state.campaign && !event.repeat) openInstructions();
+    return;
+  }
   const control = event.target instanceof Element && event.target.closest("button, select, a, summary");
   if (control && (event.key === "Enter" || event.key === " ")) return; // the control's own key wins
   const arrow = event.key === "ArrowLeft" || event.key === "ArrowRight";
@@ -523,6 +688,12 @@ function onKey(event) {
     if (choice) {
       event.preventDefault();
       answer(choice);
+    } else if (event.key === "u" || event.key === "U") {
+      event.preventDefault();
+      undoAnswer();
+    } else if (event.key === " ") {
+      event.preventDefault();
+      togglePair();
     }
     return;
   }
@@ -581,6 +752,7 @@ async function start() {
     await chooseCampaign();
     await resendPending();
     await load();
+    instructionsOnFirstOpening();
   } catch (err) {
     if (err instanceof ApiError && err.status === 401) {
       setToken(null);
@@ -601,6 +773,7 @@ function wire() {
     await guarded(async () => {
       await chooseCampaign();
       await load();
+      instructionsOnFirstOpening();
     });
   });
   $("progress").addEventListener("input", (e) => setByPerson(e.target.value));
@@ -609,13 +782,22 @@ function wire() {
   });
   $("progress-number").addEventListener("change", (e) => setByPerson(e.target.value));
   $("submit").addEventListener("click", submit);
+  $("help").addEventListener("click", () => openInstructions());
+  $("instructions").addEventListener("close", () => {
+    if (!$("annotate").hidden) $("progress").focus();
+  });
   $("undo").addEventListener("click", undo);
-  $("undo-done").addEventListener("click", undo);
+  $("undo-done").addEventListener("click", () => (state.campaign?.mode === "preference" ? undoAnswer() : undo()));
+  $("pair-undo").addEventListener("click", undoAnswer);
+  $("pair-play").addEventListener("click", togglePair);
+  for (const b of document.querySelectorAll(".pair-speed button")) {
+    b.addEventListener("click", () => setPairSpeed(Number(b.dataset.speed)));
+  }
   $("skip").addEventListener("click", skip);
   $("play").addEventListener("click", togglePlay);
   $("frame-back").addEventListener("click", () => stepFrame(-1));
   $("frame-fwd").addEventListener("click", () => stepFrame(1));
-  for (const b of document.querySelectorAll(".speed button")) {
+  for (const b of document.querySelectorAll(".player .speed button")) {
     b.addEventListener("click", () => setSpeed(Number(b.dataset.speed)));
   }
   $("clip").addEventListener("playing", () => {
@@ -629,7 +811,11 @@ function wire() {
       clipProblem(item, `The clip of segment ${item.segment.id} does not play, so it cannot be labelled here. Skip it (S).`);
     }
   });
-  watchForEnd($("clip"));
+  watchForEnd($("clip"), true);
+  for (const b of document.querySelectorAll(".playback button")) {
+    b.addEventListener("click", () => setPlayback(b.dataset.playback));
+    b.setAttribute("aria-pressed", String(b.dataset.playback === state.playback));
+  }
   for (const ev of ["timeupdate", "seeked"]) $("clip").addEventListener(ev, () => showReadout($("clip").currentTime));
   if ("requestVideoFrameCallback" in HTMLVideoElement.prototype) {
     const clip = $("clip");

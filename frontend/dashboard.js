@@ -517,6 +517,13 @@ async function createCampaign(event) {
   };
   if (f.get("min_dwell_ms") !== "") body.min_dwell_ms = Number(f.get("min_dwell_ms"));
   if (body.mode === "progress") body.slider_start = f.get("slider_start");
+  if (String(f.get("instructions") || "").trim()) body.instructions = String(f.get("instructions")).trim();
+  for (const name of ["example_0", "example_100"]) {
+    const given = String(f.get(name) || "").trim();
+    if (!given) continue;
+    const at = given.lastIndexOf(":");
+    body[name] = { demo: given.slice(0, at), segment: Number(given.slice(at + 1)) };
+  }
   try {
     const c = await api("/campaigns", { method: "POST", body });
     const warned = c.warnings.length ? ` Warning: ${c.warnings.join(" ")}` : "";

@@ -13,6 +13,8 @@ from rich.console import Console
 from rich.table import Table
 from tqdm import tqdm
 
+from phirl.render import CLIP_SIZE
+
 app = typer.Typer(
     help="PHIRL: reward learning from demonstrations plus progress labels.", no_args_is_help=True
 )
@@ -459,7 +461,7 @@ def demos_render(
     path: Annotated[Path, typer.Argument(help="A robosuite dataset (HDF5).")],
     out: Annotated[Path, typer.Option(help="Output folder for clips, posters and manifest.json.")],
     camera: Annotated[str, typer.Option(help="robosuite camera name.")] = "agentview",
-    size: Annotated[int, typer.Option(help="Frame width and height in pixels (even).")] = 256,
+    size: Annotated[int, typer.Option(help="Frame width and height in pixels (even).")] = CLIP_SIZE,
     segments: Annotated[int, typer.Option(help="Equal segments per demo.")] = 10,
     workers: Annotated[int, typer.Option(help="Rendering processes.")] = 2,
 ) -> None:

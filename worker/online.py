@@ -33,6 +33,7 @@ from backend.services.labels import import_reference, training_labels
 from phirl.demos.hdf5 import DemoDataset, write_dataset
 from phirl.demos.summary import summarize
 from phirl.labels.progress import DemoProgress
+from phirl.render import CLIP_SIZE
 
 #: Online annotator plugin -> (the account its labels are stored under, their source).
 ONLINE_ANNOTATORS = {"progress_model": ("progress_model", "model"), "vlm": ("vlm", "vlm")}
@@ -92,7 +93,7 @@ class CampaignLabelQueue:
         out: Path,
         clips_root: Path,
         source_campaign_id: int,
-        render_size: int = 256,
+        render_size: int = CLIP_SIZE,
         camera: str = "agentview",
     ) -> None:
         self.factory = factory

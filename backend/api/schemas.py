@@ -11,6 +11,7 @@ from backend.db.models import Choice, DatasetStatus, Mode, Role, Source
 from phirl.algos import NEEDS_PREFERENCES, NEEDS_PROGRESS
 from phirl.common.limits import check_round_size
 from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
+from phirl.render import CLIP_SIZE
 
 #: Progress on the 0-100 scale; NaN and infinities are refused.
 Progress = Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
@@ -129,6 +130,13 @@ class TokenOut(BaseModel):
     expires_at: datetime | None = None
 
 
+class ExampleFrame(BaseModel):
+    """A demo's segment whose end frame illustrates a progress value."""
+
+    demo: str = Field(min_length=1, max_length=100, pattern=PRINTABLE, description="Demo name.")
+    segment: int = Field(ge=1, le=10_000, description="The demo's default segment, 1 = its first.")
+
+
 class CampaignCreate(BaseModel):
     """A new campaign: a seeded random ``fraction`` of the dataset's demos, or ``demo_names``."""
 
@@ -155,6 +163,13 @@ class CampaignCreate(BaseModel):
             "null: only once the clip has been seen to its last frame."
         ),
     )
+    instructions: str | None = Field(
+        default=None,
+        max_length=5000,
+        description="What annotators are told (what 'complete' means for this task), plain text.",
+    )
+    example_0: ExampleFrame | None = Field(default=None, description="An end frame that is progress 0.")
+    example_100: ExampleFrame | None = Field(default=None, description="An end frame that is progress 100.")
     slider_start: Literal["previous", "zero", "empty"] = Field(
         default="previous",
         description=(
@@ -183,6 +198,9 @@ class CampaignOut(ORM):
     blind: bool
     min_dwell_ms: int | None = None
     slider_start: str = "previous"
+    instructions: str | None = None
+    example_0_segment_id: int | None = None
+    example_100_segment_id: int | None = None
     demo_ids: list[int]
     member_ids: list[int]
     #: The chosen demos' segments that have no clip yet: annotators cannot label them.
@@ -264,6 +282,12 @@ class PairItem(BaseModel):
     remaining: int
     #: The caller's live answers in the campaign so far.
     done: int = 0
+    #: The demos the two segments come from, and how many default segments each demo has (the
+    #: app says where each segment sits: "segment 3 of 10 · demo_1").
+    left_demo: DemoOut | None = None
+    right_demo: DemoOut | None = None
+    left_of: int = 0
+    right_of: int = 0
 
 
 class PreferenceCreate(BaseModel):
@@ -466,7 +490,7 @@ class RenderJob(_Strict):
 
     kind: Literal["render"]
     dataset_id: Id
-    size: int = Field(default=256, ge=16, le=1024, multiple_of=2)
+    size: int = Field(default=CLIP_SIZE, ge=16, le=1024, multiple_of=2)
     camera: str = Field(default="agentview", min_length=1, max_length=100, pattern=PRINTABLE)
 
 

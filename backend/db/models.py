@@ -222,6 +222,15 @@ class Campaign(Base):
     #: Where the annotator's slider starts on each segment: "previous" (the annotator's value for
     #: the demo's previous segment; progress only grows along a demo), "zero", or "empty".
     slider_start: Mapped[str] = mapped_column(String(16), default="previous", server_default="previous")
+    #: What the researcher tells annotators (what "complete" means for this task); plain text.
+    instructions: Mapped[str | None] = mapped_column(Text, nullable=True)
+    #: Segments whose end frames illustrate progress 0 and 100 in the instructions.
+    example_0_segment_id: Mapped[int | None] = mapped_column(
+        ForeignKey("segments.id", ondelete="SET NULL"), nullable=True
+    )
+    example_100_segment_id: Mapped[int | None] = mapped_column(
+        ForeignKey("segments.id", ondelete="SET NULL"), nullable=True
+    )
     created_by: Mapped[int] = mapped_column(ForeignKey("annotators.id"))
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     demos: Mapped[list[Demo]] = relationship(secondary="campaign_demos", order_by="Demo.id")

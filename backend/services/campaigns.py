@@ -13,6 +13,7 @@ from backend.db.models import (
     Campaign,
     CampaignDemo,
     CampaignMember,
+    Choice,
     Demo,
     PreferenceLabel,
     PreferencePair,
@@ -104,10 +105,17 @@ def make_pairs(session: Session, campaign: Campaign, num_pairs: int) -> int:
 def next_pair(
     session: Session, campaign: Campaign, annotator: Annotator
 ) -> tuple[PreferencePair | None, int]:
-    """The caller's next pair (fewer than ``k`` live answers, none the caller's) and how many remain."""
+    """The caller's next pair (fewer than ``k`` live answers, none the caller's) and how many remain.
+
+    A skip is the caller's (the pair is not offered to them again) but does not count toward
+    ``k``: a pair someone skipped goes to someone else.
+    """
     live = PreferenceLabel.deleted_at.is_(None)
+    answered = and_(live, PreferenceLabel.choice != Choice.skip)
     counts = (
-        select(PreferenceLabel.pair_id, func.count().label("n")).where(live).group_by(PreferenceLabel.pair_id)
+        select(PreferenceLabel.pair_id, func.count().label("n"))
+        .where(answered)
+        .group_by(PreferenceLabel.pair_id)
     ).subquery()
     mine = select(PreferenceLabel.pair_id).where(live, PreferenceLabel.annotator_id == annotator.id)
     query = (

@@ -37,6 +37,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from phirl.common.files import atomic_write_text
 from phirl.demos.hdf5 import ENV_TYPE_ROBOSUITE, DatasetFormatError, Demo, read_dataset
 from phirl.labels.progress import equal_segments
+from phirl.render import CLIP_SIZE
 from phirl.tasks import FASTLIFT_ID
 
 #: Frames per second of the clips: the tasks' control rate, so a clip plays in real time.
@@ -48,7 +49,7 @@ class RenderSpec:
     """What to render."""
 
     camera: str = "agentview"
-    size: int = 256
+    size: int = CLIP_SIZE
     segments: int = 10
     fps: int = FPS
 

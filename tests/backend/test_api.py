@@ -392,3 +392,29 @@ def test_queue_item_says_where_the_segment_is_and_the_previous_value(
     skip_first = {**q, "exclude": [first["segment"]["id"]]}
     again = client.get("/api/queue/next", params=skip_first, headers=h1).json()
     assert again["segment"]["index"] == 1 and again["previous_value"] is None
+
+
+def test_campaign_instructions_and_their_examples(client: TestClient, demo_file: Path) -> None:
+    ds = _register(client, demo_file)
+    demo = client.get(f"/api/datasets/{ds['id']}/demos").json()[0]
+    segs = [s for s in client.get(f"/api/demos/{demo['id']}/segments").json() if s["index"] is not None]
+    first, last, name = segs[0], segs[9], demo["name"]
+    camp = _campaign(
+        client,
+        ds["id"],
+        [],
+        instructions="Complete: the cube above the table.",
+        example_0={"demo": name, "segment": 1},
+        example_100={"demo": name, "segment": 10},
+    )
+    assert camp["instructions"] == "Complete: the cube above the table."
+    assert (camp["example_0_segment_id"], camp["example_100_segment_id"]) == (first["id"], last["id"])
+    base = {"name": "c", "dataset_id": ds["id"], "fraction": 0.1}
+    for bad, said in (
+        ({"example_0": {"demo": "nope", "segment": 1}}, "no demo 'nope'"),
+        ({"example_100": {"demo": name, "segment": 11}}, "has 10 segments, not 11"),
+        ({"example_0": {"demo": name, "segment": 0}}, "segment"),
+        ({"instructions": "x" * 5001}, "instructions"),
+    ):
+        r = client.post("/api/campaigns", json={**base, **bad})
+        assert r.status_code == 422 and said in r.text, (bad, r.text)

@@ -74,6 +74,8 @@ def test_demo_clip_and_campaign_labels_are_for_researchers(client: TestClient, t
         "/api/campaigns",
         json={"name": "c", "dataset_id": ds["id"], "fraction": 1.0, "members": [who["id"]]},
     ).json()
+    # a member of a campaign over the demo may play it whole (the annotator's lead-in playback)
+    assert client.get(f"/api/demos/{demo['id']}/clip", headers=ann).status_code == 200
     seg = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=ann).json()["segment"]
     body = {"segment_id": seg["id"], "campaign_id": camp["id"], "value": 55}
     assert client.post("/api/labels/progress", json=body, headers=ann).status_code == 201

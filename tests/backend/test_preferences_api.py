@@ -56,3 +56,37 @@ def test_preference_campaign_flow(client: TestClient, demo_file: Path, tmp_path:
     # Undo: the pair comes back to the queue.
     assert client.delete(f"/api/labels/preference/{a.json()['id']}", headers=h1).status_code == 200
     assert client.get("/api/queue/next-pair", params=q, headers=h2).json()["remaining"] == 3
+
+
+def test_a_skipped_pair_goes_to_someone_else_and_answers_list_newest_first(
+    client: TestClient, demo_file: Path
+) -> None:
+    ds = client.post("/api/datasets", json={"path": str(demo_file), "name": "s"}).json()
+    (i1, h1), (i2, h2) = add_user(client, "s1"), add_user(client, "s2")
+    body = {"name": "pref", "dataset_id": ds["id"], "mode": "preference", "fraction": 0.25, "pairs": 2}
+    camp = client.post("/api/campaigns", json={**body, "k": 1, "members": [i1, i2]}).json()
+    q = {"campaign_id": camp["id"]}
+    first = client.get("/api/queue/next-pair", params=q, headers=h1).json()
+    assert first["left_demo"]["name"] and first["left_of"] == 10 and first["right_of"] == 10
+    skip = {"pair_id": first["pair_id"], "choice": "skip"}
+    assert client.post("/api/labels/preference", json=skip, headers=h1).status_code == 201
+    # the skipper moves on; the other annotator still gets the pair (k = 1 is not used up)
+    assert client.get("/api/queue/next-pair", params=q, headers=h1).json()["pair_id"] != first["pair_id"]
+    theirs = client.get("/api/queue/next-pair", params=q, headers=h2).json()
+    assert theirs["pair_id"] == first["pair_id"] and theirs["remaining"] == 2
+    answer = {"pair_id": first["pair_id"], "choice": "left"}
+    assert client.post("/api/labels/preference", json=answer, headers=h2).status_code == 201
+    assert client.get("/api/queue/next-pair", params=q, headers=h2).json()["pair_id"] != first["pair_id"]
+    # one's own answers, newest first (what the app's undo takes back)
+    other = client.get("/api/queue/next-pair", params=q, headers=h1).json()
+    left = {"pair_id": other["pair_id"], "choice": "right"}
+    assert client.post("/api/labels/preference", json=left, headers=h1).status_code == 201
+    mine = client.get("/api/labels/preference", params={**q, "limit": 1}, headers=h1).json()
+    assert [(m["pair_id"], m["choice"]) for m in mine] == [(other["pair_id"], "right")]
+    both = client.get("/api/labels/preference", params=q, headers=h1).json()
+    assert [m["choice"] for m in both] == ["right", "skip"]
+    assert client.delete(f"/api/labels/preference/{mine[0]['id']}", headers=h1).status_code == 200
+    left_now = client.get("/api/labels/preference", params=q, headers=h1).json()
+    assert [m["choice"] for m in left_now] == ["skip"]
+    _outsider, h3 = add_user(client, "s3")
+    assert client.get("/api/labels/preference", params=q, headers=h3).status_code == 403

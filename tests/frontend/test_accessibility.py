@@ -24,9 +24,7 @@ RULES = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]
 def audit(page) -> list[dict[str, Any]]:  # type: ignore[no-untyped-def]
     """axe's serious and critical violations on the page as it is now: rule, impact, targets."""
     page.add_script_tag(path=str(AXE))
-    result = page.evaluate(
-        "rules => axe.run(document, { runOnly: { type: 'tag', values: rules } })", RULES
-    )
+    result = page.evaluate("rules => axe.run(document, { runOnly: { type: 'tag', values: rules } })", RULES)
     return [
         {"rule": v["id"], "impact": v["impact"], "targets": [n["target"] for n in v["nodes"]]}
         for v in result["violations"]

@@ -133,15 +133,17 @@ def test_skip_passes_a_segment_over_and_keys_reach_every_control(page, live_serv
     )
     assert count(page) == "0 / 10" and labels(live_server) == []
     # Tab walks through every control from the top, each with a visible focus ring
-    stops = tab_through(page, limit=14)
+    stops = tab_through(page, limit=20)
     assert all(outline != "none" for _, outline in stops), stops
     names = [name for name, _ in stops]
     for wanted in (
+        "Instructions (?)",
         "Sign out",
         "Play or pause",
         "Previous frame",
         "Next frame",
         "1x",
+        "With 1 s lead-in",
         "Progress",
         "Submit",
         "Undo",

@@ -17,6 +17,7 @@ from backend.api.schemas import (
     CampaignMembers,
     CampaignOut,
     DemoOut,
+    ExampleFrame,
     PairItem,
     QueueItem,
 )
@@ -77,11 +78,26 @@ def campaign_out(c: Campaign, clipless: int | None = None) -> CampaignOut:
         blind=c.blind,
         min_dwell_ms=c.min_dwell_ms,
         slider_start=c.slider_start,
+        instructions=c.instructions,
+        example_0_segment_id=c.example_0_segment_id,
+        example_100_segment_id=c.example_100_segment_id,
         demo_ids=[d.id for d in c.demos],
         member_ids=[m.id for m in c.members],
         segments_without_clip=clipless,
         warnings=warnings,
     )
+
+
+def _example_segment(demos: list[Demo], frame: ExampleFrame, field: str) -> int:
+    """The id of the dataset segment an instructions example names (422 if it has none)."""
+    demo = next((d for d in demos if d.name == frame.demo), None)
+    if demo is None:
+        raise HTTPException(422, f"{field}: the dataset has no demo {frame.demo!r}")
+    segment = next((s for s in demo.segments if s.index == frame.segment - 1), None)
+    if segment is None:
+        count = sum(1 for s in demo.segments if s.index is not None)
+        raise HTTPException(422, f"{field}: demo {frame.demo!r} has {count} segments, not {frame.segment}")
+    return segment.id
 
 
 def _members(session: SessionDep, ids: list[int]) -> list[Annotator]:
@@ -107,6 +123,11 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
         chosen = [by_name[n] for n in dict.fromkeys(body.demo_names)]
     else:
         chosen = choose_demos(demos, float(body.fraction or 0.0), body.seed)
+    examples = {
+        name: _example_segment(demos, frame, name)
+        for name, frame in (("example_0", body.example_0), ("example_100", body.example_100))
+        if frame is not None
+    }
     campaign = Campaign(
         name=body.name,
         dataset_id=dataset.id,
@@ -117,6 +138,9 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
         blind=body.blind,
         min_dwell_ms=body.min_dwell_ms,
         slider_start=body.slider_start,
+        instructions=body.instructions,
+        example_0_segment_id=examples.get("example_0"),
+        example_100_segment_id=examples.get("example_100"),
         created_by=who.id,
     )
     campaign.demos = chosen
@@ -263,11 +287,20 @@ def queue_next_pair(
     if pair is None:
         return Response(status_code=status.HTTP_204_NO_CONTENT)
     left, right = session.get(Segment, pair.left_segment_id), session.get(Segment, pair.right_segment_id)
+
+    def segments_of(segment: Segment) -> int:
+        count = select(func.count()).where(Segment.demo_id == segment.demo_id, Segment.index.is_not(None))
+        return int(session.scalar(count) or 0)
+
     return PairItem(
         campaign_id=campaign.id,
         pair_id=pair.id,
         left=segment_out(left),
         right=segment_out(right),
+        left_demo=DemoOut.model_validate(session.get(Demo, left.demo_id)),
+        right_demo=DemoOut.model_validate(session.get(Demo, right.demo_id)),
+        left_of=segments_of(left),
+        right_of=segments_of(right),
         remaining=remaining,
         done=session.scalar(
             select(func.count())

@@ -7,11 +7,12 @@ from pathlib import Path
 from fastapi import APIRouter, HTTPException, status
 from fastapi.responses import FileResponse
 from pydantic import BaseModel
+from sqlalchemy import select
 
 from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep, SettingsDep, server_path
 from backend.api.routes.datasets import get_or_404, ready_dataset
 from backend.api.schemas import ServerPath
-from backend.db.models import Demo, Segment
+from backend.db.models import CampaignDemo, CampaignMember, Demo, Role, Segment
 from backend.services.clips import ClipsError, link_clips
 
 router = APIRouter(tags=["media"])
@@ -73,9 +74,22 @@ def segment_poster(segment_id: PathId, session: SessionDep, _who: CurrentAnnotat
 
 
 @router.get("/demos/{demo_id}/clip", response_class=FileResponse)
-def demo_clip(demo_id: PathId, session: SessionDep, _who: Researcher) -> FileResponse:
-    """The whole demo's MP4 (``full.mp4`` of the render; researchers' demo view)."""
+def demo_clip(demo_id: PathId, session: SessionDep, who: CurrentAnnotator) -> FileResponse:
+    """The whole demo's MP4 (``full.mp4`` of the render).
+
+    Researchers' demo view, and the annotator's lead-in playback for members of a campaign over
+    the demo (403 for other annotators).
+    """
     demo: Demo = get_or_404(session, Demo, demo_id, "demo")  # type: ignore[assignment]
+    if who.role == Role.annotator:
+        member = session.scalar(
+            select(CampaignDemo.campaign_id)
+            .join(CampaignMember, CampaignMember.campaign_id == CampaignDemo.campaign_id)
+            .where(CampaignDemo.demo_id == demo.id, CampaignMember.annotator_id == who.id)
+            .limit(1)
+        )
+        if member is None:
+            raise HTTPException(status.HTTP_403_FORBIDDEN, f"demo {demo_id} is in none of your campaigns")
     root = demo.dataset.clips_dir
     if root is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"demo {demo_id} has no clip yet (not rendered)")

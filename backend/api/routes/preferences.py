@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, status
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Query, status
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 
-from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
+from backend.api.deps import CurrentAnnotator, PageDep, PathId, Researcher, SessionDep
 from backend.api.idempotency import IdempotencyKey, created, replay, scoped_key
 from backend.api.routes.campaigns import get_campaign, labelling_campaign
-from backend.api.schemas import PreferenceCreate, PreferenceOut
+from backend.api.schemas import INT_MAX, PreferenceCreate, PreferenceOut
 from backend.db.models import (
     Campaign,
     Mode,
@@ -62,6 +64,27 @@ def submit_preference(
             return first  # a retry with the same key raced its original
         raise HTTPException(status.HTTP_409_CONFLICT, f"you answered pair {pair.id} already") from None
     return created(session, who, key, jsonable_encoder(PreferenceOut.model_validate(label)))
+
+
+@router.get("/labels/preference", response_model=list[PreferenceOut])
+def my_preferences(
+    campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)],
+    session: SessionDep,
+    who: CurrentAnnotator,
+    page: PageDep,
+) -> list[PreferenceLabel]:
+    """The caller's live answers in a preference campaign, newest first (the app's undo), paged."""
+    labelling_campaign(session, campaign_id, who, Mode.preference)
+    query = (
+        select(PreferenceLabel)
+        .join(PreferencePair, PreferencePair.id == PreferenceLabel.pair_id)
+        .where(
+            PreferencePair.campaign_id == campaign_id,
+            PreferenceLabel.annotator_id == who.id,
+            PreferenceLabel.deleted_at.is_(None),
+        )
+    )
+    return list(page.rows(session, query, PreferenceLabel.id, newest_first=True))
 
 
 @router.delete("/labels/preference/{label_id}", response_model=PreferenceOut)
