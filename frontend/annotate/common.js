@@ -38,10 +38,16 @@ export const state = {
   holding: null, // the timer of the end-frame hold
 };
 
+//: How long a confirmation stays on screen (ms); errors stay until the next message.
+const TOAST_MS = 6000;
+let toastTimer = null;
+
 export function say(message, isError = false) {
   const el = $("status");
   el.textContent = message;
   el.classList.toggle("error", isError);
+  clearTimeout(toastTimer);
+  if (!isError) toastTimer = setTimeout(() => el.textContent === message && (el.textContent = ""), TOAST_MS);
 }
 
 export function show(section) {

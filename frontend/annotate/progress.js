@@ -48,10 +48,10 @@ export function startValue(item) {
     seg.index == null ? `Demo ${item.demo.name}` : `Segment ${seg.index + 1} of ${item.segments_in_demo} · demo ${item.demo.name}`;
   $("previous").textContent =
     seg.index === 0
-      ? "(the demo's first segment)"
+      ? "· the demo's first segment"
       : item.previous_value != null
-        ? `(you gave the previous segment ${item.previous_value})`
-        : "(you have not labelled the previous segment)";
+        ? `· previous segment: ${item.previous_value}`
+        : "· previous segment: not labelled by you";
 }
 
 export const value = () => Number($("progress").value);

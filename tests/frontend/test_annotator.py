@@ -143,7 +143,7 @@ def test_skip_passes_a_segment_over_and_keys_reach_every_control(page, live_serv
         "Previous frame",
         "Next frame",
         "1x",
-        "With 1 s lead-in",
+        "1 s lead-in",
         "Progress",
         "Submit",
         "Undo",

@@ -55,6 +55,16 @@ def test_confirmations_show_in_view_and_are_announced(page, live_server: LiveSer
     assert toast.get_attribute("role") == "status" and toast.get_attribute("aria-live") == "polite"
     box = toast.bounding_box()
     assert box is not None and box["y"] >= 0 and box["y"] + box["height"] <= 800  # 1280 x 800
+    for covered in ("#clip", "#progress", "#submit", "#poster"):  # and it hides nothing one uses
+        other = page.locator(covered).bounding_box()
+        assert other is not None
+        apart = (
+            box["x"] >= other["x"] + other["width"]
+            or other["x"] >= box["x"] + box["width"]
+            or box["y"] >= other["y"] + other["height"]
+            or other["y"] >= box["y"] + box["height"]
+        )
+        assert apart, (covered, box, other)
     # scrolled to the bottom of the page, the toast is still in view
     page.evaluate("window.scrollTo(0, document.body.scrollHeight)")
     box = toast.bounding_box()
@@ -101,7 +111,7 @@ def test_the_slider_starts_where_the_campaign_says(page, live_server: LiveServer
     wait_count(page, "1 / 10")
     wait_seen(page)
     assert page.locator("#where").inner_text().startswith("Segment 2 of 10")
-    assert "previous segment 40" in page.locator("#previous").inner_text()
+    assert "previous segment: 40" in page.locator("#previous").inner_text()
     assert number.input_value() == "40"
     page.keyboard.press("Enter")  # once: asks; twice: keeps 40 (no progress in this segment)
     page.locator("#status", has_text="again to keep 40").wait_for()
@@ -231,7 +241,7 @@ def test_lead_in_playback_shows_what_led_to_the_segment_s_end_and_no_frame_after
         "const f = (_n, m) => { window.__times.push(m.mediaTime); v.requestVideoFrameCallback(f); };"
         "v.requestVideoFrameCallback(f);"
     )
-    page.get_by_role("button", name="With 1 s lead-in").click()
+    page.get_by_role("button", name="1 s lead-in").click()
     page.wait_for_function("document.getElementById('clip').duration > 1")  # the whole demo's clip
     page.evaluate("window.__times = []")
     page.wait_for_timeout(2500)  # more than one round of the 1 s lead-in and the end-frame hold
@@ -247,8 +257,8 @@ def test_lead_in_playback_shows_what_led_to_the_segment_s_end_and_no_frame_after
     wait_count(page, "9 / 10")
     assert sorted(v for _, v in labels(live_server)) == [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 60.0, 70.0, 80.0]
     wait_seen(page)
-    assert page.get_by_role("button", name="With 1 s lead-in").get_attribute("aria-pressed") == "true"
-    page.get_by_role("button", name="From the demo's start").click()
+    assert page.get_by_role("button", name="1 s lead-in").get_attribute("aria-pressed") == "true"
+    page.get_by_role("button", name="From start").click()
     page.wait_for_function("document.getElementById('clip').duration > 1")
     page.evaluate("window.__times = []")
     page.wait_for_timeout(2500)
