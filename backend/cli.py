@@ -85,6 +85,7 @@ def seed(
     from backend.services.campaigns import choose_demos
     from backend.services.clips import link_clips
     from backend.services.datasets import register_dataset
+    from phirl.common.vec_env import available_cores
     from phirl.demos.generate import generate_fastlift
     from phirl.demos.hdf5 import write_dataset
     from phirl.render.clips import RenderSpec, render_dataset
@@ -103,7 +104,13 @@ def seed(
             dataset = register_dataset(session, source, settings.data_dir, name="demo-fastlift-mh")
             clips = settings.data_dir / "clips" / dataset.name
             with tqdm(total=demos, unit="demo", desc="rendering clips") as bar:
-                render_dataset(dataset.path, clips, RenderSpec(), on_demo=lambda _n: bar.update(1))
+                render_dataset(
+                    dataset.path,
+                    clips,
+                    RenderSpec(),
+                    workers=min(4, available_cores(), max(1, demos // 4)),
+                    on_demo=lambda _n: bar.update(1),
+                )
             link_clips(session, dataset, clips)
             annotator, token = create_annotator(session, "demo-annotator", Role.annotator)
             campaign = Campaign(
