@@ -22,7 +22,9 @@ from __future__ import annotations
 import asyncio
 import logging
 import queue
+import sqlite3
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -165,16 +167,36 @@ def writer_engine(url: str, synchronous: str = "FULL") -> Engine:
     # checkpoint in this connection's commits: one that comes after a large write (a dataset
     # import) copies the whole log back, and every label queued behind that commit waited for it
     # (about 1 s measured); the writer's checkpointer thread does it beside the writes instead.
+    # No busy handler either: SQLite's sleeps in growing steps (up to 100 ms) while another writer
+    # (an import's transaction) holds the lock, so a batch woke long after the lock was free; the
+    # writer asks for the lock itself every millisecond instead (``_begin_immediate``).
     @event.listens_for(engine, "connect")
     def _no_implicit_begin(dbapi_conn: Any, _record: Any) -> None:
         dbapi_conn.isolation_level = None
         dbapi_conn.execute("PRAGMA wal_autocheckpoint=0")
+        dbapi_conn.execute("PRAGMA busy_timeout=0")
 
     @event.listens_for(engine, "begin")
     def _begin_immediate(conn: Connection) -> None:
-        conn.exec_driver_sql("BEGIN IMMEDIATE")
+        raw = conn.connection.driver_connection
+        deadline = time.monotonic() + LOCK_WAIT_S
+        while True:
+            try:
+                raw.execute("BEGIN IMMEDIATE")
+                return
+            except sqlite3.OperationalError as exc:
+                busy = "locked" in str(exc) or "busy" in str(exc)
+                if not busy or time.monotonic() > deadline:
+                    raise
+            time.sleep(LOCK_POLL_S)
 
     return engine
+
+
+#: How long the label writer waits for SQLite's write lock before its batch fails (a 503), and how
+#: often it asks for the lock meanwhile.
+LOCK_WAIT_S = 30.0
+LOCK_POLL_S = 0.001
 
 
 #: Seconds between the label writer's WAL checkpoints on SQLite (see ``ProgressWriter._checkpoint``).

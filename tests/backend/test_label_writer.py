@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import shutil
 import sqlite3
+import threading
 import time
 from pathlib import Path
 
@@ -185,3 +186,34 @@ def test_on_sqlite_the_writer_never_checkpoints_in_a_commit_and_its_thread_does(
         time.sleep(0.2)
     assert in_the_file_alone() == len(s["inside"])
     assert writer._checkpointer is not None and writer._checkpointer.is_alive()
+
+
+def test_on_sqlite_the_writer_asks_for_the_lock_itself_and_gets_it_once_free(
+    client: TestClient, demo_file: Path, db_url: str
+) -> None:
+    # SQLite's busy handler sleeps in growing steps (up to 100 ms) while another writer holds the
+    # lock, so labels behind an import's transaction woke long after it committed: the writer's
+    # connection has no busy handler and asks for the lock itself every LOCK_POLL_S instead.
+    if not db_url.startswith("sqlite"):
+        pytest.skip("SQLite's single write lock")
+    s = _setup(client, demo_file)
+    writer: ProgressWriter = client.app.state.progress_writer
+    with writer.engine.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA busy_timeout").scalar() == 0
+    other = sqlite3.connect(db_url.removeprefix("sqlite:///"), isolation_level=None, check_same_thread=False)
+    other.execute("BEGIN IMMEDIATE")  # another writer (an import's transaction) holds the lock
+    released = threading.Event()
+
+    def release_later() -> None:
+        time.sleep(0.5)
+        other.execute("COMMIT")
+        released.set()
+
+    threading.Thread(target=release_later, daemon=True).start()
+    headers = {"Authorization": f"Bearer {s['token']['a']}"}
+    body = {"segment_id": s["inside"][0], "campaign_id": s["campaign"], "value": 25.0}
+    r = client.post("/api/labels/progress", json=body, headers=headers)
+    assert released.is_set()  # it waited for the other writer, and was stored after it, not a 503
+    assert r.status_code == 201 and r.json()["value"] == 25.0
+    other.close()
+    assert _count(db_url, ProgressLabel) == 1
