@@ -52,37 +52,47 @@ export async function apiAll(path) {
 }
 
 // Media need the token too, so they are fetched into object URLs (which also preloads them).
-const mediaCache = new Map();
+// The cache keeps the newest MEDIA_KEEP; older ones are released unless a player or image on the
+// page still shows them (a long session would otherwise hold every clip it ever played).
+const mediaCache = new Map(); // key -> Promise of an object URL
+const mediaUrls = new Map(); // key -> the object URL, once fetched
+const MEDIA_KEEP = 120;
 
-export function media(segmentId, kind) {
-  const key = `${kind}:${segmentId}`;
+function trimMedia() {
+  if (mediaCache.size <= MEDIA_KEEP) return;
+  const inUse = new Set([...document.querySelectorAll("video[src], img[src]")].map((e) => e.getAttribute("src")));
+  for (const key of [...mediaCache.keys()]) {
+    if (mediaCache.size <= MEDIA_KEEP) break;
+    const url = mediaUrls.get(key);
+    if (url === undefined || inUse.has(url)) continue; // still on its way, or on screen
+    mediaCache.delete(key);
+    mediaUrls.delete(key);
+    URL.revokeObjectURL(url);
+  }
+}
+
+function fetchMedia(key, path, what) {
   if (!mediaCache.has(key)) {
-    const url = fetch(`/api/segments/${segmentId}/${kind}`, {
-      headers: { Authorization: `Bearer ${getToken()}` },
-    }).then(async (r) => {
-      if (!r.ok) throw new ApiError(r.status, `no ${kind} for segment ${segmentId}`);
-      return URL.createObjectURL(await r.blob());
+    const url = fetch(path, { headers: { Authorization: `Bearer ${getToken()}` } }).then(async (r) => {
+      if (!r.ok) throw new ApiError(r.status, `no ${what}`);
+      const made = URL.createObjectURL(await r.blob());
+      mediaUrls.set(key, made);
+      return made;
     });
     url.catch(() => mediaCache.delete(key));
     mediaCache.set(key, url);
+    trimMedia();
   }
   return mediaCache.get(key);
 }
 
+export function media(segmentId, kind) {
+  return fetchMedia(`${kind}:${segmentId}`, `/api/segments/${segmentId}/${kind}`, `${kind} for segment ${segmentId}`);
+}
+
 // A whole demo's clip (the annotator's lead-in playback), fetched once into an object URL.
 export function demoMedia(demoId) {
-  const key = `demo:${demoId}`;
-  if (!mediaCache.has(key)) {
-    const url = fetch(`/api/demos/${demoId}/clip`, { headers: { Authorization: `Bearer ${getToken()}` } }).then(
-      async (r) => {
-        if (!r.ok) throw new ApiError(r.status, `no clip for demo ${demoId}`);
-        return URL.createObjectURL(await r.blob());
-      },
-    );
-    url.catch(() => mediaCache.delete(key));
-    mediaCache.set(key, url);
-  }
-  return mediaCache.get(key);
+  return fetchMedia(`demo:${demoId}`, `/api/demos/${demoId}/clip`, `clip for demo ${demoId}`);
 }
 
 // Sign-in shared by both pages: a "#token=" link (a fragment: the server, its logs and Referer

@@ -7,7 +7,18 @@
 // focused button presses that button.
 
 import { api, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
-import { $, clipProblem, guarded, resendPending, say, screen, show, state, watchForEnd } from "./annotate/common.js";
+import {
+  $,
+  clipProblem,
+  guarded,
+  lookedAt,
+  resendPending,
+  say,
+  screen,
+  show,
+  state,
+  watchForEnd,
+} from "./annotate/common.js";
 import { instructionsOnFirstOpening, openInstructions } from "./annotate/instructions.js";
 import { answer, keepInSync, loadPair, setPairSpeed, togglePair, undoAnswer } from "./annotate/preference.js";
 import {
@@ -38,14 +49,16 @@ function onKey(event) {
     if (state.campaign && !event.repeat) openInstructions();
     return;
   }
-  const control = event.target instanceof Element && event.target.closest("button, select, a, summary");
-  if (control && (event.key === "Enter" || event.key === " ")) return; // the control's own key wins
   const arrow = event.key === "ArrowLeft" || event.key === "ArrowRight";
   if (event.repeat && !arrow) {
-    // A held key repeats: only the arrows may (to sweep the value); never Enter, digits or U / S.
-    if (event.key === "Enter" || /^[0-9uUsS]$/.test(event.key)) event.preventDefault();
+    // A held key repeats: only the arrows may (to sweep the value); never Enter, Space, digits or
+    // U / S, not even on a focused button (whose own repeat would press it again and again).
+    if (event.key === "Enter" || event.key === " " || /^[0-9uUsS]$/.test(event.key)) event.preventDefault();
     return;
   }
+  const control = event.target instanceof Element && event.target.closest("button, select, a, summary");
+  if (control && (event.key === "Enter" || event.key === " ")) return; // the control's own key wins
+  if (event.target instanceof HTMLSelectElement) return; // the campaign picker's own arrows
   if (!$("prefer").hidden) {
     const choice = { 1: "left", 2: "right", 3: "equal", 0: "skip" }[event.key];
     if (choice) {
@@ -60,6 +73,12 @@ function onKey(event) {
     }
     return;
   }
+  if (!$("done").hidden && (event.key === "u" || event.key === "U")) {
+    event.preventDefault();
+    if (state.campaign?.mode === "preference") undoAnswer();
+    else undo();
+    return;
+  }
   if ($("annotate").hidden) return;
   const inNumber = event.target === $("progress-number");
   const typing = event.target instanceof HTMLInputElement && event.target.type !== "range";
@@ -70,7 +89,15 @@ function onKey(event) {
     setByPerson(value() + (event.key === "ArrowRight" ? step : -step));
   } else if (event.key === "Enter") {
     event.preventDefault();
-    if (inNumber) setByPerson($("progress-number").value);
+    if (inNumber) {
+      // The number box's value counts only if the person typed it on this clip, and only a number.
+      const typed = $("progress-number").value.trim();
+      if (typed === "" || !Number.isFinite(Number(typed))) {
+        say("Type a value from 0 to 100 first.", true);
+        return;
+      }
+      if (state.touched) setByPerson(typed);
+    }
     submit();
   } else if (typing) {
     // digits and letters belong to the focused text field
@@ -135,6 +162,7 @@ function wire() {
     q.set("campaign", e.target.value);
     history.replaceState(null, "", `${location.pathname}?${q}`);
     await guarded(async () => {
+      await resendPending(); // an answer still pending belongs to the campaign being left
       await chooseCampaign();
       await load();
       instructionsOnFirstOpening();
@@ -142,7 +170,7 @@ function wire() {
   });
   $("progress").addEventListener("input", (e) => setByPerson(e.target.value));
   $("progress-number").addEventListener("input", () => {
-    if (state.shown !== null && state.shown === state.item) state.touched = true;
+    if (lookedAt() && !state.noClip) state.touched = true;
   });
   $("progress-number").addEventListener("change", (e) => setByPerson(e.target.value));
   $("submit").addEventListener("click", submit);
@@ -171,11 +199,11 @@ function wire() {
   });
   $("clip").addEventListener("error", () => {
     const item = state.item;
-    if (item?.segment && state.shown === item) {
+    if (item?.segment && $("clip").phirlItem === item) {
       clipProblem(item, `The clip of segment ${item.segment.id} does not play, so it cannot be labelled here. Skip it (S).`);
     }
   });
-  watchForEnd($("clip"), true);
+  watchForEnd($("clip"), { windowed: true });
   for (const b of document.querySelectorAll(".playback button")) {
     b.addEventListener("click", () => setPlayback(b.dataset.playback));
     b.setAttribute("aria-pressed", String(b.dataset.playback === state.playback));
@@ -189,8 +217,17 @@ function wire() {
     };
     clip.requestVideoFrameCallback(frame);
   }
-  // A pair is seen once the leading (left) clip, which the right one follows, has reached its end.
-  watchForEnd($("left-clip"));
+  // A pair is seen once both its clips have reached their ends.
+  watchForEnd($("left-clip"), { part: "left" });
+  watchForEnd($("right-clip"), { part: "right" });
+  for (const id of ["left-clip", "right-clip"]) {
+    $(id).addEventListener("error", () => {
+      const pair = state.item;
+      if (pair?.pair_id && $(id).phirlItem === pair) {
+        clipProblem(pair, `A clip of pair ${pair.pair_id} does not play, so it cannot be judged here. Skip it (0).`);
+      }
+    });
+  }
   for (const b of document.querySelectorAll("[data-choice]")) {
     b.addEventListener("click", () => answer(b.dataset.choice));
   }

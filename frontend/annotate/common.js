@@ -18,6 +18,11 @@ export const PENDING_KEY = "phirl.pending";
 export const PLAYBACK_KEY = "phirl.playback";
 //: How long the segment's end frame holds before a lead-in playback starts over (ms).
 export const END_HOLD_MS = 400;
+//: Keys that set a value within this long of a new clip's first frame were meant for the clip
+//: before it (a person cannot have looked at the new one yet); and a second Enter that keeps the
+//: starting value must come at least this long after the first (not a bounce of one press).
+export const REACTION_MS = 250;
+export const CONFIRM_GAP_MS = 400;
 
 export const state = {
   campaign: null, // CampaignOut
@@ -36,7 +41,33 @@ export const state = {
   playback: localStorage.getItem(PLAYBACK_KEY) ?? "segment",
   window: null, // {t0, tEnd, endFrame} in the whole demo's clip, when the playback is not "segment"
   holding: null, // the timer of the end-frame hold
+  visibleAt: null, // when the item on screen's (leading) clip showed its first frame (performance.now)
+  ends: new Set(), // a pair: which of its clips ("left", "right") have been seen to their end
+  confirmAt: 0, // when the "press again to keep" prompt was shown
 };
+
+// A new item is on its way: nothing of it has been seen, touched or confirmed yet.
+export function resetItem() {
+  state.touched = false;
+  state.confirming = false;
+  state.noClip = null;
+  state.shown = null;
+  state.visibleAt = null;
+  setSeen(false);
+}
+
+// A player now holds ``item``'s clip (the events it fires from here on are about that item).
+export function hold(video, item, src) {
+  video.phirlItem = item;
+  video.src = src;
+}
+
+// Whether the item on screen has been on screen long enough for a key to be meant for it (or
+// seen to its end already, which a short clip can be sooner).
+export function lookedAt() {
+  if (state.seen) return true;
+  return state.visibleAt !== null && performance.now() - state.visibleAt >= REACTION_MS;
+}
 
 //: How long a confirmation stays on screen (ms); errors stay until the next message.
 const TOAST_MS = 6000;
@@ -51,13 +82,25 @@ export function say(message, isError = false) {
 }
 
 export function show(section) {
-  for (const id of ["sign-in", "annotate", "prefer", "done"]) $(id).hidden = id !== section;
+  for (const id of ["sign-in", "annotate", "prefer", "done"]) {
+    $(id).hidden = id !== section;
+    if (id === section) continue;
+    for (const video of $(id).querySelectorAll("video")) {
+      // A mode left behind stops playing: its clips must not count for the other mode's item.
+      if (!video.getAttribute("src")) continue;
+      video.pause();
+      video.phirlItem = null;
+      video.removeAttribute("src");
+      video.load();
+    }
+  }
   $("sign-out").hidden = section === "sign-in";
 }
 
 // -- readiness: what must hold before an answer is taken -------------------------------------
 export function setSeen(seen) {
   state.seen = seen;
+  if (!seen) state.ends = new Set();
   clearTimeout(state.dwellTimer);
   state.dwellTimer = null;
   const ready = String(seen);
@@ -75,27 +118,40 @@ export function notReady() {
 }
 
 // The clip on screen counts as seen once its last frame has shown (played, looped or stepped to),
-// or once it has played for the campaign's minimum dwell.
-export function watchForEnd(video, windowed = false) {
+// or once it has played for the campaign's minimum dwell; a pair once both its clips have ("part":
+// "left" or "right"; the left one leads, and its first frame is the pair's).
+export function watchForEnd(video, { windowed = false, part = null } = {}) {
   // Between a new source's "loadstart" and its "playing", events and frame callbacks still come
-  // from the clip before (its last frames among them): they say nothing about the new one.
+  // from the clip before (its last frames among them): they say nothing about the new one. Nor
+  // does a player whose item is not the one on screen (another mode's, left behind).
   let loaded = false;
-  const isCurrent = () => loaded && state.shown !== null && state.shown === state.item;
+  const isCurrent = () =>
+    loaded && state.item !== null && video.phirlItem === state.item && !video.closest("section").hidden;
+  const reached = () => {
+    if (part === null) setSeen(true);
+    else {
+      state.ends.add(part);
+      if (state.ends.has("left") && state.ends.has("right")) setSeen(true);
+    }
+  };
   const check = (mediaTime) => {
     if (!isCurrent() || !video.duration) return;
     if (windowed && state.window) {
       keepInWindow(video, mediaTime);
-      if (!state.seen && mediaTime >= state.window.tEnd - 0.25 / FPS) setSeen(true);
+      if (!state.seen && mediaTime >= state.window.tEnd - 0.25 / FPS) reached();
       return;
     }
-    if (!state.seen && mediaTime >= video.duration - 1.5 / FPS) setSeen(true);
+    if (!state.seen && mediaTime >= video.duration - 1.5 / FPS) reached();
   };
   let last = 0;
   video.addEventListener("loadstart", () => {
     loaded = false;
     last = 0;
   });
-  video.addEventListener("playing", () => (loaded = true));
+  video.addEventListener("playing", () => {
+    loaded = true;
+    if (isCurrent() && part !== "right" && state.visibleAt === null) state.visibleAt = performance.now();
+  });
   video.addEventListener("timeupdate", () => {
     // Without frame callbacks: playing on from near the end back to the start is a loop round.
     const looped = !video.paused && !video.seeking && video.currentTime + 0.05 < last;
@@ -113,7 +169,7 @@ export function watchForEnd(video, windowed = false) {
   }
   video.addEventListener("playing", () => {
     const dwell = state.campaign?.min_dwell_ms;
-    if (state.seen || !isCurrent() || dwell == null || state.dwellTimer) return;
+    if (state.seen || !isCurrent() || part === "right" || dwell == null || state.dwellTimer) return;
     state.dwellTimer = setTimeout(() => {
       state.dwellTimer = null;
       if (isCurrent() && !video.paused) setSeen(true);
@@ -172,18 +228,21 @@ export function readPending() {
   }
 }
 
+// Settles an answer whose reply was lost (same key: the server answers with what it stored).
+// Returns the stored label or answer, or null when none was pending or it was refused for good.
 export async function resendPending() {
   const pending = readPending();
-  if (!pending) return;
+  if (!pending) return null;
   try {
-    await send(pending);
-    say("A label whose answer was lost earlier is saved.");
+    const stored = await send(pending);
+    say("An answer whose reply was lost earlier is saved.");
+    return stored;
   } catch (err) {
     if (err instanceof ApiError && err.status >= 400 && err.status < 500) {
       localStorage.removeItem(PENDING_KEY); // refused for good (e.g. labelled already): drop it
-    } else {
-      throw err;
+      return null;
     }
+    throw err;
   }
 }
 

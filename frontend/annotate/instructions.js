@@ -4,10 +4,25 @@ import { media } from "../api.js";
 import { $, state } from "./common.js";
 
 // -- instructions ------------------------------------------------------------------------------
-export const GENERIC_INSTRUCTIONS =
-  "Watch each segment to its end and judge how far the task has come at its last frame: " +
-  "0 = nothing done yet, 100 = the task complete. Progress only grows along a demo, so the " +
-  "slider starts from your value for the segment before.";
+// What the screen says when the researcher wrote nothing, for the campaign's mode and settings.
+export function genericInstructions(c) {
+  if (c.mode === "preference") {
+    return (
+      "Watch both clips to their end and answer which segment makes more progress on the task: " +
+      "Left (1), Right (2), about Equal (3), or Skip (0) if you cannot tell; a skipped pair goes " +
+      "to someone else."
+    );
+  }
+  const start = {
+    previous: "The slider starts from your value for the segment before (progress only grows along a demo).",
+    zero: "The slider starts at 0 on every segment.",
+    empty: "The slider starts empty: give a value for every segment.",
+  }[c.slider_start ?? "previous"];
+  return (
+    "Watch each segment to its end and judge how far the task has come at its last frame: " +
+    `0 = nothing done yet, 100 = the task complete. ${start}`
+  );
+}
 
 export function instructionsKey() {
   return `phirl.instructions-seen.${state.campaign.id}`;
@@ -15,7 +30,7 @@ export function instructionsKey() {
 
 export async function openInstructions() {
   const c = state.campaign;
-  $("instructions-text").textContent = c.instructions || GENERIC_INSTRUCTIONS; // text, never HTML
+  $("instructions-text").textContent = c.instructions || genericInstructions(c); // text, never HTML
   for (const [id, segment] of [["example-0", c.example_0_segment_id], ["example-100", c.example_100_segment_id]]) {
     const figure = $(id);
     figure.hidden = segment == null;

@@ -6,14 +6,15 @@ import {
   $,
   clipProblem,
   guarded,
+  hold,
   newKey,
   notReady,
   readPending,
   resendPending,
+  resetItem,
   say,
   screen,
   send,
-  setSeen,
   show,
   state,
 } from "./common.js";
@@ -29,9 +30,7 @@ export async function loadPair() {
     return;
   }
   show("prefer");
-  state.noClip = null;
-  state.shown = null;
-  setSeen(false);
+  resetItem();
   $("queue-count").textContent = `${pair.done} / ${pair.done + pair.remaining}`;
   showPair(pair).catch((err) => say(err.message, true));
 }
@@ -48,8 +47,8 @@ export async function showPair(pair) {
   const lv = $("left-clip");
   const rv = $("right-clip");
   state.shown = pair;
-  lv.src = left;
-  rv.src = right;
+  hold(lv, pair, left);
+  hold(rv, pair, right);
   for (const [side, seg, demo, of] of [
     ["left", pair.left, pair.left_demo, pair.left_of],
     ["right", pair.right, pair.right_demo, pair.right_of],
@@ -62,23 +61,34 @@ export async function showPair(pair) {
   }
   for (const v of [lv, rv]) v.playbackRate = pairSpeed();
   $("pair-play").textContent = "Pause";
-  await Promise.all([lv, rv].map((v) => new Promise((ok) => v.addEventListener("canplay", ok, { once: true }))));
+  const ready = (v) =>
+    new Promise((ok, fail) => {
+      v.addEventListener("canplay", ok, { once: true });
+      v.addEventListener("error", () => fail(new Error("a clip does not play")), { once: true });
+    });
+  try {
+    await Promise.all([ready(lv), ready(rv)]);
+  } catch {
+    clipProblem(pair, `A clip of pair ${pair.pair_id} does not play, so it cannot be judged here. Skip it (0).`);
+    return;
+  }
   if (state.item !== pair) return;
   lv.currentTime = 0;
   rv.currentTime = 0;
   await Promise.all([lv.play(), rv.play()]).catch(() => {});
   performance.mark("phirl:clip-shown");
-  $("prefer").querySelector("[data-choice=left]").focus();
+  // Focus on the pair itself, not on an answer button (whose own Enter or Space would answer).
+  $("prefer").focus();
 }
 
 export function keepInSync() {
-  // The left clip leads; the right one follows it whenever they drift apart (both loop).
+  // Clips of the same length play in step (the left one leads); clips of different lengths each
+  // loop on their own, so the longer one always reaches its end.
   const lv = $("left-clip");
   const rv = $("right-clip");
   lv.addEventListener("timeupdate", () => {
-    if (rv.duration && Math.abs(rv.currentTime - Math.min(lv.currentTime, rv.duration)) > 0.15) {
-      rv.currentTime = Math.min(lv.currentTime, rv.duration);
-    }
+    if (!lv.duration || !rv.duration || Math.abs(lv.duration - rv.duration) > 0.5 / 20) return;
+    if (Math.abs(rv.currentTime - lv.currentTime) > 0.15) rv.currentTime = lv.currentTime;
   });
 }
 
@@ -92,14 +102,21 @@ export function answer(choice) {
     }
     performance.mark("phirl:submit");
     const pending = readPending();
+    const answerOf = (c) => ({ key: newKey(), path: "/labels/preference", body: { pair_id: pair.pair_id, choice: c } });
+    let stored;
     if (pending?.path === "/labels/preference" && pending.body.pair_id === pair.pair_id) {
-      // The last try's answer was lost: ask again with its key (the server may have stored it).
-      await send({ ...pending, body: { pair_id: pair.pair_id, choice } });
+      // The last try's reply was lost: ask again with its key; the server answers with what it
+      // stored, which may be the earlier choice. A different choice now replaces it.
+      stored = await send(pending);
+      if (stored.choice !== choice) {
+        await api(`/labels/preference/${stored.id}`, { method: "DELETE" });
+        stored = await send(answerOf(choice));
+      }
     } else {
       await resendPending();
-      await send({ key: newKey(), path: "/labels/preference", body: { pair_id: pair.pair_id, choice } });
+      stored = await send(answerOf(choice));
     }
-    say(`Answered ${choice} for pair ${pair.pair_id}.`);
+    say(`Answered ${stored.choice} for pair ${stored.pair_id}.`);
     await screen.load();
   });
 }
@@ -131,6 +148,7 @@ export function togglePair() {
 
 export function undoAnswer() {
   return guarded(async () => {
+    await resendPending(); // an answer whose reply was lost is settled first: it may be the newest
     const mine = await api(`/labels/preference?campaign_id=${state.campaign.id}&limit=1`); // the newest
     if (!mine.length) {
       say("Nothing to undo.");

@@ -5,18 +5,21 @@
 import { api, demoMedia, media } from "../api.js";
 import {
   $,
+  CONFIRM_GAP_MS,
   FPS,
   PLAYBACK_KEY,
   clipProblem,
+  hold,
+  lookedAt,
   guarded,
   newKey,
   notReady,
   readPending,
   resendPending,
+  resetItem,
   say,
   screen,
   send,
-  setSeen,
   show,
   state,
 } from "./common.js";
@@ -58,9 +61,14 @@ export const value = () => Number($("progress").value);
 
 // A value the person gave (keys, slider, number box): only these make an item submittable.
 export function setByPerson(v) {
-  if (state.shown === null || state.shown !== state.item) {
-    // Keys that arrive before the next clip is on screen were meant for the clip before it.
-    say("The next clip is still loading.");
+  if (state.noClip) {
+    say(state.noClip, true); // nothing to judge here: the reason stays in view
+    return setValue(value());
+  }
+  if (!lookedAt()) {
+    // Keys that arrive before the next clip is on screen (or in its first moment there) were
+    // meant for the clip before it.
+    say("That key came before the next clip was on screen; set the value again.");
     return setValue(value());
   }
   state.touched = true;
@@ -90,30 +98,40 @@ export async function nextItem(extraExclude = []) {
   return api(`/queue/next?${q}`);
 }
 
+//: Segments of this campaign without a clip, seen this session: passed over (they cannot be judged).
+const clipless = new Set();
+
 export async function loadSegment() {
-  let item = await nextItem();
+  const next = async () => {
+    let found = await nextItem([...clipless]);
+    while (found !== null && !found.segment.has_clip) {
+      clipless.add(found.segment.id);
+      found = await nextItem([...clipless]);
+    }
+    return found;
+  };
+  let item = await next();
   if (item === null && state.skipped.length) {
     // Only skipped segments are left: offer them again.
     state.skipped = [];
     sessionStorage.setItem(skippedKey(), "[]");
-    item = await nextItem();
+    item = await next();
   }
   state.item = item;
   if (item === null) {
     $("queue-count").textContent = "";
     show("done");
     $("undo-done").hidden = false;
+    $("done-note").textContent = clipless.size
+      ? `${clipless.size} segment(s) have no clip yet and cannot be labelled here; your researcher can render them.`
+      : "";
     return;
   }
   show("annotate");
   const total = item.done + item.remaining;
   $("queue-count").textContent = `${item.done} / ${total}`;
   startValue(item);
-  state.touched = false;
-  state.confirming = false;
-  state.noClip = null;
-  state.shown = null;
-  setSeen(false);
+  resetItem();
   // The media load in the background: keys and buttons already act on this item.
   showItem(item).catch((err) => say(err.message, true));
 }
@@ -128,10 +146,25 @@ export async function showItem(item) {
       media(seg.id, "poster"),
     ]);
   } catch {
+    if (windowed && state.item === item) {
+      // The whole demo's clip is missing: its own clip still shows the segment.
+      say("The whole demo's clip is not available; playing the segment's own clip.");
+      state.playback = "segment";
+      for (const b of document.querySelectorAll(".playback button")) {
+        b.setAttribute("aria-pressed", String(b.dataset.playback === "segment"));
+      }
+      return showItem(item);
+    }
     clipProblem(
       item,
       `Segment ${seg.id} has no clip to watch, so it cannot be labelled here. Skip it (S) and tell your researcher.`,
     );
+    const video = $("clip"); // nothing of the segment before stays on screen
+    video.pause();
+    video.phirlItem = null;
+    video.removeAttribute("src");
+    video.load();
+    $("poster").removeAttribute("src");
     return;
   }
   if (state.item !== item) return; // a newer item replaced this one meanwhile
@@ -148,7 +181,7 @@ export async function showItem(item) {
     : null;
   video.loop = !windowed;
   state.shown = item;
-  video.src = clip;
+  hold(video, item, clip);
   if (windowed) {
     const w = state.window;
     video.addEventListener("loadedmetadata", () => state.window === w && (video.currentTime = w.t0), { once: true });
@@ -238,10 +271,12 @@ export function submit() {
         say("Set a value for this segment first: a digit, the arrows, the slider or the number box.", true);
         return;
       }
-      if (!state.confirming) {
-        // The value is where the slider started, not one the person gave: a second press keeps it.
+      if (!state.confirming || performance.now() - state.confirmAt < CONFIRM_GAP_MS) {
+        // The value is where the slider started, not one the person gave: a second, separate
+        // press keeps it (not one that comes as fast as a key's bounce).
+        if (!state.confirming) state.confirmAt = performance.now();
         state.confirming = true;
-        say(`Press Enter (or Submit) again to keep ${value()} for this segment, or set another value.`, true);
+        say(`Press Enter (or Submit) again to keep ${value()} for this segment, or set another value.`);
         return;
       }
     }
@@ -249,7 +284,8 @@ export function submit() {
     const v = value();
     const pending = readPending();
     let label;
-    if (pending && !pending.path && pending.body.segment_id === item.segment.id) {
+    const mine = pending && !pending.path && pending.body.campaign_id === state.campaign.id;
+    if (mine && pending.body.segment_id === item.segment.id) {
       // The last try's answer was lost: ask again with its key, so a label the server did store
       // comes back instead of "labelled already"; a value changed since then is an edit of it.
       label = await send(pending);
@@ -268,6 +304,7 @@ export function submit() {
 
 export function undo() {
   return guarded(async () => {
+    await resendPending(); // a label whose answer was lost is settled first: it may be the newest
     const mine = await api(`/labels/progress?campaign_id=${state.campaign.id}&limit=1`); // the newest
     if (!mine.length) {
       say("Nothing to undo.");
@@ -283,10 +320,15 @@ export function undo() {
 export function skip() {
   return guarded(async () => {
     if (!state.item) return;
-    await resendPending(); // a lost answer for this segment is settled before it is passed over
-    state.skipped.push(state.item.segment.id);
-    sessionStorage.setItem(skippedKey(), JSON.stringify(state.skipped));
-    say(`Skipped segment ${state.item.segment.id}; it comes back at the end.`);
+    // A lost answer for this segment is settled before it is passed over.
+    const settled = await resendPending();
+    if (settled?.segment_id === state.item.segment.id && settled.campaign_id === state.campaign.id) {
+      say(`Your label ${settled.value} for segment ${settled.segment_id} was saved after all.`);
+    } else {
+      state.skipped.push(state.item.segment.id);
+      sessionStorage.setItem(skippedKey(), JSON.stringify(state.skipped));
+      say(`Skipped segment ${state.item.segment.id}; it comes back at the end.`);
+    }
     await screen.load();
   });
 }

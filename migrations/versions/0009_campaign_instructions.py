@@ -22,13 +22,15 @@ def upgrade() -> None:
         batch.add_column(sa.Column("instructions", sa.Text(), nullable=True))
         for name in ("example_0_segment_id", "example_100_segment_id"):
             batch.add_column(sa.Column(name, sa.Integer(), nullable=True))
-            batch.create_foreign_key(f"fk_campaigns_{name}", "segments", [name], ["id"], ondelete="SET NULL")
+            batch.create_foreign_key(
+                f"fk_campaigns_{name}_segments", "segments", [name], ["id"], ondelete="SET NULL"
+            )
 
 
 def downgrade() -> None:
     """Revert this revision."""
     with op.batch_alter_table("campaigns") as batch:
         for name in ("example_100_segment_id", "example_0_segment_id"):
-            batch.drop_constraint(f"fk_campaigns_{name}", type_="foreignkey")
+            batch.drop_constraint(f"fk_campaigns_{name}_segments", type_="foreignkey")
             batch.drop_column(name)
         batch.drop_column("instructions")

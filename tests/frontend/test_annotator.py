@@ -54,13 +54,13 @@ def test_label_with_mouse_and_keys_reload_and_undo(page, live_server: LiveServer
     )
     assert page.locator("#strip li.current").count() == 1
 
-    # 1. mouse: click the slider near three quarters, then the Submit button
+    # 1. mouse: once the clip has played to its end, click the slider near three quarters, then Submit
+    wait_seen(page)
     slider = page.get_by_label("Progress", exact=True)
     box = slider.bounding_box()
     page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + box["height"] / 2)
     first = int(page.get_by_label("Progress value").input_value())
     assert 60 <= first <= 90
-    wait_seen(page)
     page.get_by_role("button", name="Submit").click()
     wait_count(page, "1 / 10")
 

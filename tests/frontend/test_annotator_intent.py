@@ -68,7 +68,7 @@ def test_a_double_enter_and_an_untouched_value_store_nothing(page, live_server: 
     wait_seen(page)
     assert page.get_by_label("Progress value").input_value() == "30"
     page.keyboard.press("Enter")
-    page.locator("#status.error", has_text="again to keep 30").wait_for()
+    page.locator("#status", has_text="again to keep 30").wait_for()
     assert [v for _, v in labels(live_server)] == [30.0] and count(page) == "1 / 10"
     # ... or the person gives another value, 0 included.
     page.keyboard.press("0")
@@ -100,7 +100,7 @@ def test_keys_before_a_slow_clip_plays_are_not_a_label(page, live_server: LiveSe
     # the 8 did not carry over: the slider starts from the previous segment's 40
     assert page.get_by_label("Progress value").input_value() == "40"
     page.keyboard.press("Enter")
-    page.locator("#status.error", has_text="again to keep 40").wait_for()
+    page.locator("#status", has_text="again to keep 40").wait_for()
     page.keyboard.press("6")
     page.keyboard.press("Enter")
     wait_count(page, "2 / 10")
@@ -116,6 +116,7 @@ def test_a_clip_paused_before_its_end_is_not_seen_until_stepped_there(page, live
     open_app(page, live_server)
     wait_count(page, "0 / 10")
     page.wait_for_function("window.__paused === true")
+    page.wait_for_timeout(400)  # a person looking at the first frame, then giving a value
     page.keyboard.press("5")
     page.keyboard.press("Enter")
     page.locator("#status.error", has_text="last frame").wait_for()
@@ -236,11 +237,213 @@ def test_a_campaign_without_clips_is_flagged_and_takes_no_label(  # type: ignore
     assert camp["warnings"] and "no clip" in camp["warnings"][0]
     page.goto(f"{live_server.url}/?campaign={camp['id']}#token={live_server.annotator_token}")
     page.locator("#campaign-name", has_text="Blind clips").wait_for()
-    page.locator("#status.error", has_text="no clip").wait_for()
+    # nothing here can be judged: the screen says so and why, instead of offering blind segments
+    page.get_by_text("All done").wait_for()
+    assert "10 segment(s) have no clip yet" in page.locator("#done-note").inner_text()
     page.keyboard.press("5")
     page.keyboard.press("Enter")
     page.wait_for_timeout(300)
-    assert page.locator("#submit").get_attribute("aria-disabled") == "true"
     with live_server.as_annotator() as c:
         got = c.get("/api/labels/progress", params={"campaign_id": camp["id"]}).json()
     assert got == []
+
+
+def pair_campaign(server: LiveServer, name: str = "Pairs", pairs: int = 3) -> int:
+    """A preference campaign over demo_0 and demo_1 for the seeded annotator; returns its id."""
+    ds = server.admin.get("/api/datasets").json()[0]
+    body = {
+        "name": name,
+        "dataset_id": ds["id"],
+        "mode": "preference",
+        "demo_names": ["demo_0", "demo_1"],
+        "members": [server.annotator_id],
+        "pairs": pairs,
+    }
+    return int(server.admin.post("/api/campaigns", json=body).raise_for_status().json()["id"])
+
+
+def answers(server: LiveServer, campaign: int) -> list[str]:
+    return [p["label"] for p in server.admin.get(f"/api/campaigns/{campaign}/preferences").json()["pairs"]]
+
+
+def test_preference_mode_a_held_enter_or_space_answers_nothing(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    camp = pair_campaign(live_server)
+    page.goto(f"{live_server.url}/?campaign={camp}#token={live_server.annotator_token}")
+    wait_count(page, "0 / 3")
+    wait_seen(page, "prefer")
+    hold_enter(page, seconds=1.0)
+    page.keyboard.press(" ")  # Space plays or pauses both clips; it is not an answer
+    page.wait_for_timeout(300)
+    assert answers(live_server, camp) == [] and count(page) == "0 / 3"
+    assert page.evaluate("document.getElementById('left-clip').paused")
+    page.keyboard.press("2")
+    wait_count(page, "1 / 3")
+    assert answers(live_server, camp) == ["right"]
+
+
+def test_a_retried_preference_answer_stores_the_choice_made_last(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    camp = pair_campaign(live_server)
+    page.goto(f"{live_server.url}/?campaign={camp}#token={live_server.annotator_token}")
+    wait_count(page, "0 / 3")
+    wait_seen(page, "prefer")
+
+    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
+        route.fetch()
+        route.abort("connectionreset")
+
+    page.route("**/api/labels/preference", drop_answer)
+    page.keyboard.press("1")  # stored as "left"; the reply is lost
+    page.locator("#status.error", has_text="Connection problem").wait_for()
+    page.unroute("**/api/labels/preference")
+    page.keyboard.press("2")  # the person now says "right"
+    wait_count(page, "1 / 3")
+    assert answers(live_server, camp) == ["right"]
+    page.locator("#status", has_text="Answered right").wait_for()
+
+
+def test_a_lost_answer_stays_with_its_own_campaign(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    ds = live_server.admin.get("/api/datasets").json()[0]
+    body = {
+        "name": "Second",
+        "dataset_id": ds["id"],
+        "demo_names": ["demo_0"],
+        "members": [live_server.annotator_id],
+    }
+    second = live_server.admin.post("/api/campaigns", json=body).raise_for_status().json()["id"]
+    open_app(page, live_server)
+    wait_count(page, "0 / 10")
+
+    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
+        route.fetch()
+        route.abort("connectionreset")
+
+    page.route("**/api/labels/progress", drop_answer)
+    wait_seen(page)
+    page.keyboard.press("5")
+    page.keyboard.press("Enter")
+    page.locator("#status.error", has_text="Connection problem").wait_for()
+    page.unroute("**/api/labels/progress")
+    # (the old item's "ready" must not pass for the new campaign's: mark it, and wait for the new)
+    page.evaluate("document.getElementById('annotate').dataset.ready = 'before the switch'")
+    page.get_by_label("Campaign").select_option(str(second))
+    page.locator("#campaign-name", has_text="Second").wait_for()
+    wait_count(page, "0 / 10")
+    wait_seen(page)
+    page.keyboard.press("8")
+    page.keyboard.press("Enter")
+    wait_count(page, "1 / 10")
+    with live_server.as_annotator() as c:
+        first = c.get("/api/labels/progress", params={"campaign_id": live_server.campaign_id}).json()
+        theirs = c.get("/api/labels/progress", params={"campaign_id": second}).json()
+    assert [x["value"] for x in first] == [50.0] and [x["value"] for x in theirs] == [80.0]
+
+
+def test_enter_in_the_number_box_takes_only_a_typed_number(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    ds = live_server.admin.get("/api/datasets").json()[0]
+    body = {
+        "name": "Empty",
+        "dataset_id": ds["id"],
+        "demo_names": ["demo_1"],
+        "members": [live_server.annotator_id],
+        "slider_start": "empty",
+    }
+    camp = live_server.admin.post("/api/campaigns", json=body).raise_for_status().json()["id"]
+    page.goto(f"{live_server.url}/?campaign={camp}#token={live_server.annotator_token}")
+    wait_count(page, "0 / 10")
+    wait_seen(page)
+    box = page.get_by_label("Progress value")
+    box.click()
+    box.press("Enter")  # empty: refused, nothing stored
+    page.locator("#status.error", has_text="Type a value").wait_for()
+    box.fill("45")
+    box.press("Enter")
+    wait_count(page, "1 / 10")
+    with live_server.as_annotator() as c:
+        assert [x["value"] for x in c.get("/api/labels/progress", params={"campaign_id": camp}).json()] == [
+            45.0
+        ]
+
+
+def test_a_digit_right_after_enter_is_not_the_next_clip_s_value(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    open_app(page, live_server)
+    wait_count(page, "0 / 10")
+    wait_seen(page)
+    page.keyboard.press("3")
+    page.keyboard.press("Enter")
+    page.wait_for_timeout(40)
+    page.keyboard.press("7")  # meant for the clip just labelled, not the (preloaded) next one
+    wait_count(page, "1 / 10")
+    wait_seen(page)
+    assert page.get_by_label("Progress value").input_value() == "30"  # the starting value, not 70
+    page.keyboard.press("Enter")
+    page.locator("#status", has_text="again to keep 30").wait_for()
+    assert [v for _, v in labels(live_server)] == [30.0]
+
+
+def test_undo_after_a_lost_answer_takes_back_that_label(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    open_app(page, live_server)
+    wait_count(page, "0 / 10")
+
+    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
+        route.fetch()
+        route.abort("connectionreset")
+
+    page.route("**/api/labels/progress", drop_answer)
+    wait_seen(page)
+    page.keyboard.press("5")
+    page.keyboard.press("Enter")
+    page.locator("#status.error", has_text="Connection problem").wait_for()
+    page.unroute("**/api/labels/progress")
+    page.keyboard.press("u")  # settles the lost answer, then undoes it
+    page.locator("#status", has_text="Undid your label 50").wait_for()
+    assert labels(live_server) == []
+    wait_seen(page)
+    page.keyboard.press("6")
+    page.keyboard.press("Enter")
+    wait_count(page, "1 / 10")
+    assert [v for _, v in labels(live_server)] == [60.0]
+
+
+def test_lead_in_without_the_demo_s_clip_falls_back_to_the_segment_s(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    page.route("**/api/demos/*/clip", lambda route: route.fulfill(status=404, body="no clip"))
+    open_app(page, live_server)
+    wait_count(page, "0 / 10")
+    wait_seen(page)
+    page.get_by_role("button", name="1 s lead-in").click()
+    page.locator("#status", has_text="playing the segment's own clip").wait_for()
+    assert page.get_by_role("button", name="Segment").get_attribute("aria-pressed") == "true"
+    wait_seen(page)
+    page.keyboard.press("4")
+    page.keyboard.press("Enter")
+    wait_count(page, "1 / 10")
+
+
+def test_a_mode_left_behind_does_not_count_for_the_next_one(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    camp = pair_campaign(live_server, "Slow pairs")
+    # the pair's clips play at 1/16 speed: their ends are seconds away
+    page.add_init_script(
+        "document.addEventListener('loadedmetadata', e => { if (e.target.id !== 'clip')"
+        " e.target.playbackRate = 0.0625; }, true)"
+    )
+    open_app(page, live_server)
+    wait_count(page, "0 / 10")
+    wait_seen(page)  # the progress clip keeps looping ...
+    page.get_by_label("Campaign").select_option(str(camp))
+    page.locator("#campaign-name", has_text="Slow pairs").wait_for()
+    wait_count(page, "0 / 3")
+    page.wait_for_timeout(1000)  # ... and must not make the slow pair count as seen
+    assert page.evaluate("document.getElementById('prefer').dataset.ready") == "false"
+    assert page.evaluate("!document.getElementById('clip').getAttribute('src')")  # stopped, emptied
+    page.keyboard.press("2")
+    page.wait_for_timeout(200)
+    assert answers(live_server, camp) == []
+
+
+def test_default_instructions_follow_the_campaign_s_mode(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    camp = pair_campaign(live_server)
+    page.goto(f"{live_server.url}/?campaign={camp}#token={live_server.annotator_token}")
+    wait_count(page, "0 / 3")
+    page.keyboard.press("?")
+    page.get_by_role("dialog", name="How to judge").wait_for()
+    text = page.locator("#instructions-text").inner_text()
+    assert "Left (1)" in text and "slider" not in text

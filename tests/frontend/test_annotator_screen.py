@@ -115,6 +115,10 @@ def test_the_slider_starts_where_the_campaign_says(page, live_server: LiveServer
     assert number.input_value() == "40"
     page.keyboard.press("Enter")  # once: asks; twice: keeps 40 (no progress in this segment)
     page.locator("#status", has_text="again to keep 40").wait_for()
+    page.keyboard.press("Enter")  # as fast as a bounce of one press: asks again, stores nothing
+    page.wait_for_timeout(200)
+    assert sorted(v for _, v in labels(live_server)) == [40.0]
+    page.wait_for_timeout(300)
     page.keyboard.press("Enter")
     wait_count(page, "2 / 10")
     assert sorted(v for _, v in labels(live_server)) == [40.0, 40.0]
