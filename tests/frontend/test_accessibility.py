@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from tests.frontend.live import LiveServer
-from tests.frontend.test_annotator import open_app, wait_count, wait_seen
+from tests.frontend.screen import open_app, open_campaign, pair_campaign, wait_count, wait_seen
 
 pytestmark = pytest.mark.browser
 
@@ -43,18 +43,7 @@ def test_progress_mode_has_no_serious_violations(page, live_server: LiveServer) 
 
 
 def test_preference_mode_has_no_serious_violations(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
-    ds = live_server.admin.get("/api/datasets").json()[0]
-    body = {
-        "name": "Pairs",
-        "dataset_id": ds["id"],
-        "mode": "preference",
-        "demo_names": ["demo_0", "demo_1"],
-        "members": [live_server.annotator_id],
-        "pairs": 2,
-    }
-    camp = live_server.admin.post("/api/campaigns", json=body).raise_for_status().json()
-    page.goto(f"{live_server.url}/?campaign={camp['id']}#token={live_server.annotator_token}")
-    page.locator("#campaign-name", has_text="Pairs").wait_for()
+    open_campaign(page, live_server, pair_campaign(live_server, pairs=2), "Pairs")
     wait_seen(page, "prefer")
     assert audit(page) == []
 

@@ -9,36 +9,20 @@ from pathlib import Path
 import pytest
 
 from tests.frontend.live import LiveServer, tab_through
+from tests.frontend.screen import (
+    count,
+    drop_replies,
+    labels,
+    open_app,
+    pair_campaign,
+    wait_count,
+    wait_seen,
+)
 
 pytestmark = pytest.mark.browser
 
 #: Screenshots for the README: written there with PHIRL_UPDATE_SCREENSHOTS=1, else to a temp dir.
 SHOTS = Path(__file__).resolve().parents[2] / "docs" / "img"
-
-
-def labels(server: LiveServer) -> list[tuple[int, float]]:
-    """The annotator's live labels as (segment id, value), oldest first, from the API."""
-    with server.as_annotator() as c:
-        got = c.get("/api/labels/progress", params={"campaign_id": server.campaign_id}).raise_for_status()
-    return sorted((x["segment_id"], x["value"]) for x in got.json())
-
-
-def open_app(page, server: LiveServer) -> None:  # type: ignore[no-untyped-def]
-    page.goto(f"{server.url}/#token={server.annotator_token}")
-    page.locator("#campaign-name", has_text="Lift progress").wait_for()
-
-
-def count(page) -> str:  # type: ignore[no-untyped-def]
-    return page.locator("#queue-count").inner_text()
-
-
-def wait_count(page, text: str) -> None:  # type: ignore[no-untyped-def]
-    page.wait_for_function(f"document.getElementById('queue-count').textContent === {json.dumps(text)}")
-
-
-def wait_seen(page, section: str = "annotate") -> None:  # type: ignore[no-untyped-def]
-    """Until the item on screen has been seen to its end (the screen then takes an answer)."""
-    page.wait_for_function(f"document.getElementById({json.dumps(section)}).dataset.ready === 'true'")
 
 
 def test_label_with_mouse_and_keys_reload_and_undo(page, live_server: LiveServer, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -101,11 +85,7 @@ def test_a_dropped_answer_is_resent_without_doubling(page, live_server: LiveServ
     wait_count(page, "0 / 10")
 
     # The server stores the label, but the answer never reaches the browser.
-    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
-        route.fetch()
-        route.abort("connectionreset")
-
-    page.route("**/api/labels/progress", drop_answer)
+    drop_replies(page, "**/api/labels/progress")  # stored by the server, the reply lost
     wait_seen(page)
     page.keyboard.press("5")
     page.keyboard.press("Enter")
@@ -154,16 +134,7 @@ def test_skip_passes_a_segment_over_and_keys_reach_every_control(page, live_serv
 
 def test_preference_campaign_answered_with_keys(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
     admin = live_server.admin
-    ds = admin.get("/api/datasets").json()[0]
-    body = {
-        "name": "Which is better",
-        "dataset_id": ds["id"],
-        "mode": "preference",
-        "demo_names": ["demo_0", "demo_1"],
-        "members": [live_server.annotator_id],
-        "pairs": 3,
-    }
-    camp = admin.post("/api/campaigns", json=body).raise_for_status().json()
+    camp = {"id": pair_campaign(live_server, "Which is better")}
     page.goto(f"{live_server.url}/?token={live_server.annotator_token}&campaign={camp['id']}")
     page.locator("#campaign-name", has_text="Which is better").wait_for()
     wait_count(page, "0 / 3")

@@ -15,7 +15,16 @@ from pathlib import Path
 import pytest
 
 from tests.frontend.live import LiveServer
-from tests.frontend.test_annotator import count, labels, open_app, wait_count, wait_seen
+from tests.frontend.screen import (
+    answers,
+    count,
+    drop_replies,
+    labels,
+    open_app,
+    pair_campaign,
+    wait_count,
+    wait_seen,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -184,11 +193,7 @@ def test_trying_again_after_a_lost_answer_moves_on(page, live_server: LiveServer
     open_app(page, live_server)
     wait_count(page, "0 / 10")
 
-    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
-        route.fetch()  # the server stores it ...
-        route.abort("connectionreset")  # ... and its answer never arrives
-
-    page.route("**/api/labels/progress", drop_answer)
+    drop_replies(page, "**/api/labels/progress")  # stored by the server, the reply lost
     wait_seen(page)
     page.keyboard.press("5")
     page.keyboard.press("Enter")
@@ -202,7 +207,7 @@ def test_trying_again_after_a_lost_answer_moves_on(page, live_server: LiveServer
     assert page.evaluate("localStorage.getItem('phirl.pending')") is None
 
     # Lost again, and the person changes the value before trying again: one label, the new value.
-    page.route("**/api/labels/progress", drop_answer)
+    drop_replies(page, "**/api/labels/progress")
     wait_seen(page)
     page.keyboard.press("2")
     page.keyboard.press("Enter")
@@ -248,24 +253,6 @@ def test_a_campaign_without_clips_is_flagged_and_takes_no_label(  # type: ignore
     assert got == []
 
 
-def pair_campaign(server: LiveServer, name: str = "Pairs", pairs: int = 3) -> int:
-    """A preference campaign over demo_0 and demo_1 for the seeded annotator; returns its id."""
-    ds = server.admin.get("/api/datasets").json()[0]
-    body = {
-        "name": name,
-        "dataset_id": ds["id"],
-        "mode": "preference",
-        "demo_names": ["demo_0", "demo_1"],
-        "members": [server.annotator_id],
-        "pairs": pairs,
-    }
-    return int(server.admin.post("/api/campaigns", json=body).raise_for_status().json()["id"])
-
-
-def answers(server: LiveServer, campaign: int) -> list[str]:
-    return [p["label"] for p in server.admin.get(f"/api/campaigns/{campaign}/preferences").json()["pairs"]]
-
-
 def test_preference_mode_a_held_enter_or_space_answers_nothing(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
     camp = pair_campaign(live_server)
     page.goto(f"{live_server.url}/?campaign={camp}#token={live_server.annotator_token}")
@@ -287,11 +274,7 @@ def test_a_retried_preference_answer_stores_the_choice_made_last(page, live_serv
     wait_count(page, "0 / 3")
     wait_seen(page, "prefer")
 
-    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
-        route.fetch()
-        route.abort("connectionreset")
-
-    page.route("**/api/labels/preference", drop_answer)
+    drop_replies(page, "**/api/labels/preference")  # stored by the server, the reply lost
     page.keyboard.press("1")  # stored as "left"; the reply is lost
     page.locator("#status.error", has_text="Connection problem").wait_for()
     page.unroute("**/api/labels/preference")
@@ -313,11 +296,7 @@ def test_a_lost_answer_stays_with_its_own_campaign(page, live_server: LiveServer
     open_app(page, live_server)
     wait_count(page, "0 / 10")
 
-    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
-        route.fetch()
-        route.abort("connectionreset")
-
-    page.route("**/api/labels/progress", drop_answer)
+    drop_replies(page, "**/api/labels/progress")  # stored by the server, the reply lost
     wait_seen(page)
     page.keyboard.press("5")
     page.keyboard.press("Enter")
@@ -384,11 +363,7 @@ def test_undo_after_a_lost_answer_takes_back_that_label(page, live_server: LiveS
     open_app(page, live_server)
     wait_count(page, "0 / 10")
 
-    def drop_answer(route) -> None:  # type: ignore[no-untyped-def]
-        route.fetch()
-        route.abort("connectionreset")
-
-    page.route("**/api/labels/progress", drop_answer)
+    drop_replies(page, "**/api/labels/progress")  # stored by the server, the reply lost
     wait_seen(page)
     page.keyboard.press("5")
     page.keyboard.press("Enter")

@@ -6,7 +6,15 @@ from __future__ import annotations
 import pytest
 
 from tests.frontend.live import LiveServer
-from tests.frontend.test_annotator import labels, open_app, wait_count, wait_seen
+from tests.frontend.screen import (
+    labels,
+    new_campaign,
+    open_app,
+    open_campaign,
+    pair_campaign,
+    wait_count,
+    wait_seen,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -28,19 +36,6 @@ const sample = () => {
 };
 requestAnimationFrame(sample);
 """
-
-
-def new_campaign(server: LiveServer, name: str, demos: list[str], **settings: object) -> int:
-    """A progress campaign for the seeded annotator; returns its id."""
-    ds = server.admin.get("/api/datasets").json()[0]
-    body = {"name": name, "dataset_id": ds["id"], "demo_names": demos, "members": [server.annotator_id]}
-    body.update(settings)
-    return int(server.admin.post("/api/campaigns", json=body).raise_for_status().json()["id"])
-
-
-def open_campaign(page, server: LiveServer, campaign: int, name: str) -> None:  # type: ignore[no-untyped-def]
-    page.goto(f"{server.url}/?campaign={campaign}#token={server.annotator_token}")
-    page.locator("#campaign-name", has_text=name).wait_for()
 
 
 def test_confirmations_show_in_view_and_are_announced(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
@@ -186,16 +181,7 @@ def test_campaign_instructions_on_first_opening_and_on_demand(page, live_server:
 
 
 def test_preference_mode_undo_controls_and_where_each_segment_sits(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
-    ds = live_server.admin.get("/api/datasets").json()[0]
-    body = {
-        "name": "Pairs",
-        "dataset_id": ds["id"],
-        "mode": "preference",
-        "demo_names": ["demo_0", "demo_1"],
-        "members": [live_server.annotator_id],
-        "pairs": 3,
-    }
-    camp = live_server.admin.post("/api/campaigns", json=body).raise_for_status().json()
+    camp = {"id": pair_campaign(live_server)}
     open_campaign(page, live_server, camp["id"], "Pairs")
     wait_count(page, "0 / 3")
     wait_seen(page, "prefer")
