@@ -149,6 +149,9 @@ async function start() {
       show("sign-in");
       say("That token is not valid (any more). Ask your researcher for a new one.", true);
     } else {
+      // Signed in, but nothing to show (no campaign yet, or the server is away): the person can
+      // still sign out, or reload later.
+      $("sign-out").hidden = false;
       say(err.message, true);
     }
   }

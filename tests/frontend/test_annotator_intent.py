@@ -422,3 +422,13 @@ def test_default_instructions_follow_the_campaign_s_mode(page, live_server: Live
     page.get_by_role("dialog", name="How to judge").wait_for()
     text = page.locator("#instructions-text").inner_text()
     assert "Left (1)" in text and "slider" not in text
+
+
+def test_an_annotator_in_no_campaign_is_told_so_and_can_sign_out(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    body = {"name": "new", "role": "annotator"}
+    who = live_server.admin.post("/api/annotators", json=body).raise_for_status().json()
+    page.goto(f"{live_server.url}/#token={who['token']}")
+    page.locator("#status.error", has_text="not in any campaign").wait_for()
+    page.get_by_role("button", name="Sign out").click()
+    page.locator("#sign-in").wait_for()
+    assert page.evaluate("localStorage.getItem('phirl.token')") is None
