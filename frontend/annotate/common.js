@@ -34,7 +34,6 @@ export const state = {
   touched: false, // the person set a value on the item on screen
   confirming: false, // Enter was pressed once on the starting value: a second press keeps it
   noClip: null, // why the item on screen cannot be judged (its clip is missing or broken)
-  shown: null, // the item whose clip(s) the players hold (the clip of the item before, until set)
   dwellTimer: null,
   // What the player plays: the segment's own clip, or the whole demo's from 1 s before the segment
   // ("lead") or from its start, stopping at (and holding) the segment's end frame.
@@ -51,7 +50,6 @@ export function resetItem() {
   state.touched = false;
   state.confirming = false;
   state.noClip = null;
-  state.shown = null;
   state.visibleAt = null;
   setSeen(false);
 }
@@ -60,6 +58,15 @@ export function resetItem() {
 export function hold(video, item, src) {
   video.phirlItem = item;
   video.src = src;
+}
+
+// A player holds nothing any more: stopped, emptied, about no item.
+export function release(video) {
+  if (!video.getAttribute("src")) return;
+  video.pause();
+  video.phirlItem = null;
+  video.removeAttribute("src");
+  video.load();
 }
 
 // Whether the item on screen has been on screen long enough for a key to be meant for it (or
@@ -85,14 +92,8 @@ export function show(section) {
   for (const id of ["sign-in", "annotate", "prefer", "done"]) {
     $(id).hidden = id !== section;
     if (id === section) continue;
-    for (const video of $(id).querySelectorAll("video")) {
-      // A mode left behind stops playing: its clips must not count for the other mode's item.
-      if (!video.getAttribute("src")) continue;
-      video.pause();
-      video.phirlItem = null;
-      video.removeAttribute("src");
-      video.load();
-    }
+    // A mode left behind stops playing: its clips must not count for the other mode's item.
+    for (const video of $(id).querySelectorAll("video")) release(video);
   }
   $("sign-out").hidden = section === "sign-in";
 }

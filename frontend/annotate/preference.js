@@ -46,7 +46,6 @@ export async function showPair(pair) {
   if (state.item !== pair) return;
   const lv = $("left-clip");
   const rv = $("right-clip");
-  state.shown = pair;
   hold(lv, pair, left);
   hold(rv, pair, right);
   for (const [side, seg, demo, of] of [
@@ -57,7 +56,7 @@ export async function showPair(pair) {
       seg.index == null ? `demo ${demo?.name ?? seg.demo_id}` : `segment ${seg.index + 1} of ${of} · demo ${demo?.name ?? seg.demo_id}`;
     const end = $(`${side}-end`);
     end.removeAttribute("src");
-    media(seg.id, "poster").then((url) => state.shown === pair && (end.src = url), () => {});
+    media(seg.id, "poster").then((url) => lv.phirlItem === pair && (end.src = url), () => {});
   }
   for (const v of [lv, rv]) v.playbackRate = pairSpeed();
   $("pair-play").textContent = "Pause";

@@ -11,6 +11,7 @@ import {
   clipProblem,
   hold,
   lookedAt,
+  release,
   guarded,
   newKey,
   notReady,
@@ -81,7 +82,7 @@ export function setPlayback(mode) {
   for (const b of document.querySelectorAll(".playback button")) {
     b.setAttribute("aria-pressed", String(b.dataset.playback === mode));
   }
-  if (state.item?.segment && state.shown === state.item) {
+  if (state.item?.segment && $("clip").phirlItem === state.item) {
     showItem(state.item).catch((err) => say(err.message, true));
   }
 }
@@ -159,11 +160,7 @@ export async function showItem(item) {
       item,
       `Segment ${seg.id} has no clip to watch, so it cannot be labelled here. Skip it (S) and tell your researcher.`,
     );
-    const video = $("clip"); // nothing of the segment before stays on screen
-    video.pause();
-    video.phirlItem = null;
-    video.removeAttribute("src");
-    video.load();
+    release($("clip")); // nothing of the segment before stays on screen
     $("poster").removeAttribute("src");
     return;
   }
@@ -180,7 +177,6 @@ export async function showItem(item) {
       }
     : null;
   video.loop = !windowed;
-  state.shown = item;
   hold(video, item, clip);
   if (windowed) {
     const w = state.window;

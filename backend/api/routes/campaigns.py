@@ -56,6 +56,12 @@ def clipless_segments(session: Session, campaign_ids: list[int]) -> dict[int, in
     return {int(cid): int(n) for cid, n in rows}
 
 
+def default_segments(session: Session, demo_id: int) -> int:
+    """How many default (equal) segments a demo has: the app's "segment 3 of 10"."""
+    count = select(func.count()).where(Segment.demo_id == demo_id, Segment.index.is_not(None))
+    return int(session.scalar(count) or 0)
+
+
 def campaign_out(c: Campaign, clipless: int | None = None) -> CampaignOut:
     """A campaign's response body (``clipless``: its segments without a clip, if known)."""
     if clipless is None:
@@ -267,10 +273,7 @@ def queue_next(
             )
         )
         or 0,
-        segments_in_demo=session.scalar(
-            select(func.count()).where(Segment.demo_id == segment.demo_id, Segment.index.is_not(None))
-        )
-        or 0,
+        segments_in_demo=default_segments(session, segment.demo_id),
         previous_value=previous,
     )
 
@@ -288,10 +291,6 @@ def queue_next_pair(
         return Response(status_code=status.HTTP_204_NO_CONTENT)
     left, right = session.get(Segment, pair.left_segment_id), session.get(Segment, pair.right_segment_id)
 
-    def segments_of(segment: Segment) -> int:
-        count = select(func.count()).where(Segment.demo_id == segment.demo_id, Segment.index.is_not(None))
-        return int(session.scalar(count) or 0)
-
     return PairItem(
         campaign_id=campaign.id,
         pair_id=pair.id,
@@ -299,8 +298,8 @@ def queue_next_pair(
         right=segment_out(right),
         left_demo=DemoOut.model_validate(session.get(Demo, left.demo_id)),
         right_demo=DemoOut.model_validate(session.get(Demo, right.demo_id)),
-        left_of=segments_of(left),
-        right_of=segments_of(right),
+        left_of=default_segments(session, left.demo_id),
+        right_of=default_segments(session, right.demo_id),
         remaining=remaining,
         done=session.scalar(
             select(func.count())
