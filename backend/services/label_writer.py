@@ -44,7 +44,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
-from sqlalchemy.exc import DataError, IntegrityError, SQLAlchemyError
+from sqlalchemy.exc import DataError, IntegrityError, OperationalError, SQLAlchemyError
 
 from backend.core.security import hash_token
 from backend.db.models import (
@@ -187,7 +187,8 @@ def writer_engine(url: str, synchronous: str = "FULL") -> Engine:
             except sqlite3.OperationalError as exc:
                 busy = "locked" in str(exc) or "busy" in str(exc)
                 if not busy or time.monotonic() > deadline:
-                    raise
+                    # As SQLAlchemy's own errors are: the writer fails this batch (503) and goes on.
+                    raise OperationalError("BEGIN IMMEDIATE", None, exc) from exc
             time.sleep(LOCK_POLL_S)
 
     return engine

@@ -217,3 +217,23 @@ def test_on_sqlite_the_writer_asks_for_the_lock_itself_and_gets_it_once_free(
     assert r.status_code == 201 and r.json()["value"] == 25.0
     other.close()
     assert _count(db_url, ProgressLabel) == 1
+
+
+def test_on_sqlite_a_lock_never_freed_fails_that_batch_alone_and_the_writer_goes_on(
+    client: TestClient, demo_file: Path, db_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if not db_url.startswith("sqlite"):
+        pytest.skip("SQLite's single write lock")
+    s = _setup(client, demo_file)
+    monkeypatch.setattr(label_writer, "LOCK_WAIT_S", 0.3)
+    other = sqlite3.connect(db_url.removeprefix("sqlite:///"), isolation_level=None, check_same_thread=False)
+    other.execute("BEGIN IMMEDIATE")  # held longer than the writer waits
+    headers = {"Authorization": f"Bearer {s['token']['a']}"}
+    body = {"segment_id": s["inside"][0], "campaign_id": s["campaign"], "value": 10.0}
+    r = client.post("/api/labels/progress", json=body, headers={**headers, "Idempotency-Key": "k-1"})
+    assert r.status_code == 503 and "Idempotency-Key" in r.json()["detail"]
+    other.execute("COMMIT")
+    other.close()
+    again = client.post("/api/labels/progress", json=body, headers={**headers, "Idempotency-Key": "k-1"})
+    assert again.status_code == 201  # the writer thread is alive, and the retry is stored once
+    assert _count(db_url, ProgressLabel) == 1
