@@ -15,6 +15,7 @@ import pytest
 
 from tests.frontend.live import CHROMIUM_ARGS, LiveServer, render_demos
 from tests.frontend.live import live_server as serve
+from tests.frontend.screen import record_what_the_page_says
 
 CHROMIUM = os.environ.get("PHIRL_CHROMIUM", "/usr/bin/chromium")
 
@@ -57,6 +58,7 @@ def page(browser: object) -> Iterator[object]:
     """
     context = browser.new_context(viewport={"width": 1280, "height": 800}, bypass_csp=True)  # type: ignore[attr-defined]
     pg = context.new_page()
+    record_what_the_page_says(pg)
     yield pg
     context.close()
 

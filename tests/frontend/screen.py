@@ -5,7 +5,22 @@ from __future__ import annotations
 
 import json
 
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
 from tests.frontend.live import LiveServer
+
+# Every message the toast shows, in order, with whether it was an error: a message replaced before
+# a poll would otherwise be missed, and a wait that times out can say what the screen said instead.
+_TOAST_LOG = """
+document.addEventListener("DOMContentLoaded", () => {
+  const el = document.getElementById("status");
+  if (!el) return;
+  window.__said = [];
+  new MutationObserver(() => {
+    if (el.textContent) window.__said.push([el.textContent, el.classList.contains("error")]);
+  }).observe(el, { childList: true, characterData: true, subtree: true, attributes: true });
+});
+"""
 
 
 def labels(server: LiveServer) -> list[tuple[int, float]]:
@@ -30,6 +45,42 @@ def open_campaign(page, server: LiveServer, campaign: int, name: str) -> None:  
     """The annotator's screen on one campaign."""
     page.goto(f"{server.url}/?campaign={campaign}#token={server.annotator_token}")
     page.locator("#campaign-name", has_text=name).wait_for()
+
+
+def record_what_the_page_says(page) -> None:  # type: ignore[no-untyped-def]
+    """Keep the toast's messages (``window.__said``) and the console's lines (``page.phirl_console``)."""
+    page.phirl_console = []
+    page.on("console", lambda m: page.phirl_console.append(f"{m.type}: {m.text}"))
+    page.on("pageerror", lambda e: page.phirl_console.append(f"pageerror: {e}"))
+    page.add_init_script(_TOAST_LOG)
+
+
+def wait_said(page, text: str, *, error: bool = False, timeout: float = 30_000) -> None:  # type: ignore[no-untyped-def]
+    """Until the toast has said something containing ``text`` (as an error, if ``error``) since
+    the last such wait; that message and those before it are then forgotten.
+
+    On a timeout the failure lists everything the toast said, the screen's readiness and the
+    console, so that a failure says why."""
+    js = """([t, e]) => {
+      const said = window.__said || [];
+      const i = said.findIndex(([m, isError]) => m.includes(t) && (!e || isError));
+      if (i >= 0) said.splice(0, i + 1);
+      return i >= 0;
+    }"""
+    try:
+        page.wait_for_function(js, arg=[text, error], timeout=timeout)
+    except PlaywrightTimeout:
+        state = page.evaluate(
+            """() => ({said: window.__said, status: document.getElementById('status').textContent,
+               ready: [document.getElementById('annotate').dataset.ready,
+                       document.getElementById('prefer').dataset.ready],
+               focus: document.activeElement?.id || document.activeElement?.tagName})"""
+        )
+        console = getattr(page, "phirl_console", [])
+        dropped = getattr(page, "phirl_dropped", [])
+        raise AssertionError(
+            f"the toast never said {text!r}: {state}; replies dropped: {dropped}; console: {console[-20:]}"
+        ) from None
 
 
 def count(page) -> str:  # type: ignore[no-untyped-def]
@@ -62,6 +113,9 @@ def drop_replies(page, path: str) -> None:  # type: ignore[no-untyped-def]
     """Requests to ``path`` reach the server (which stores them); their replies never arrive."""
 
     def drop(route) -> None:  # type: ignore[no-untyped-def]
+        dropped = getattr(page, "phirl_dropped", [])
+        page.phirl_dropped = dropped
+        dropped.append(f"{route.request.method} {route.request.url}")
         route.fetch()
         route.abort("connectionreset")
 

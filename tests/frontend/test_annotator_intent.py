@@ -23,6 +23,7 @@ from tests.frontend.screen import (
     open_app,
     pair_campaign,
     wait_count,
+    wait_said,
     wait_seen,
 )
 
@@ -152,14 +153,27 @@ def test_a_campaign_s_minimum_dwell_takes_the_place_of_the_end(page, live_server
     }
     camp = admin.post("/api/campaigns", json=body).raise_for_status().json()
     assert camp["min_dwell_ms"] == 300
+    # The slowest rate Chromium plays (1/16): the segment's end frame is then over a second away.
+    # Where the clip was when the screen became ready is recorded at that moment, in the page.
     page.add_init_script(
-        "document.addEventListener('loadedmetadata', e => { e.target.playbackRate = 0.1; }, true)"
+        """
+        document.addEventListener('loadedmetadata', e => { e.target.playbackRate = 1 / 16; }, true);
+        document.addEventListener('DOMContentLoaded', () => {
+          const section = document.getElementById('annotate');
+          new MutationObserver(() => {
+            if (section.dataset.ready !== 'true' || window.__readyAt) return;
+            const v = document.getElementById('clip');
+            window.__readyAt = {time: v.currentTime, duration: v.duration, paused: v.paused};
+          }).observe(section, {attributes: true, attributeFilter: ['data-ready']});
+        });
+        """
     )
     page.goto(f"{live_server.url}/?campaign={camp['id']}#token={live_server.annotator_token}")
     page.locator("#campaign-name", has_text="Dwell").wait_for()
-    wait_seen(page)  # at 0.1x (Chromium's floor is 1/16) the end is 10x the clip away; dwell 0.3 s
-    left = page.evaluate("(v => v.duration - v.currentTime)(document.getElementById('clip'))")
-    assert left > 2 / 20, left  # more than two frames short of the end
+    wait_seen(page)
+    at = page.evaluate("window.__readyAt")
+    # Ready while playing, before the last frame (the end rule takes the last 1.5 frames).
+    assert not at["paused"] and at["duration"] - at["time"] > 1.5 / 20, at
     page.keyboard.press("2")
     page.keyboard.press("Enter")
     page.wait_for_function("document.getElementById('status').textContent.startsWith('Saved 20')")
@@ -197,7 +211,7 @@ def test_trying_again_after_a_lost_answer_moves_on(page, live_server: LiveServer
     wait_seen(page)
     page.keyboard.press("5")
     page.keyboard.press("Enter")
-    page.locator("#status.error", has_text="Connection problem").wait_for()
+    wait_said(page, "Connection problem", error=True)
     assert [v for _, v in labels(live_server)] == [50.0]
     page.unroute("**/api/labels/progress")
     page.keyboard.press("Enter")  # try again, no reload: the same key, the stored label comes back
@@ -211,7 +225,7 @@ def test_trying_again_after_a_lost_answer_moves_on(page, live_server: LiveServer
     wait_seen(page)
     page.keyboard.press("2")
     page.keyboard.press("Enter")
-    page.locator("#status.error", has_text="Connection problem").wait_for()
+    wait_said(page, "Connection problem", error=True)
     page.unroute("**/api/labels/progress")
     page.keyboard.press("3")
     page.keyboard.press("Enter")
@@ -276,7 +290,7 @@ def test_a_retried_preference_answer_stores_the_choice_made_last(page, live_serv
 
     drop_replies(page, "**/api/labels/preference")  # stored by the server, the reply lost
     page.keyboard.press("1")  # stored as "left"; the reply is lost
-    page.locator("#status.error", has_text="Connection problem").wait_for()
+    wait_said(page, "Connection problem", error=True)
     page.unroute("**/api/labels/preference")
     page.keyboard.press("2")  # the person now says "right"
     wait_count(page, "1 / 3")
@@ -300,7 +314,7 @@ def test_a_lost_answer_stays_with_its_own_campaign(page, live_server: LiveServer
     wait_seen(page)
     page.keyboard.press("5")
     page.keyboard.press("Enter")
-    page.locator("#status.error", has_text="Connection problem").wait_for()
+    wait_said(page, "Connection problem", error=True)
     page.unroute("**/api/labels/progress")
     # (the old item's "ready" must not pass for the new campaign's: mark it, and wait for the new)
     page.evaluate("document.getElementById('annotate').dataset.ready = 'before the switch'")
@@ -367,7 +381,7 @@ def test_undo_after_a_lost_answer_takes_back_that_label(page, live_server: LiveS
     wait_seen(page)
     page.keyboard.press("5")
     page.keyboard.press("Enter")
-    page.locator("#status.error", has_text="Connection problem").wait_for()
+    wait_said(page, "Connection problem", error=True)
     page.unroute("**/api/labels/progress")
     page.keyboard.press("u")  # settles the lost answer, then undoes it
     page.locator("#status", has_text="Undid your label 50").wait_for()
