@@ -1,7 +1,7 @@
 """Load on the label endpoint: concurrent clients posting progress labels against a real uvicorn.
 
     python bench/api_load.py [--clients 32] [--seconds 30] [--database sqlite|postgres] [--workers 1]
-                             [--attacker] [--import-demos N]
+                             [--attacker] [--import-demos N] [--rate R]
 
 Starts ``phirl api`` (uvicorn) on a fresh, migrated database with one dataset (400 fast-task
 demos, 4,000 segments) and a campaign in which every client is a member and ``k`` equals the
@@ -17,6 +17,10 @@ clients' numbers are reported apart, and the attacker's status codes counted.
 ``PHIRL_IMPORT_INLINE_MB``: a background import job) is registered as the load starts, and the
 load runs until the import ends (``--seconds`` caps it); latencies are also reported per phase of
 the import ("checking" the file, writing "rows"), with the import's own time.
+``--rate R``: instead of each client sending as soon as it is answered (which measures how much
+the server takes: latency is then the queue of 32 clients), the clients send ``R`` labels per
+second in all at fixed times, and latency counts from each label's planned time: what an
+annotator waits at a given load.
 """
 
 from __future__ import annotations
@@ -139,16 +143,25 @@ async def raw_client_loop(
     until: list[float],
     lat: list[tuple[float, str]],
     acked: list[int],
+    schedule: tuple[float, float] | None = None,
 ) -> int:
+    """One client's labels, each sent once the last is answered, or, with ``schedule`` = (first
+    send time, interval), at fixed times: an open loop whose latency counts from the planned send
+    time, so a client held up behind a slow answer is charged for it (no coordinated omission)."""
     host, port = base.removeprefix("http://").split(":")
     client = RawClient(host, int(port), token)
     errors = 0
     try:
-        for seg in segments:
+        for n, seg in enumerate(segments):
+            if schedule is not None:
+                planned = schedule[0] + n * schedule[1]
+                if planned >= until[0]:
+                    break
+                await asyncio.sleep(max(0.0, planned - time.perf_counter()))
             if time.perf_counter() >= until[0]:
                 break
             body = json.dumps({"segment_id": seg, "campaign_id": campaign, "value": float(seg % 101)})
-            t0 = time.perf_counter()
+            t0 = time.perf_counter() if schedule is None else planned
             code, payload = await client.post(
                 "/api/labels/progress", body.encode(), {"Idempotency-Key": f"{token[-8:]}-{seg}"}
             )
@@ -256,6 +269,7 @@ async def load(
     client: str,
     attacker: bool = False,
     import_job: int | None = None,
+    rate: float | None = None,
 ) -> dict:
     lat: list[float] = []
     acked: list[int] = []
@@ -264,10 +278,20 @@ async def load(
     until = [t0 + seconds]
     watcher = asyncio.ensure_future(watch_import(base, import_job, until)) if import_job else None
     loop_fn = raw_client_loop if client == "raw" else httpx_client_loop
-    tasks = [
-        loop_fn(base, tok, campaign, [int(s) for s in rng.permutation(segments)], until, lat, acked)
-        for tok in tokens
-    ]
+    orders = [[int(s) for s in rng.permutation(segments)] for _ in tokens]
+    if rate is None:
+        tasks = [
+            loop_fn(base, tok, campaign, order, until, lat, acked)
+            for tok, order in zip(tokens, orders, strict=True)
+        ]
+    else:  # every client at rate / clients, their send times spread evenly over one interval
+        interval = len(tokens) / rate
+        tasks = [
+            raw_client_loop(
+                base, tok, campaign, order, until, lat, acked, (t0 + i * interval / len(tokens), interval)
+            )
+            for i, (tok, order) in enumerate(zip(tokens, orders, strict=True))
+        ]
     attack, pool = None, None
     if attacker:  # its own process: its sends must not hold the honest clients' event loop
         pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
@@ -379,6 +403,12 @@ def main() -> None:
     ap.add_argument("--no-access-log", action="store_true", help="start phirl api --no-access-log")
     ap.add_argument("--attacker", action="store_true", help="oversized bodies and bad keys meanwhile")
     ap.add_argument("--import-demos", type=int, default=0, help="a background import of N demos meanwhile")
+    ap.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="labels/s in all, sent at fixed times (open loop; raw client)",
+    )
     args = ap.parse_args()
     from backend.db.migrate import upgrade
     from phirl.demos.generate import generate_fastlift
@@ -447,6 +477,7 @@ def main() -> None:
                         args.client,
                         args.attacker,
                         importing["job"] if importing else None,
+                        args.rate,
                     )
                 )
                 if importing is not None:
@@ -469,12 +500,17 @@ def main() -> None:
         access_log=not args.no_access_log,
         attacker=args.attacker,
         import_demos=args.import_demos,
+        rate=args.rate,
         stored=len(stored),
         # acknowledged ids missing from the database, and rows nobody was told about
         lost=len(acked - stored),
         extra_rows=len(stored - acked),
     )
-    tag = "_attacker" * args.attacker + "_import" * bool(args.import_demos)
+    tag = (
+        "_attacker" * args.attacker
+        + "_import" * bool(args.import_demos)
+        + f"_rate{args.rate:g}" * bool(args.rate)
+    )
     (OUT / f"api_load_{args.database}{tag}.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
 

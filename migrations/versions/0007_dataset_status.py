@@ -24,7 +24,17 @@ def upgrade() -> None:
 
 
 def downgrade() -> None:
-    """Revert this revision."""
+    """Revert this revision; refused while a dataset is still being imported.
+
+    Without its ``status`` such a dataset's half-written demos would look like a ready dataset.
+    """
+    importing = op.get_bind().execute(sa.text("SELECT name FROM datasets WHERE status = 'importing'")).all()
+    if importing:
+        names = ", ".join(repr(name) for (name,) in importing)
+        raise RuntimeError(
+            f"datasets {names} are still being imported: let the import finish, or cancel its job "
+            "(which removes its rows), then downgrade"
+        )
     with op.batch_alter_table("datasets") as batch:
         batch.drop_column("import_job_id")
         batch.drop_column("status")

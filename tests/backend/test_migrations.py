@@ -29,6 +29,32 @@ def test_upgrade_downgrade_upgrade(db_url: str) -> None:
         engine.dispose()
 
 
+def test_a_downgrade_past_0007_is_refused_while_a_dataset_is_importing(db_url: str) -> None:
+    """Without ``status`` a half-imported dataset would pass for a ready one."""
+    upgrade(db_url)
+    engine = create_engine(db_url)
+    try:
+        with engine.begin() as conn:
+            conn.execute(
+                text(
+                    "INSERT INTO datasets (name, status, env_name, env_type, path, num_demos, summary,"
+                    " created_at) VALUES ('half', 'importing', '', 0, '', 0, '{}', CURRENT_TIMESTAMP)"
+                )
+            )
+        with pytest.raises(RuntimeError, match="'half' are still being imported"):
+            downgrade(db_url, "0006")
+        with engine.connect() as conn:
+            # (SQLite's DDL is not rolled back: the later revisions are undone, 0007 is not)
+            assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() in {"0007", "0009"}
+            assert conn.execute(text("SELECT status FROM datasets")).scalar() == "importing"
+            conn.execute(text("DELETE FROM datasets"))
+            conn.commit()
+        downgrade(db_url, "0006")
+        assert "status" not in {c["name"] for c in inspect(engine).get_columns("datasets")}
+    finally:
+        engine.dispose()
+
+
 def test_the_migrations_build_exactly_the_models(db_url: str) -> None:
     """Alembic's autogenerate finds nothing to add, drop or change after ``upgrade``."""
     from alembic.autogenerate import compare_metadata
