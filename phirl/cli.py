@@ -90,6 +90,13 @@ def train(
     bc_epochs: Annotated[
         int | None, typer.Option(help="Behaviour-cloning warm start epochs (default 0: none).")
     ] = None,
+    learner: Annotated[
+        str | None,
+        typer.Option(
+            help="The generator's RL algorithm: ppo (default, the paper's) or sac (off-policy, "
+            "replay samples rewarded by the current learned reward; settings under sac: in --config)."
+        ),
+    ] = None,
     collector: Annotated[
         str | None,
         typer.Option(
@@ -107,7 +114,7 @@ def train(
     from phirl.demos.hdf5 import DatasetFormatError
     from phirl.labels.preferences import PreferenceFormatError
     from phirl.labels.reference_json import LabelFormatError
-    from phirl.train import TrainConfig, Trainer
+    from phirl.train import TrainConfig, make_trainer
 
     base: dict[str, Any] = {}
     if config is not None:
@@ -132,6 +139,7 @@ def train(
         "eval_episodes": eval_episodes,
         "bc_epochs": bc_epochs,
         "collector": collector,
+        "learner": learner,
         "eval_first_seed": eval_first_seed,
         "selection_first_seed": selection_first_seed,
     }
@@ -140,7 +148,7 @@ def train(
         raise _fail("a demos file is required: --demos, or demos in the --config file")
     try:
         cfg = TrainConfig.from_dict(base)
-        trainer = Trainer(cfg, out)
+        trainer = make_trainer(cfg, out)
     except (ValueError, DatasetFormatError, LabelFormatError, PreferenceFormatError) as exc:
         raise _fail(str(exc)) from exc
     bar = tqdm(total=cfg.total_steps, unit="step", desc=f"{cfg.algo} {cfg.task}", dynamic_ncols=True)

@@ -110,6 +110,40 @@ class PPOConfig:
 
 
 @dataclass
+class SACConfig:
+    """The generator's settings when ``TrainConfig.learner`` is "sac" (stable-baselines3 names).
+
+    An off-policy learner for every reward method (``phirl.offpolicy``): the replay buffer keeps
+    the env's transitions and each sampled batch is rewarded by the learner's current reward.
+    """
+
+    #: Steps per env per round (one round collects ``n_envs * steps_per_round``, then the reward
+    #: learner's update and, every ``eval_every`` rounds, an evaluation): PPO's ``n_steps``.
+    steps_per_round: int = 256
+    #: Adam learning rate of actor, critics and the entropy coefficient.
+    learning_rate: float = 3e-4
+    #: Transitions the replay buffer keeps.
+    buffer_size: int = 1_000_000
+    #: Env steps of uniformly random actions before the first update.
+    learning_starts: int = 10_000
+    #: Minibatch size of each gradient step.
+    batch_size: int = 256
+    #: Polyak coefficient of the target critics.
+    tau: float = 0.005
+    #: Gradient steps after each step of the vec env (which is ``n_envs`` env steps): updates per
+    #: env step = ``gradient_steps / n_envs``.
+    gradient_steps: int = 2
+    #: Entropy coefficient ("auto": learned towards the target entropy, SAC's default).
+    ent_coef: str | float = "auto"
+    #: Hidden widths of actor and critics.
+    net_arch: tuple[int, ...] = (256, 256)
+
+
+#: ``TrainConfig.learner`` values: the generator's RL algorithm.
+LEARNERS = ("ppo", "sac")
+
+
+@dataclass
 class TrainConfig:
     """Everything one training run depends on; saved as ``config.json``."""
 
@@ -157,7 +191,11 @@ class TrainConfig:
     #: own reset (reference-state initialisation, see ``phirl.common.demo_reset``); 0 disables.
     #: robosuite demos must come from the env's own scene (generated files) for this.
     demo_reset_prob: float = 0.0
+    #: The generator's RL algorithm: "ppo" (the paper's) or "sac" (off-policy, ``phirl.offpolicy``;
+    #: settings in ``sac``, built by :func:`make_trainer`).
+    learner: str = "ppo"
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
     airl: AIRLConfig = field(default_factory=AIRLConfig)
     align: AlignmentConfig = field(default_factory=AlignmentConfig)
     pref: PrefConfig = field(default_factory=PrefConfig)
@@ -221,6 +259,7 @@ def nested_configs() -> dict[str, type]:
     """``TrainConfig``'s groups of settings: field name -> its dataclass."""
     return {
         "ppo": PPOConfig,
+        "sac": SACConfig,
         "airl": AIRLConfig,
         "align": AlignmentConfig,
         "pref": PrefConfig,
@@ -349,6 +388,14 @@ def code_version() -> str:
 class Trainer:
     """Builds everything for a :class:`TrainConfig` and runs rounds until the step budget is spent."""
 
+    #: The ``TrainConfig.learner`` this class trains with.
+    learner_name = "ppo"
+
+    @staticmethod
+    def round_steps(config: TrainConfig) -> int:
+        """Steps per env in one round."""
+        return config.ppo.n_steps
+
     def __init__(self, config: TrainConfig, out: str | Path) -> None:
         if config.algo not in ALGOS:
             raise ValueError(f"unknown algo {config.algo!r}: use one of {ALGOS}")
@@ -358,7 +405,13 @@ class Trainer:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {config.collector!r}")
         if config.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0 (0: none), got {config.eval_episodes}")
-        check_round_size(config.n_envs, config.ppo.n_steps)
+        if config.learner not in LEARNERS:
+            raise ValueError(f"learner must be one of {LEARNERS}, got {config.learner!r}")
+        if config.learner != self.learner_name:
+            raise ValueError(
+                f"learner {config.learner!r} is built by phirl.train.make_trainer, not {type(self).__name__}"
+            )
+        check_round_size(config.n_envs, self.round_steps(config))
         self.config = config
         self.out = Path(out)
         torch.set_num_threads(max(1, config.torch_threads))
@@ -400,8 +453,23 @@ class Trainer:
         #: Online PHIRL's rounds (``config.online.every > 0``; :mod:`phirl.online`), else None.
         self.online: OnlineLabelling | None = self.make_online() if self.config.online.every else None
 
+        self.model = self.make_model()
+        self.round = 0
+        self.elapsed = 0.0
+        self.reward_stats = RunningMeanStd(shape=())
+        self.best_eval: dict[str, Any] | None = None
+        #: Evaluation episodes' processes (subprocess tasks), made at the first evaluation.
+        self._eval_pool: EpisodePool | None = None
+        self._collector = self._make_collector()
+        #: The rollout collector in use: "sb3", "workers" or "async" (``TrainConfig.collector``).
+        self.collector_kind = (
+            "sb3" if self._collector is None else ("async" if self._collector.lag else "workers")
+        )
+
+    def make_model(self) -> Any:
+        """The generator: SB3's PPO on the vec env (override for another learner)."""
         p = self.config.ppo
-        self.model = PPO(
+        return PPO(
             "MlpPolicy",
             self.venv,
             n_steps=p.n_steps,
@@ -419,17 +487,6 @@ class Trainer:
             seed=self.config.seed,
             device="cpu",
             verbose=0,
-        )
-        self.round = 0
-        self.elapsed = 0.0
-        self.reward_stats = RunningMeanStd(shape=())
-        self.best_eval: dict[str, Any] | None = None
-        #: Evaluation episodes' processes (subprocess tasks), made at the first evaluation.
-        self._eval_pool: EpisodePool | None = None
-        self._collector = self._make_collector()
-        #: The rollout collector in use: "sb3", "workers" or "async" (``TrainConfig.collector``).
-        self.collector_kind = (
-            "sb3" if self._collector is None else ("async" if self._collector.lag else "workers")
         )
 
     def _check_seeds(self) -> None:
@@ -460,7 +517,7 @@ class Trainer:
             )
         check_seeds(self.eval_seeds, self.demo_seeds, self.selection_seeds)
         if cfg.online.every:
-            rounds = -(-cfg.total_steps // max(1, cfg.n_envs * cfg.ppo.n_steps))
+            rounds = -(-cfg.total_steps // max(1, cfg.n_envs * self.round_steps(cfg)))
             first = 1_000_000 + cfg.seed * 10_000
             online = range(first, first + (rounds + 1) * cfg.online.trajectories)
             for what, seeds in (("evaluation", self.eval_seeds), ("selection", self.selection_seeds)):
@@ -663,6 +720,7 @@ class Trainer:
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
         self.model.save(tmp / "policy.zip")
+        self._save_extra(tmp)
         torch.save(
             {
                 "learner": self.learner.state_dict(),
@@ -687,11 +745,18 @@ class Trainer:
         tmp.rename(final)
         shutil.rmtree(old, ignore_errors=True)
 
+    def _save_extra(self, folder: Path) -> None:
+        """What else a checkpoint of this learner keeps (PPO: nothing; SAC: its replay buffer)."""
+
+    def _load_extra(self, folder: Path) -> None:
+        """Restore what :meth:`_save_extra` wrote."""
+
     def load_checkpoint(self) -> None:
         """Restore policy, learner, RNG and counters from ``out/checkpoint``; trim metrics to match."""
         ckpt = self.out / "checkpoint"
-        self.model = PPO.load(ckpt / "policy.zip", env=self.venv, device="cpu")
+        self.model = type(self.model).load(ckpt / "policy.zip", env=self.venv, device="cpu")
         self.model._last_obs = None  # force a fresh reset through the recorder
+        self._load_extra(ckpt)
         state = torch.load(ckpt / "learner.pt", map_location="cpu", weights_only=False)
         self.learner.load_state_dict(state["learner"])
         self.round = int(state["round"])
@@ -762,7 +827,7 @@ class Trainer:
         _, callback = model._setup_learn(cfg.total_steps, reset_num_timesteps=not resume)
         callback.on_training_start(locals(), globals())
         self._callback = callback
-        rollout = cfg.n_envs * cfg.ppo.n_steps
+        rollout = cfg.n_envs * self.round_steps(cfg)
         try:
             self._rounds(on_round, rollout)
         except BaseException:
@@ -844,6 +909,7 @@ class Trainer:
             "train_time_s": round(train_time, 3),
             "steps_per_s": round(self.model.num_timesteps / train_time, 1) if train_time > 0 else None,
             "collector": self.collector_kind,
+            "learner": cfg.learner,
             **(
                 result.summary()
                 if result is not None
@@ -865,6 +931,15 @@ class Trainer:
         return summary
 
 
+def make_trainer(config: TrainConfig, out: str | Path) -> Trainer:
+    """The trainer for ``config.learner``: :class:`Trainer` (PPO) or ``phirl.offpolicy.SACTrainer``."""
+    if config.learner == "sac":
+        from phirl.offpolicy import SACTrainer
+
+        return SACTrainer(config, out)
+    return Trainer(config, out)
+
+
 def train(
     config: TrainConfig,
     out: str | Path,
@@ -875,7 +950,7 @@ def train(
 
     See the module docstring for what lands in ``out``.
     """
-    trainer = Trainer(config, out)
+    trainer = make_trainer(config, out)
     try:
         return trainer.run(resume=resume, on_round=on_round)
     finally:

@@ -465,7 +465,7 @@ def objective(spec: TuneSpec, out: Path) -> Callable[[Any], float]:
     """One trial: train, report each in-training evaluation to the pruner, score the final policy."""
     import optuna
 
-    from phirl.train import Trainer
+    from phirl.train import make_trainer
 
     warmup = spec.pruner["warmup_evaluations"] if spec.pruner is not None else 0
 
@@ -480,7 +480,7 @@ def objective(spec: TuneSpec, out: Path) -> Callable[[Any], float]:
 
     def play(trial: Any) -> float:
         values = {p.name: p.suggest(trial) for p in spec.params}
-        trainer = Trainer(spec.train_config(values), out / f"trial{trial.number:04d}")
+        trainer = make_trainer(spec.train_config(values), out / f"trial{trial.number:04d}")
         evaluations = 0
 
         def on_round(line: dict[str, Any]) -> None:
