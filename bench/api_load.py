@@ -20,7 +20,8 @@ the import ("checking" the file, writing "rows"), with the import's own time.
 ``--rate R``: instead of each client sending as soon as it is answered (which measures how much
 the server takes: latency is then the queue of 32 clients), the clients send ``R`` labels per
 second in all at fixed times, and latency counts from each label's planned time: what an
-annotator waits at a given load.
+annotator waits at a given load. ``--warmup S``: labels of the first ``S`` seconds (32 connections
+opening, the server's first statements) form their own "warmup" phase, outside the totals.
 """
 
 from __future__ import annotations
@@ -45,6 +46,8 @@ import numpy as np
 OUT = Path(__file__).resolve().parent / "out"
 #: What the server is doing besides the load: "load" alone, or an import's "checking" / "rows".
 PHASE = ["load"]
+#: Labels planned (or sent) before this time are tagged "warmup" and left out of the totals.
+WARM_UNTIL = [0.0]
 ADMIN = "phirl_bench-admin"
 POSTGRES = os.environ.get("PHIRL_TEST_POSTGRES", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 
@@ -165,7 +168,7 @@ async def raw_client_loop(
             code, payload = await client.post(
                 "/api/labels/progress", body.encode(), {"Idempotency-Key": f"{token[-8:]}-{seg}"}
             )
-            lat.append((time.perf_counter() - t0, PHASE[0]))
+            lat.append((time.perf_counter() - t0, "warmup" if t0 < WARM_UNTIL[0] else PHASE[0]))
             if code == 201:
                 acked.append(json.loads(payload)["id"])
             else:
@@ -197,7 +200,7 @@ async def httpx_client_loop(
                 json={"segment_id": seg, "campaign_id": campaign, "value": float(seg % 101)},
                 headers={"Idempotency-Key": f"{token[-8:]}-{seg}"},
             )
-            lat.append((time.perf_counter() - t0, PHASE[0]))
+            lat.append((time.perf_counter() - t0, "warmup" if t0 < WARM_UNTIL[0] else PHASE[0]))
             if r.status_code == 201:
                 acked.append(r.json()["id"])
             else:
@@ -270,12 +273,14 @@ async def load(
     attacker: bool = False,
     import_job: int | None = None,
     rate: float | None = None,
+    warmup: float = 0.0,
 ) -> dict:
     lat: list[float] = []
     acked: list[int] = []
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     until = [t0 + seconds]
+    WARM_UNTIL[0] = t0 + warmup
     watcher = asyncio.ensure_future(watch_import(base, import_job, until)) if import_job else None
     loop_fn = raw_client_loop if client == "raw" else httpx_client_loop
     orders = [[int(s) for s in rng.permutation(segments)] for _ in tokens]
@@ -308,7 +313,7 @@ async def load(
     if watcher is not None:
         await watcher
     wall = time.perf_counter() - t0
-    ms = np.array([t for t, _ in lat]) * 1000
+    ms = np.array([t for t, p in lat if p != "warmup"]) * 1000
     phases = {}
     for phase in sorted({p for _, p in lat}):
         during = np.array([t for t, p in lat if p == phase]) * 1000
@@ -320,11 +325,12 @@ async def load(
         }
     return {
         "phases": phases,
-        "requests": len(lat),
+        "requests": len(ms),
         "acknowledged": len(acked),
         "errors": errors,
         "wall_s": round(wall, 2),
         "labels_per_s": round(len(acked) / wall, 1),
+        "warmup_s": warmup,
         "p50_ms": round(float(np.percentile(ms, 50)), 2),
         "p90_ms": round(float(np.percentile(ms, 90)), 2),
         "p99_ms": round(float(np.percentile(ms, 99)), 2),
@@ -404,6 +410,9 @@ def main() -> None:
     ap.add_argument("--attacker", action="store_true", help="oversized bodies and bad keys meanwhile")
     ap.add_argument("--import-demos", type=int, default=0, help="a background import of N demos meanwhile")
     ap.add_argument(
+        "--warmup", type=float, default=0.0, help="seconds at the start left out of the totals (own phase)"
+    )
+    ap.add_argument(
         "--rate",
         type=float,
         default=None,
@@ -478,6 +487,7 @@ def main() -> None:
                         args.attacker,
                         importing["job"] if importing else None,
                         args.rate,
+                        args.warmup,
                     )
                 )
                 if importing is not None:

@@ -52,6 +52,10 @@ def record_what_the_page_says(page) -> None:  # type: ignore[no-untyped-def]
     page.phirl_console = []
     page.on("console", lambda m: page.phirl_console.append(f"{m.type}: {m.text}"))
     page.on("pageerror", lambda e: page.phirl_console.append(f"pageerror: {e}"))
+    page.on(
+        "requestfailed",
+        lambda r: page.phirl_console.append(f"request failed: {r.method} {r.url} {r.failure}"),
+    )
     page.add_init_script(_TOAST_LOG)
 
 
@@ -71,9 +75,9 @@ def wait_said(page, text: str, *, error: bool = False, timeout: float = 30_000) 
         page.wait_for_function(js, arg=[text, error], timeout=timeout)
     except PlaywrightTimeout:
         state = page.evaluate(
-            """() => ({said: window.__said, status: document.getElementById('status').textContent,
-               ready: [document.getElementById('annotate').dataset.ready,
-                       document.getElementById('prefer').dataset.ready],
+            """() => ({said: window.__said, status: document.getElementById('status')?.textContent,
+               ready: [document.getElementById('annotate')?.dataset.ready,
+                       document.getElementById('prefer')?.dataset.ready],
                focus: document.activeElement?.id || document.activeElement?.tagName})"""
         )
         console = getattr(page, "phirl_console", [])
@@ -115,8 +119,11 @@ def drop_replies(page, path: str) -> None:  # type: ignore[no-untyped-def]
     def drop(route) -> None:  # type: ignore[no-untyped-def]
         dropped = getattr(page, "phirl_dropped", [])
         page.phirl_dropped = dropped
-        dropped.append(f"{route.request.method} {route.request.url}")
-        route.fetch()
+        what = f"{route.request.method} {route.request.url}"
+        dropped.append(f"{what}: reached")
+        reply = route.fetch()
+        dropped.append(f"{what}: the server answered {reply.status}")
         route.abort("connectionreset")
+        dropped.append(f"{what}: its reply dropped")
 
     page.route(path, drop)

@@ -158,12 +158,15 @@ def test_a_campaign_s_minimum_dwell_takes_the_place_of_the_end(page, live_server
     page.add_init_script(
         """
         document.addEventListener('loadedmetadata', e => { e.target.playbackRate = 1 / 16; }, true);
+        document.addEventListener('playing', () => { window.__playingAt ??= performance.now(); }, true);
         document.addEventListener('DOMContentLoaded', () => {
           const section = document.getElementById('annotate');
+          if (!section) return;
           new MutationObserver(() => {
             if (section.dataset.ready !== 'true' || window.__readyAt) return;
             const v = document.getElementById('clip');
-            window.__readyAt = {time: v.currentTime, duration: v.duration, paused: v.paused};
+            window.__readyAt = {time: v.currentTime, duration: v.duration,
+                                after_ms: performance.now() - window.__playingAt};
           }).observe(section, {attributes: true, attributeFilter: ['data-ready']});
         });
         """
@@ -172,8 +175,9 @@ def test_a_campaign_s_minimum_dwell_takes_the_place_of_the_end(page, live_server
     page.locator("#campaign-name", has_text="Dwell").wait_for()
     wait_seen(page)
     at = page.evaluate("window.__readyAt")
-    # Ready while playing, before the last frame (the end rule takes the last 1.5 frames).
-    assert not at["paused"] and at["duration"] - at["time"] > 1.5 / 20, at
+    # Ready before the last frame (the end rule takes the last 1.5 frames), and not before the
+    # dwell has passed since the clip began to play.
+    assert at["duration"] - at["time"] > 1.5 / 20 and at["after_ms"] >= 295, at
     page.keyboard.press("2")
     page.keyboard.press("Enter")
     page.wait_for_function("document.getElementById('status').textContent.startsWith('Saved 20')")
