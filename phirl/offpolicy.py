@@ -23,7 +23,6 @@ learnable").
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -195,15 +194,4 @@ class SACTrainer(Trainer):
                     else float(model.ent_coef_tensor),
                     **learner_metrics,
                 }
-                if cfg.eval_every and self.round % cfg.eval_every == 0:
-                    line.update(self.evaluate(cfg.eval_episodes_during).summary())
-                    self._keep_if_best(line)
-                self.elapsed += time.perf_counter() - t0
-                line["time_s"] = round(self.elapsed, 3)
-                line["fps"] = round(rollout / (time.perf_counter() - t0), 1)
-                metrics_file.write(json.dumps(line) + "\n")
-                metrics_file.flush()
-                if cfg.checkpoint_every and self.round % cfg.checkpoint_every == 0:
-                    self.save_checkpoint()
-                if on_round is not None:
-                    on_round(line)
+                self._end_round(line, t0, rollout, metrics_file, on_round)

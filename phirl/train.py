@@ -874,18 +874,30 @@ class Trainer:
                     "train_success": float(np.mean(successes)) if successes else None,
                     **learner_metrics,
                 }
-                if cfg.eval_every and self.round % cfg.eval_every == 0:
-                    line.update(self.evaluate(cfg.eval_episodes_during).summary())
-                    self._keep_if_best(line)
-                self.elapsed += time.perf_counter() - t0
-                line["time_s"] = round(self.elapsed, 3)
-                line["fps"] = round(rollout / (time.perf_counter() - t0), 1)
-                metrics_file.write(json.dumps(line) + "\n")
-                metrics_file.flush()
-                if cfg.checkpoint_every and self.round % cfg.checkpoint_every == 0:
-                    self.save_checkpoint()
-                if on_round is not None:
-                    on_round(line)
+                self._end_round(line, t0, rollout, metrics_file, on_round)
+
+    def _end_round(
+        self,
+        line: dict[str, Any],
+        t0: float,
+        rollout: int,
+        metrics_file: Any,
+        on_round: Callable[[dict[str, Any]], None] | None,
+    ) -> None:
+        """A round's end, whatever the learner: evaluation when due, timing, log line, checkpoint."""
+        cfg = self.config
+        if cfg.eval_every and self.round % cfg.eval_every == 0:
+            line.update(self.evaluate(cfg.eval_episodes_during).summary())
+            self._keep_if_best(line)
+        self.elapsed += time.perf_counter() - t0
+        line["time_s"] = round(self.elapsed, 3)
+        line["fps"] = round(rollout / (time.perf_counter() - t0), 1)
+        metrics_file.write(json.dumps(line) + "\n")
+        metrics_file.flush()
+        if cfg.checkpoint_every and self.round % cfg.checkpoint_every == 0:
+            self.save_checkpoint()
+        if on_round is not None:
+            on_round(line)
 
     def finish(self) -> dict[str, Any]:
         """Final evaluation and artefacts."""
