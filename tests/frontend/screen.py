@@ -113,10 +113,24 @@ def pair_campaign(server: LiveServer, name: str = "Pairs", pairs: int = 3) -> in
     return new_campaign(server, name, ["demo_0", "demo_1"], mode="preference", pairs=pairs)
 
 
+PROBE_HEADER = "x-phirl-route-probe"
+
+
 def drop_replies(page, path: str) -> None:  # type: ignore[no-untyped-def]
-    """Requests to ``path`` reach the server (which stores them); their replies never arrive."""
+    """Requests to ``path`` reach the server (which stores them); their replies never arrive.
+
+    ``path`` is a glob such as ``**/api/labels/progress``. Returns only once the route is seen in
+    force: Chromium may let a request through that starts just after ``page.route`` returns (seen
+    in CI: a key press's POST went out unrouted), so a probe request to the same path is sent
+    until the handler answers it.
+    """
+    probes: list[str] = []
 
     def drop(route) -> None:  # type: ignore[no-untyped-def]
+        if route.request.headers.get(PROBE_HEADER):
+            probes.append(route.request.url)
+            route.fulfill(status=204)
+            return
         dropped = getattr(page, "phirl_dropped", [])
         page.phirl_dropped = dropped
         what = f"{route.request.method} {route.request.url}"
@@ -127,3 +141,11 @@ def drop_replies(page, path: str) -> None:  # type: ignore[no-untyped-def]
         dropped.append(f"{what}: its reply dropped")
 
     page.route(path, drop)
+    probe = """([url, header]) =>
+        fetch(url, { method: "HEAD", headers: { [header]: "1" } }).then(() => true, () => false)"""
+    for _ in range(100):
+        page.evaluate(probe, [path.replace("**", ""), PROBE_HEADER])
+        if probes:
+            return
+        page.wait_for_timeout(20)
+    raise AssertionError(f"the route for {path} never came into force (100 probes went past it)")
