@@ -296,7 +296,7 @@ def evaluate_run(
     with, so the run's numbers come back exactly. Raises ``FileNotFoundError`` naming what is
     missing when the folder is not a finished run.
     """
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO, SAC
 
     from phirl.demos.hdf5 import read_dataset
     from phirl.tasks import make_env
@@ -312,7 +312,8 @@ def evaluate_run(
     config = json.loads((run_dir / "config.json").read_text())
     dataset = read_dataset(config["demos"], load_obs=False)
     env_kwargs = {**dataset.env_args.get("env_kwargs", {}), **config.get("env_kwargs", {})}
-    model = PPO.load(path, device="cpu")
+    # The run's generator (``TrainConfig.learner``; runs from before SAC existed are PPO's).
+    model = (SAC if config.get("learner", "ppo") == "sac" else PPO).load(path, device="cpu")
     summary_file = run_dir / "summary.json"
     collector = json.loads(summary_file.read_text()).get("collector") if summary_file.is_file() else None
     act = _numpy_policy(model) if collector in ("workers", "async") else _sb3_policy(model)

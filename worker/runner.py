@@ -29,7 +29,7 @@ from backend.services.labels import training_labels
 from phirl.common.vec_env import available_cores
 from phirl.evaluate import FINAL_FIRST_SEED, SELECTION_FIRST_SEED
 from phirl.labels.reference_json import write_labels
-from phirl.train import TrainConfig, Trainer, code_version, has_checkpoint, label_set_hash
+from phirl.train import TrainConfig, Trainer, code_version, has_checkpoint, label_set_hash, make_trainer
 from worker.online import CampaignLabelQueue, store_online_round
 from worker.stopping import SHUTTING_DOWN, JobCancelled, JobInterrupted, StopWatch
 
@@ -268,7 +268,9 @@ class JobRunner:
                 "normalize_reward": spec.get("normalize_reward", True),
                 "checkpoint_every": 1,
                 "eval_every": 0,
+                "learner": spec.get("learner", "ppo"),
                 "ppo": spec["ppo"],
+                "sac": spec.get("sac", {}),
                 "airl": spec["airl"],
                 "align": spec["align"],
                 "pref": spec.get("pref", {}),
@@ -276,7 +278,7 @@ class JobRunner:
                 "online": spec.get("online", {}),
             }
         )
-        trainer = Trainer(config, out)
+        trainer = make_trainer(config, out)
         try:
             queue = self._online_hooks(trainer, config, spec, job_id, out)
             started = time.monotonic()

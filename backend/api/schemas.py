@@ -361,6 +361,24 @@ class PPOParams(_Strict):
     target_kl: float | None = Field(default=None, gt=0.0, le=10.0)
 
 
+class SACParams(_Strict):
+    """The generator's SAC settings when ``learner`` is "sac"; see ``phirl.train.SACConfig``."""
+
+    steps_per_round: int = Field(default=256, ge=1, le=65_536)
+    learning_rate: float = Field(default=3e-4, gt=0.0, le=1.0)
+    #: Transitions kept (a worker holds them in memory: about 0.5 kB each on Lift).
+    buffer_size: int = Field(default=1_000_000, ge=1_000, le=4_000_000)
+    learning_starts: int = Field(default=10_000, ge=0, le=100_000_000)
+    batch_size: int = Field(default=256, ge=1, le=65_536)
+    tau: float = Field(default=0.005, gt=0.0, le=1.0)
+    gradient_steps: int = Field(default=2, ge=0, le=1000)
+    #: "auto" (learned, SAC's default) or a fixed coefficient.
+    ent_coef: Literal["auto"] | Annotated[float, Field(ge=0.0, le=100.0)] = "auto"
+    net_arch: list[Annotated[int, Field(ge=1, le=4096)]] = Field(
+        default=[256, 256], min_length=1, max_length=8
+    )
+
+
 class AIRLParams(_Strict):
     """The discriminator's settings; see ``phirl.algos.airl.AIRLConfig``."""
 
@@ -465,6 +483,10 @@ class TrainJob(_LabelledJob):
     selection_first_seed: FirstSeed = SELECTION_FIRST_SEED
     n_envs: int = Field(default=8, ge=1, le=256)
     bc_epochs: int = Field(default=0, ge=0, le=10_000)
+    #: The generator's RL algorithm: "ppo" (the paper's) or "sac" (off-policy, ``phirl.offpolicy``;
+    #: settings in ``sac``; no online labelling or behaviour-cloning warm start).
+    learner: Literal["ppo", "sac"] = "ppo"
+    sac: SACParams = Field(default_factory=SACParams)
     #: Scale PPO's reward by running statistics (see ``phirl.train.TrainConfig.normalize_reward``).
     normalize_reward: bool = True
     ppo: PPOParams = Field(default_factory=PPOParams)
@@ -481,7 +503,13 @@ class TrainJob(_LabelledJob):
     def _online_for_phirl(self) -> TrainJob:
         if self.online.every and self.algo != "phirl":
             raise ValueError("online labelling (online.every > 0) is a phirl option")
-        check_round_size(self.n_envs, self.ppo.n_steps)  # a worker's memory (phirl.train)
+        if self.learner == "sac":
+            if self.online.every:
+                raise ValueError("online labelling (online.every > 0) needs learner 'ppo'")
+            if self.bc_epochs:
+                raise ValueError("the behaviour-cloning warm start (bc_epochs > 0) needs learner 'ppo'")
+        per_env = self.sac.steps_per_round if self.learner == "sac" else self.ppo.n_steps
+        check_round_size(self.n_envs, per_env)  # a worker's memory (phirl.train)
         return self
 
 

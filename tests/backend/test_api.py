@@ -309,6 +309,26 @@ def test_online_vlm_jobs_need_an_endpoint_on_the_server(client: TestClient) -> N
     assert client.get("/api/jobs").json() == []
 
 
+def test_sac_jobs_refuse_what_only_ppo_does_and_bad_settings(client: TestClient) -> None:
+    spec = {"kind": "train", "algo": "airl", "dataset_id": 1, "learner": "sac"}
+    refused = {
+        "online labelling (online.every > 0) is a phirl option": {"online": {"every": 2}},
+        "needs learner 'ppo'": {"algo": "phirl", "campaign_id": 1, "online": {"every": 2}},
+        "bc_epochs > 0": {"bc_epochs": 3},
+        "learner": {"learner": "td3"},
+        "steps_per_round": {"sac": {"steps_per_round": 0}},
+        "buffer_size": {"sac": {"buffer_size": 10**9}},
+        "ent_coef": {"sac": {"ent_coef": "sometimes"}},
+        "net_arch": {"sac": {"net_arch": []}},
+        "gradient_step": {"sac": {"gradient_step": 2}},  # a typo is named, never ignored
+        "round": {"n_envs": 256, "sac": {"steps_per_round": 65_536}},  # a worker's memory
+    }
+    for needle, change in refused.items():
+        r = client.post("/api/jobs", json={**spec, **change})
+        assert r.status_code == 422 and needle in r.text, (change, r.text)
+    assert client.get("/api/jobs").json() == []
+
+
 def test_a_failed_commit_is_never_answered_as_success(settings: object) -> None:
     """The transaction commits before the response goes out: a client told 201 finds the row,
     and a commit that fails answers 500 with nothing stored (it once committed after sending)."""

@@ -239,3 +239,24 @@ def test_a_cancel_that_a_library_turned_into_its_own_error_ends_the_job_cancelle
     running.ended_within(10)
     job = client.get(f"/api/jobs/{job_id}").json()
     assert running.status.value == "cancelled" and job["status"] == "cancelled" and job["error"] is None
+
+
+def test_a_sac_job_trains_with_sac_and_keeps_its_buffer(client: TestClient, settings: Settings) -> None:
+    sac = {"steps_per_round": 32, "learning_starts": 64, "batch_size": 32, "net_arch": [32, 32]}
+    job_id = submit(client, steps=4 * 64, eval_episodes=1, learner="sac", sac=sac)
+    assert JobRunner(settings).run(job_id).value == "succeeded"
+    job = client.get(f"/api/jobs/{job_id}").json()
+    assert job["result"]["steps"] == 256
+    config = client.get(f"/api/jobs/{job_id}/artifacts/config.json").json()
+    assert config["learner"] == "sac" and config["sac"]["net_arch"] == [32, 32]
+    assert config["sac"]["learning_starts"] == 64 and config["sac"]["buffer_size"] == 1_000_000
+    assert len(client.get(f"/api/jobs/{job_id}/metrics").json()) == 4  # 4 rounds of 2 envs x 32
+    run = settings.data_dir / "jobs" / str(job_id)
+    assert (run / "checkpoint" / "replay_buffer.pkl").exists()  # a resumed job keeps what it saw
+    # its policy is SAC's: an evaluate job loads it as such and plays the run's final episode again
+    eval_id = client.post(
+        "/api/jobs", json={"kind": "evaluate", "train_job_id": job_id, "episodes": 1}
+    ).json()["id"]
+    assert JobRunner(settings).run(eval_id).value == "succeeded"
+    again = client.get(f"/api/jobs/{eval_id}").json()["result"]
+    assert again["eval_return"] == pytest.approx(job["result"]["eval_return"], rel=1e-5)
