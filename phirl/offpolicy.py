@@ -129,6 +129,8 @@ class SACTrainer(Trainer):
 
     def _learned(self, batch: Transitions) -> np.ndarray:
         """The learner's reward of ``batch`` (unscaled)."""
+        if not self.learner.reward_uses_log_pi:  # an actor pass per minibatch saved
+            return self.learner.policy_reward(batch, np.zeros(len(batch)))
         obs = torch.as_tensor(batch.obs, dtype=torch.float32)
         log_pi = self.log_pi(obs, torch.as_tensor(batch.acts, dtype=torch.float32)).numpy()
         return self.learner.policy_reward(batch, log_pi.astype(np.float64))

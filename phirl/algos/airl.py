@@ -85,6 +85,11 @@ class AIRL:
         f = self.reward_net.f(obs, next_obs, term)
         return f - log_pi if self.config.disc_policy_term else f
 
+    @property
+    def reward_uses_log_pi(self) -> bool:
+        """Only the entropy-regularised reward ``f - log pi`` reads the policy."""
+        return self.config.entropy_in_reward
+
     def policy_reward(self, batch: Transitions, log_pi: np.ndarray) -> np.ndarray:
         """Reward for PPO: ``log D - log(1 - D)`` = ``f - log pi`` (or ``f``, see config)."""
         with torch.no_grad():

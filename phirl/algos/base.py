@@ -24,6 +24,11 @@ class RewardLearner(Protocol):
 
     reward_net: RewardNet
 
+    @property
+    def reward_uses_log_pi(self) -> bool:
+        """Whether :meth:`policy_reward` reads ``log_pi`` (an off-policy learner skips it if not)."""
+        ...
+
     def policy_reward(self, batch: Transitions, log_pi: np.ndarray) -> np.ndarray:
         """The reward PPO is trained on for a rollout (``log_pi``: the policy's log-probabilities)."""
         ...

@@ -22,6 +22,9 @@ class EnvReward:
     def __init__(self, reward_net: RewardNet) -> None:
         self.reward_net = reward_net
 
+    #: The reward is the net's alone; the policy's log-probabilities are never read.
+    reward_uses_log_pi = False
+
     def policy_reward(self, batch: Transitions, log_pi: np.ndarray) -> np.ndarray:
         """The rollout's env rewards."""
         if batch.env_rewards is None:

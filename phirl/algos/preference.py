@@ -242,6 +242,9 @@ class Pref:
         self.rng = streams.stream(seed, streams.PREF)
         self.steps = _PreferenceSteps(reward_net, prefs, config, self.rng)
 
+    #: The reward is the net's alone; the policy's log-probabilities are never read.
+    reward_uses_log_pi = False
+
     def policy_reward(self, batch: Transitions, log_pi: np.ndarray) -> np.ndarray:
         """``g`` of the state each transition reaches."""
         with torch.no_grad():

@@ -108,6 +108,9 @@ class Rank2Reward:
         """Rank2Reward's reward of states ``obs``."""
         return rank2reward_reward(self.reward_net.g(obs), self.d(obs), self.config.alpha)
 
+    #: The reward is the net's alone; the policy's log-probabilities are never read.
+    reward_uses_log_pi = False
+
     def policy_reward(self, batch: Transitions, log_pi: np.ndarray) -> np.ndarray:
         """The reward of the state each transition reaches."""
         with torch.no_grad():

@@ -89,6 +89,34 @@ def test_replay_samples_carry_the_learner_s_reward_at_sampling_time(tmp_path: Pa
         trainer.close()
 
 
+def test_the_entropy_term_is_computed_only_for_a_reward_that_reads_it(tmp_path: Path, mh_files) -> None:
+    from phirl.algos.airl import AIRLConfig
+
+    cfg = sac_config(mh_files, total_steps=256, eval_every=0, eval_episodes=0, normalize_reward=False)
+    cfg.airl = AIRLConfig(disc_batch_size=64, entropy_in_reward=True)
+    trainer = make_trainer(cfg, tmp_path)
+    try:
+        trainer.run()
+        np.random.seed(2)
+        got = trainer.model.replay_buffer.sample(32)
+        with torch.no_grad():
+            f = trainer.reward_net.f(got.observations, got.next_observations, got.dones.reshape(-1))
+        acts = torch.as_tensor(trainer.model.policy.unscale_action(got.actions.numpy()))
+        log_pi = trainer.log_pi(got.observations, acts)
+        want = (f - log_pi).numpy()  # f - log pi, log pi of the stored action under today's actor
+        np.testing.assert_allclose(got.rewards.numpy().reshape(-1), want, rtol=1e-4, atol=1e-4)
+        # AIRL's plain f (the default), Pref, Rank2Reward, the env's: no actor pass per minibatch
+        trainer.learner.config.entropy_in_reward = False
+
+        def never(*_: object) -> torch.Tensor:
+            raise AssertionError("log pi computed for a reward that does not read it")
+
+        trainer.log_pi = never  # type: ignore[method-assign]
+        trainer.model.replay_buffer.sample(32)
+    finally:
+        trainer.close()
+
+
 def test_sac_on_the_env_reward_samples_the_env_s_rewards(tmp_path: Path, mh_files) -> None:
     cfg = sac_config(
         mh_files, algo="ppo", total_steps=256, eval_every=0, eval_episodes=0, normalize_reward=False

@@ -45,6 +45,7 @@ def test_policy_reward_with_and_without_entropy() -> None:
     assert with_entropy.policy_reward(batch(), np.array([-2.0]))[0] == pytest.approx(5.5)  # log D - log(1-D)
     plain = AIRL(net, batch(), AIRLConfig(entropy_in_reward=False))
     assert plain.policy_reward(batch(), np.array([-2.0]))[0] == pytest.approx(3.5)  # f
+    assert with_entropy.reward_uses_log_pi and not plain.reward_uses_log_pi
 
 
 def test_gradient_penalty_by_hand() -> None:
