@@ -71,6 +71,13 @@ def seed(
     url: Annotated[str, typer.Option(help="Where the app will be served (for the printed link).")] = (
         "http://127.0.0.1:8000"
     ),
+    simulated_labels: Annotated[
+        bool,
+        typer.Option(
+            help="Also label the campaign's segments with a simulated annotator (source simulated), "
+            "so a training job can run before anyone has labelled."
+        ),
+    ] = False,
 ) -> None:
     """Seed a small demo dataset with clips, a campaign and an annotator (idempotent).
 
@@ -85,6 +92,7 @@ def seed(
     from backend.services.campaigns import choose_demos
     from backend.services.clips import link_clips
     from backend.services.datasets import register_dataset
+    from backend.services.labels import SIMULATED_ACCOUNT, add_simulated_labels
     from phirl.common.vec_env import available_cores
     from phirl.demos.generate import generate_fastlift
     from phirl.demos.hdf5 import write_dataset
@@ -126,10 +134,27 @@ def seed(
             campaign.demos = choose_demos(list(dataset.demos), 0.2, 0)
             campaign.members = [annotator]
             session.add(campaign)
-            console.print(f"seeded dataset 'demo-fastlift-mh' ({demos} demos, clips) and a progress campaign")
+            session.flush()
+            console.print(
+                f"seeded dataset 'demo-fastlift-mh' ({demos} demos, clips), progress campaign {campaign.id}"
+            )
             console.print(f"annotate in the browser (link shown once): [bold]{url}/#token={token}[/bold]")
         else:
             console.print("demo dataset already seeded")
+        if simulated_labels:
+            campaign = session.scalar(
+                select(Campaign)
+                .join(Dataset, Dataset.id == Campaign.dataset_id)
+                .where(Dataset.name == "demo-fastlift-mh", Campaign.mode == Mode.progress)
+                .order_by(Campaign.id)
+            )
+            if campaign is None:
+                raise typer.BadParameter("the demo dataset has no progress campaign to label")
+            added = add_simulated_labels(session, campaign, admin)
+            console.print(
+                f"campaign {campaign.id}: {added} simulated labels added (account {SIMULATED_ACCOUNT!r}, "
+                "source simulated)"
+            )
 
 
 @app.command("worker")

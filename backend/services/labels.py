@@ -6,15 +6,17 @@ import csv
 import io
 from collections.abc import Mapping, Sequence
 
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from backend.db.models import (
     Annotator,
+    Campaign,
     Dataset,
     Demo,
     ProgressLabel,
     ProgressLabelEdit,
+    Role,
     Segment,
     Source,
     utcnow,
@@ -216,6 +218,20 @@ def export_csv(session: Session, dataset: Dataset, annotator_id: int | None = No
     return buf.getvalue()
 
 
+def count_training_labels(
+    session: Session, campaign_id: int, sources: Sequence[Source], annotators: Sequence[int] | None = None
+) -> int:
+    """How many live labels :func:`training_labels` would take (a count, nothing read)."""
+    query = select(func.count(ProgressLabel.id)).where(
+        ProgressLabel.campaign_id == campaign_id,
+        ProgressLabel.deleted_at.is_(None),
+        ProgressLabel.source.in_(list(sources)),
+    )
+    if annotators is not None:
+        query = query.where(ProgressLabel.annotator_id.in_(list(annotators)))
+    return int(session.scalar(query) or 0)
+
+
 def training_labels(
     session: Session,
     campaign_id: int,
@@ -255,3 +271,58 @@ def training_labels(
             previous = mean
         out[demo] = progress
     return dict(sorted(out.items(), key=lambda kv: demo_sort_key(kv[0]))), sorted(ids)
+
+
+#: The account simulated labels are stored under (``add_simulated_labels``).
+SIMULATED_ACCOUNT = "simulated"
+
+
+def add_simulated_labels(session: Session, campaign: Campaign, by: Annotator, task: str = "fastlift") -> int:
+    """Label every segment of a progress campaign's demos with a simulated annotator.
+
+    Values are the task's privileged progress at each segment's end frame, rounded to whole
+    numbers (``phirl.labels.simulated``), stored with source ``simulated`` under the account
+    :data:`SIMULATED_ACCOUNT` (made if missing; it has no token). Segments that already have a
+    live simulated label in the campaign are left as they are, so a second call adds nothing.
+    Returns the number of labels added.
+    """
+    import numpy as np
+
+    from phirl.demos.hdf5 import read_dataset
+    from phirl.labels.oracle import dataset_oracle
+    from phirl.labels.simulated import SimulatedAnnotator
+
+    account = session.scalar(select(Annotator).where(Annotator.name == SIMULATED_ACCOUNT))
+    if account is None:
+        account = Annotator(name=SIMULATED_ACCOUNT, role=Role.annotator)
+        session.add(account)
+        session.flush()
+    done = set(
+        session.scalars(
+            select(ProgressLabel.segment_id).where(
+                ProgressLabel.campaign_id == campaign.id,
+                ProgressLabel.source == Source.simulated,
+                ProgressLabel.deleted_at.is_(None),
+            )
+        )
+    )
+    wanted = {demo.name: demo for demo in campaign.demos}
+    judge = SimulatedAnnotator(name=SIMULATED_ACCOUNT)
+    rng = np.random.default_rng(0)  # unused: the annotator adds no noise
+    row_of_dataset = session.get(Dataset, campaign.dataset_id)
+    assert row_of_dataset is not None  # a campaign's dataset is deleted with it
+    dataset = read_dataset(row_of_dataset.path, load_obs=False)
+    added = 0
+    with dataset_oracle(dataset, task) as oracle:
+        for demo in dataset.demos:
+            row = wanted.get(demo.name)
+            if row is None:
+                continue
+            progress = oracle(demo)
+            for segment in row.segments:
+                if segment.id in done:
+                    continue
+                value = float(judge.judge(np.array([progress(demo.states[segment.end_frame])]), rng)[0])
+                add_progress_label(session, segment, account, value, campaign.id, Source.simulated, by=by)
+                added += 1
+    return added

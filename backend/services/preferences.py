@@ -5,10 +5,26 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session, aliased
 
-from backend.db.models import Annotator, Demo, PreferenceLabel, PreferencePair, Segment, Source
+from backend.db.models import Annotator, Choice, Demo, PreferenceLabel, PreferencePair, Segment, Source
+
+
+def count_answers(session: Session, campaign_id: int, sources: Sequence[Source] | None = None) -> int:
+    """How many live answers other than skips :func:`preference_rows` would take (a count)."""
+    query = (
+        select(func.count(PreferenceLabel.id))
+        .join(PreferencePair, PreferencePair.id == PreferenceLabel.pair_id)
+        .where(
+            PreferencePair.campaign_id == campaign_id,
+            PreferenceLabel.deleted_at.is_(None),
+            PreferenceLabel.choice != Choice.skip,
+        )
+    )
+    if sources is not None:
+        query = query.where(PreferenceLabel.source.in_(list(sources)))
+    return int(session.scalar(query) or 0)
 
 
 def preference_rows(

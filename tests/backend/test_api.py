@@ -374,6 +374,49 @@ def test_a_job_the_broker_refuses_is_503_and_failed_not_queued(
     assert job["status"] == "failed" and "could not queue" in job["error"]
 
 
+def test_a_job_whose_campaign_has_nothing_it_would_take_is_refused_at_submit(
+    client: TestClient, demo_file: Path
+) -> None:
+    # issue 19, 1: the README's job on the seeded (unlabelled) campaign was queued and then failed
+    ds = _register(client, demo_file)
+    uid, head = add_user(client, "labeller")
+    camp = _campaign(client, ds["id"], [uid], fraction=1 / 12)
+    job = {"kind": "train", "algo": "phirl", "dataset_id": ds["id"], "campaign_id": camp["id"]}
+    r = client.post("/api/jobs", json=job)
+    assert r.status_code == 422 and f"campaign {camp['id']} has no progress labels" in r.text
+    assert "phirl seed --simulated-labels" in r.text
+    tune = {"kind": "tune", **{k: v for k, v in job.items() if k != "kind"}, "trials": 2}
+    tune["params"] = {"ppo.learning_rate": {"low": 1e-4, "high": 1e-3}}
+    assert "has no progress labels" in client.post("/api/jobs", json=tune).text
+    # AIRL takes no labels: a campaign without any is no reason to refuse it
+    assert client.post("/api/jobs", json={**job, "algo": "airl"}).status_code == 202
+    item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=head).json()
+    body = {"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": 40}
+    assert client.post("/api/labels/progress", json=body, headers=head).status_code == 201
+    # the filters count: one human label, none simulated, none by another annotator
+    r = client.post("/api/jobs", json={**job, "sources": ["simulated"]})
+    assert r.status_code == 422 and "from sources ['simulated']" in r.text
+    r = client.post("/api/jobs", json={**job, "annotators": [uid + 1000]})
+    assert r.status_code == 422 and f"by annotators [{uid + 1000}]" in r.text
+    assert client.post("/api/jobs", json=job).status_code == 202
+    # a preference campaign without answers
+    pairs = _campaign(client, ds["id"], [uid], mode="preference", pairs=3)
+    r = client.post(
+        "/api/jobs",
+        json={"kind": "train", "algo": "pref", "dataset_id": ds["id"], "preference_campaign_id": pairs["id"]},
+    )
+    assert r.status_code == 422 and f"campaign {pairs['id']} has no preference answers" in r.text
+    pair = client.get("/api/queue/next-pair", params={"campaign_id": pairs["id"]}, headers=head).json()
+    skip = {"pair_id": pair["pair_id"], "choice": "skip"}
+    assert client.post("/api/labels/preference", json=skip, headers=head).status_code == 201
+    r = client.post(  # a skip is no answer to learn from
+        "/api/jobs",
+        json={"kind": "train", "algo": "pref", "dataset_id": ds["id"], "preference_campaign_id": pairs["id"]},
+    )
+    assert r.status_code == 422 and "has no preference answers" in r.text
+    assert len(client.get("/api/jobs").json()) == 2  # the airl and the labelled phirl job only
+
+
 def test_campaign_screen_settings_and_missing_clips(client: TestClient, demo_file: Path) -> None:
     ds = _register(client, demo_file)
     i1, _ = add_user(client, "s1")

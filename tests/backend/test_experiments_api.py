@@ -25,6 +25,14 @@ def _seed(client: TestClient, demo_file: Path) -> tuple[int, int, int]:
     base = {"dataset_id": ds["id"], "fraction": 0.5, "seed": 0, "members": [who["id"]]}
     progress = client.post("/api/campaigns", json={"name": "p", **base}).json()
     prefs = client.post("/api/campaigns", json={"name": "q", "mode": "preference", "pairs": 4, **base}).json()
+    # a label and an answer, so that the runs have something to take (else the grid is refused)
+    head = {"Authorization": f"Bearer {who['token']}"}
+    item = client.get("/api/queue/next", params={"campaign_id": progress["id"]}, headers=head).json()
+    label = {"segment_id": item["segment"]["id"], "campaign_id": progress["id"], "value": 30}
+    client.post("/api/labels/progress", json=label, headers=head).raise_for_status()
+    pair = client.get("/api/queue/next-pair", params={"campaign_id": prefs["id"]}, headers=head).json()
+    answer = {"pair_id": pair["pair_id"], "choice": "left"}
+    client.post("/api/labels/preference", json=answer, headers=head).raise_for_status()
     return ds["id"], progress["id"], prefs["id"]
 
 

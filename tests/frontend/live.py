@@ -41,6 +41,13 @@ class LiveServer:
         """An API client with the annotator's token."""
         return httpx.Client(base_url=self.url, headers={"Authorization": f"Bearer {self.annotator_token}"})
 
+    def label_one(self, value: float = 40.0) -> None:
+        """The annotator labels the seeded campaign's next segment (a job needs labels to take)."""
+        with self.as_annotator() as client:
+            item = client.get("/api/queue/next", params={"campaign_id": self.campaign_id}).json()
+            body = {"segment_id": item["segment"]["id"], "campaign_id": self.campaign_id, "value": value}
+            client.post("/api/labels/progress", json=body).raise_for_status()
+
 
 def free_port() -> int:
     """A TCP port nobody listens on now."""

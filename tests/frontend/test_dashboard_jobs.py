@@ -93,6 +93,7 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         form.get_by_label("Labelled by").select_option("human")
         form.get_by_role("button", name="Submit job").click()
         page.get_by_text("phirl option").wait_for()
+        live_server.label_one()  # a phirl job takes the campaign's labels: it needs one
         form.get_by_label("Algorithm").select_option("phirl")
         form.get_by_label("Labels from campaign").select_option(str(live_server.campaign_id))
         form.get_by_label("At most, in all (0: no limit)").fill("8")

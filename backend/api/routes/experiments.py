@@ -12,7 +12,7 @@ from sqlalchemy.orm import selectinload
 
 from backend.api.deps import PageDep, PathId, Researcher, SessionDep, SettingsDep
 from backend.api.routes.datasets import get_or_404, ready_dataset
-from backend.api.routes.jobs import check_campaigns
+from backend.api.routes.jobs import check_campaigns, check_labels
 from backend.api.schemas import ExperimentAccepted, ExperimentCreate, ExperimentOut
 from backend.db.models import Experiment, JobKind
 from backend.services import experiments as svc
@@ -62,6 +62,12 @@ def submit_experiment(
         svc.check_seeds(body, planned, demo_seeds)
     except svc.ExperimentError as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, exc.errors) from exc
+    checked = set()
+    for p in planned:  # a run whose campaign has no labels it would take: the whole grid is refused
+        key = (p.spec.algo, p.spec.campaign_id, p.spec.preference_campaign_id, str(p.spec.sources))
+        if key not in checked:
+            checked.add(key)
+            check_labels(session, p.spec)
     experiment = Experiment(name=body.name, spec=body.model_dump(mode="json"), created_by=who.id)
     session.add(experiment)
     session.flush()

@@ -98,6 +98,29 @@ def check_campaigns(
             )
 
 
+def check_labels(session: SessionDep, body: TrainJob | TuneJob) -> None:
+    """422 when a campaign the job needs has nothing the job would take (the worker would fail)."""
+    from backend.services.labels import count_training_labels
+    from backend.services.preferences import count_answers
+    from phirl.algos import NEEDS_PROGRESS
+
+    sources = [s.value for s in body.sources]
+    progress = body.campaign_id if body.algo in NEEDS_PROGRESS else None
+    if progress is not None and not count_training_labels(session, progress, body.sources, body.annotators):
+        who = f" by annotators {body.annotators}" if body.annotators is not None else ""
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            f"campaign {progress} has no progress labels from sources {sources}{who}: "
+            "label its segments first (the seeded demo campaign: `phirl seed --simulated-labels`)",
+        )
+    prefs = body.preference_campaign_id
+    if prefs is not None and not count_answers(session, prefs, body.sources):
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            f"campaign {prefs} has no preference answers from sources {sources}: answer its pairs first",
+        )
+
+
 def _check_train_seeds(body: TrainJob, dataset: Dataset) -> None:
     """422 when the job's evaluation seeds overlap the dataset's demo reset seeds or each other."""
     demo_seeds = dataset_reset_seeds(dataset.path)
@@ -145,9 +168,11 @@ def submit_job(
         dataset = ready_dataset(session, body.dataset_id)
         if body.kind == "train":
             check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
+            check_labels(session, body)
             _check_train_seeds(body, dataset)
         elif body.kind == "tune":
             check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
+            check_labels(session, body)
             _check_tune(body, dataset)
     job = create_job(session, JobKind(body.kind), body.model_dump(mode="json"), who)
     try:
