@@ -13,8 +13,9 @@ from typing import Any
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
+from fastapi_offline import FastAPIOffline
 
 from backend.api.guard import RequestGuard
 from backend.api.headers import SecurityHeaders, scrub_access_log
@@ -107,8 +108,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.progress_writer.close()
         app.state.engine.dispose()
 
-    app = FastAPI(
-        title="phirl", version="0.1.0", docs_url="/docs", openapi_url="/openapi.json", lifespan=lifespan
+    # Swagger UI and ReDoc from the package's static copy, not a CDN: /docs works offline.
+    app = FastAPIOffline(
+        title="phirl",
+        version="0.1.0",
+        docs_url="/docs",
+        redoc_url=None,  # ReDoc's bundle fetches its logo from a CDN: /docs alone
+        openapi_url="/openapi.json",
+        favicon_url="/favicon.svg",
+        lifespan=lifespan,
     )
     engine = make_engine(settings.resolved_database_url, settings.sqlite_synchronous)
     app.add_exception_handler(RequestValidationError, _validation_error)
@@ -141,6 +149,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (datasets, annotators, campaigns, labels, preferences, media, jobs, experiments):
         api.include_router(module.router)
     app.include_router(api)
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> RedirectResponse:
+        """Browsers ask for it whatever the page says; the app's icon is an SVG."""
+        return RedirectResponse("/favicon.svg", status_code=301)
+
     if FRONTEND.is_dir():  # the browser app: plain ES modules and CSS, no build step
         app.mount("/", StaticFiles(directory=FRONTEND, html=True), name="frontend")
     return app

@@ -2,8 +2,9 @@
 
 The browser app is plain ES modules from this origin with no inline script or style, so its
 Content-Security-Policy allows only ``'self'`` (plus ``blob:`` for the clips and posters the app
-fetches with its token into object URLs). FastAPI's ``/docs`` page loads Swagger UI from a CDN
-with an inline bootstrap script; it gets a policy that allows exactly that and nothing else.
+fetches with its token into object URLs). The ``/docs`` page loads Swagger UI from this origin
+(``fastapi-offline``'s copy) with an inline bootstrap script; it gets a policy that allows exactly
+that and nothing else.
 """
 
 from __future__ import annotations
@@ -18,13 +19,10 @@ APP_CSP = (
     "default-src 'self'; img-src 'self' blob: data:; media-src 'self' blob:; object-src 'none'; "
     "base-uri 'none'; frame-ancestors 'none'; form-action 'self'"
 )
-#: FastAPI's interactive docs (Swagger UI from jsDelivr, an inline script that starts it).
+#: The interactive docs (Swagger UI from this origin, an inline script that starts it).
 DOCS_CSP = (
-    "default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-    "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
-    "font-src https://fonts.gstatic.com; worker-src blob:; "
-    "img-src 'self' data: https://fastapi.tiangolo.com https://cdn.redoc.ly; "
-    "object-src 'none'; base-uri 'none'; frame-ancestors 'none'"
+    "default-src 'self'; script-src 'self' 'unsafe-inline'; style-src 'self' 'unsafe-inline'; "
+    "worker-src blob:; img-src 'self' data:; object-src 'none'; base-uri 'none'; frame-ancestors 'none'"
 )
 _COMMON = [
     (b"x-content-type-options", b"nosniff"),
@@ -33,7 +31,7 @@ _COMMON = [
     (b"referrer-policy", b"no-referrer"),
 ]
 #: FastAPI's docs pages, exactly (a prefix would cover any path that starts so).
-_DOCS = frozenset({"/docs", "/docs/oauth2-redirect", "/redoc"})
+_DOCS = frozenset({"/docs", "/docs/oauth2-redirect"})
 
 
 class SecurityHeaders:

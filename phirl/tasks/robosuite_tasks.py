@@ -21,6 +21,7 @@ robosuite is imported lazily: the rest of the library works without the ``sim`` 
 from __future__ import annotations
 
 import copy
+import logging
 import os
 import warnings
 from typing import Any, ClassVar
@@ -52,6 +53,36 @@ DEFAULT_ENV_KWARGS: dict[str, Any] = {
     "reward_shaping": True,
     "hard_reset": False,
 }
+
+
+class _OnceEach(logging.Filter):
+    """Lets each distinct log message through once per process.
+
+    robosuite warns about every controller part the robot lacks each time an env is built (about
+    twenty identical lines per env); a training run builds many envs.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: set[tuple[str, int, str]] = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        key = (record.pathname, record.lineno, record.getMessage())
+        if key in self.seen:
+            return False
+        self.seen.add(key)
+        return True
+
+
+#: Installed on robosuite's logger by :func:`quiet_robosuite_repeats`.
+ONCE_EACH = _OnceEach()
+
+
+def quiet_robosuite_repeats() -> None:
+    """Show each of robosuite's log messages once per process (idempotent)."""
+    logger = logging.getLogger("robosuite_logs")
+    if ONCE_EACH not in logger.filters:
+        logger.addFilter(ONCE_EACH)
 
 
 def default_controller_config() -> dict[str, Any]:
@@ -112,6 +143,7 @@ class RobosuiteTaskEnv(gym.Env):
     ) -> None:
         import robosuite
 
+        quiet_robosuite_repeats()
         if env_name not in ROBOSUITE_ENVS.values():
             raise ValueError(
                 f"unsupported robosuite env {env_name!r}: use one of {sorted(ROBOSUITE_ENVS.values())}"

@@ -73,3 +73,19 @@ def test_an_old_query_link_still_signs_in_and_the_access_log_hides_it() -> None:
     )
     ScrubTokens().filter(record)
     assert record.getMessage() == '127.0.0.1:5 - "GET /?campaign=2&token=***&x=1 HTTP/1.1" 200'
+
+
+def test_the_api_docs_render_offline_under_their_policy(strict_page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    # issue 19, 4: /docs was blank without internet (Swagger UI came from a CDN)
+    page = strict_page
+    hosts: set[str] = set()
+    page.on("request", lambda r: hosts.add(urlparse(r.url).netloc))
+    page.add_init_script(WATCH_CSP)
+    page.goto(f"{live_server.url}/docs")
+    page.locator(".opblock").first.wait_for(timeout=30_000)  # operations drawn from /openapi.json
+    assert page.locator(".opblock").count() > 40
+    assert page.get_by_text("/api/jobs").first.is_visible()
+    page.get_by_role("button", name="POST /api/jobs").first.click()  # an operation opens
+    page.get_by_text("Queue a training, rendering or evaluation job").first.wait_for()
+    assert page.evaluate("window.__csp") == []
+    assert hosts == {urlparse(live_server.url).netloc}  # nothing from any other host

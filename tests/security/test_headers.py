@@ -25,4 +25,10 @@ def test_every_answer_carries_the_headers(client: TestClient) -> None:
         assert h["referrer-policy"] == "no-referrer", name
     docs = client.get("/docs")
     assert docs.status_code == 200 and docs.headers["content-security-policy"] == DOCS_CSP
-    assert "cdn.jsdelivr.net" in docs.text  # what that policy allows is what the page loads
+    # everything the page loads is this origin's (issue 19, 4: /docs was blank without internet)
+    assert "/static-offline-docs/swagger-ui-bundle.js" in docs.text and "https://" not in docs.text
+    assert client.get("/static-offline-docs/swagger-ui-bundle.js").status_code == 200
+    assert client.get("/redoc").status_code == 404  # ReDoc's bundle fetches its logo from a CDN
+    icon = client.get("/favicon.ico", follow_redirects=False)  # asked for by every browser
+    assert icon.status_code == 301 and icon.headers["location"] == "/favicon.svg"
+    assert client.get("/favicon.ico").headers["content-type"].startswith("image/svg+xml")

@@ -90,3 +90,29 @@ def test_old_controller_configs_are_converted() -> None:
     new = normalise_controller_config(old, ["Panda"])
     assert new["body_parts"]["right"]["type"] == "OSC_POSE"
     assert new["body_parts"]["right"]["gripper"] == {"type": "GRIP"}
+
+
+def test_robosuite_s_repeated_warnings_show_once() -> None:
+    import logging
+
+    from phirl.tasks.robosuite_tasks import ONCE_EACH
+
+    ONCE_EACH.seen.clear()  # as in a fresh process
+    records: list[logging.LogRecord] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            records.append(record)
+
+    logger = logging.getLogger("robosuite_logs")
+    keep = Keep()
+    logger.addHandler(keep)
+    try:
+        for _ in range(3):
+            make_env("lift", horizon=5).close()
+    finally:
+        logger.removeHandler(keep)
+    controller = [r.getMessage() for r in records if "does not have this component" in r.getMessage()]
+    assert controller and len(controller) == len(set(controller))  # each part's warning, once
+    # a message robosuite gives once per env would have come three times
+    assert len(controller) == len({m.split('"')[1] for m in controller})
