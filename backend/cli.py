@@ -12,6 +12,7 @@ from typing import Annotated, Any
 import typer
 from tqdm import tqdm
 
+from backend.cli_accounts import accounts_app
 from phirl.cli import IMPORT_HOOKS, app, console
 
 
@@ -38,6 +39,8 @@ def _register_in_database(result: Any, data_dir: Path) -> str | None:
 
 
 IMPORT_HOOKS.append(_register_in_database)
+
+app.add_typer(accounts_app, name="accounts")
 
 db_app = typer.Typer(help="The service's database (Alembic migrations).", no_args_is_help=True)
 app.add_typer(db_app, name="db")
@@ -103,7 +106,9 @@ def seed(
     with session_scope(factory) as session:
         made = bootstrap_admin(session, settings.admin_token)
         if made is not None and not settings.admin_token:
-            console.print(f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]")
+            console.print(
+                f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]", soft_wrap=True
+            )
         admin = session.scalar(select(Annotator).where(Annotator.role == Role.admin).order_by(Annotator.id))
         assert admin is not None
         if session.scalar(select(Dataset).where(Dataset.name == "demo-fastlift-mh")) is None:
@@ -138,7 +143,10 @@ def seed(
             console.print(
                 f"seeded dataset 'demo-fastlift-mh' ({demos} demos, clips), progress campaign {campaign.id}"
             )
-            console.print(f"annotate in the browser (link shown once): [bold]{url}/#token={token}[/bold]")
+            console.print(
+                f"annotate in the browser (link shown once): [bold]{url}/#token={token}[/bold]",
+                soft_wrap=True,
+            )
         else:
             console.print("demo dataset already seeded")
         if simulated_labels:
@@ -243,7 +251,9 @@ def api(
     ) as session:
         made = bootstrap_admin(session, settings.admin_token)
     if made is not None and not settings.admin_token:
-        console.print(f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]")
+        console.print(
+            f"created the first admin; its token (shown once): [bold]{made[1]}[/bold]", soft_wrap=True
+        )
     console.print(
         f"phirl on http://{host}:{port}/ (annotate), http://{host}:{port}/dashboard.html (researchers), "
         f"API http://{host}:{port}/api (docs: /docs)"

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
+from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, func, select
 from typer.testing import CliRunner
 
 from backend.cli import app
 from backend.core.config import get_settings
 from backend.db.models import Annotator, Campaign, Dataset, Demo, ProgressLabel, Segment, Source
+from backend.main import create_app
 from phirl.demos.hdf5 import read_dataset
 from phirl.tasks import resolve_task
 
@@ -72,3 +75,57 @@ def test_upgrade_seed_import(env: Path, demo_file: Path) -> None:
     r = runner.invoke(app, ["demos", "import", str(demo_file), "--name", "fl", "--force"])
     assert r.exit_code == 0 and "already has a dataset named 'fl'" in r.output
     assert runner.invoke(app, ["db", "downgrade"]).exit_code == 0
+
+
+def _token(output: str) -> str:
+    """The token a command printed (one unbroken word, whatever the terminal's width)."""
+    match = re.search(r"shown once\): (phirl_\S+)", output)
+    assert match, output
+    return match.group(1)
+
+
+def test_accounts_from_the_server_s_machine(env: Path) -> None:
+    # issue 19, 3: a lost admin token could not be recovered; people had to be added with curl
+    runner = CliRunner()
+    r = runner.invoke(app, ["accounts", "list"])
+    assert r.exit_code == 2 and "phirl db upgrade" in r.output  # no database yet: what to do
+    assert runner.invoke(app, ["db", "upgrade"]).exit_code == 0
+    first = runner.invoke(app, ["seed", "--demos", "4"])
+    lost = _token(first.output)  # the admin's first token, say lost
+    added = runner.invoke(app, ["accounts", "add", "ann", "--url", "http://lab:9000"])
+    assert added.exit_code == 0, added.output
+    ann = _token(added.output)
+    assert f"http://lab:9000/#token={ann}" in added.output  # the annotator's screen
+    boss = runner.invoke(app, ["accounts", "add", "boss", "--role", "researcher"])
+    assert f"http://127.0.0.1:8000/dashboard.html#token={_token(boss.output)}" in boss.output
+    recovered = runner.invoke(app, ["accounts", "token", "admin", "--expires-in-days", "7"])
+    assert recovered.exit_code == 0 and "valid until" in recovered.output
+    refused = {
+        ("accounts", "add", "ann"): "an account named 'ann' exists",
+        ("accounts", "add", "x", "--role", "boss"): "role must be one of",
+        ("accounts", "add", "tab\there"): "printable",
+        ("accounts", "token", "nobody"): "no account named 'nobody'",
+        ("accounts", "revoke", "nobody"): "no account named 'nobody'",
+    }
+    for args, message in refused.items():
+        r = runner.invoke(app, list(args))
+        assert r.exit_code == 2 and message in r.output, (args, r.output)
+    with TestClient(create_app(get_settings())) as client:
+
+        def who(token: str) -> object:
+            r = client.get("/api/me", headers={"Authorization": f"Bearer {token}"})
+            return r.json()["name"] if r.status_code == 200 else r.status_code
+
+        assert who(_token(recovered.output)) == "admin" and who(lost) == "admin"
+        assert who(ann) == "ann" and who(_token(boss.output)) == "boss"
+        revoked = runner.invoke(app, ["accounts", "revoke", "ann"])
+        assert revoked.exit_code == 0 and "revoked 1 token of 'ann'" in revoked.output
+        assert who(ann) == 401
+    listed = runner.invoke(app, ["accounts", "list"]).output
+    lines = [line for line in listed.splitlines() if line.count("│") > 5]
+    cells = [[c.strip() for c in line.split("│")[1:-1]] for line in lines]
+    rows = {c[1]: c for c in cells}  # id, name, role, active, tokens in use, campaigns
+    assert set(rows) == {"admin", "demo-annotator", "ann", "boss"}
+    assert rows["ann"][2:5] == ["annotator", "yes", "0"]  # no token in use after the revoke
+    assert rows["admin"][4] == "2"  # the lost one and the recovered one
+    assert rows["demo-annotator"][5] == "1" and rows["boss"][2] == "researcher"
