@@ -645,6 +645,31 @@ def demo(
     write_labels(labels_dir, [ann.annotate(d, progress_from_state, rng) for d in ds.demos])
     console.print(f"[bold]3/3[/bold] training PHIRL for {steps} steps")
     train(demos=demos_path, out=out / "phirl", labels=labels_dir, steps=steps, eval_episodes=20)
+    _explain_demo(out, steps)
+
+
+def _explain_demo(out: Path, steps: int) -> None:
+    """What the demo's run shows: the learned reward against true progress on unseen scenes."""
+    import json
+
+    from phirl.demos.generate import generate_fastlift
+    from phirl.reward_quality import progress_correlation, true_progress
+
+    held = generate_fastlift("mh", 20, seed=5000)  # reset seeds 5000..5019: not the demos' 0..59
+    truth = true_progress(held, "fastlift")
+    learned = progress_correlation(out / "phirl", held, truth)
+    summary = json.loads((out / "phirl" / "summary.json").read_text())
+    console.print(
+        "\n[bold]What this shows[/bold]: a smoke run of the pipeline (demos, labels, PHIRL, "
+        "evaluation), too short for the policy to learn to lift. The study's PHIRL runs (300,000 steps, "
+        "demos from PPO experts) end at 41% success on average, half the seeds lifting (docs/RESULTS.md).\n"
+        f"- the learned reward g on 20 held-out demos from new scenes: Spearman with the task's true "
+        f"progress {learned['pooled']:.2f} over all frames, {learned['per_demo_median']:.2f} within "
+        "demos (1 = ranks states exactly as progress does, 0 = unrelated)\n"
+        f"- the policy after {steps:,} steps: {summary['eval_success']:.0%} success, return "
+        f"{summary['eval_return']:.1f} over {summary['eval_episodes']} episodes",
+        soft_wrap=True,
+    )
 
 
 @experiment_app.command("run")

@@ -208,3 +208,19 @@ def test_simulate_a_panel_of_annotators_who_differ(tmp_path: Path) -> None:
         app, ["labels", "simulate", "--demos", str(demos), "--out", str(labels), "--panel", "-1"]
     )
     assert bad.exit_code == 2
+
+
+def test_the_demo_says_what_it_shows(tmp_path: Path) -> None:
+    # issue 19, 5: `make demo` ended at 0% success and said nothing of what to expect
+    from phirl.demos.generate import generate_fastlift
+    from phirl.reward_quality import progress_correlation, true_progress
+
+    r = CliRunner().invoke(app, ["demo", "--out", str(tmp_path), "--steps", "2048"])
+    assert r.exit_code == 0, r.output
+    said = " ".join(r.output.split())
+    assert "What this shows" in said and "smoke run" in said
+    held = generate_fastlift("mh", 20, seed=5000)
+    got = progress_correlation(tmp_path / "phirl", held, true_progress(held, "fastlift"))
+    assert f"true progress {got['pooled']:.2f} over all frames, {got['per_demo_median']:.2f} within" in said
+    summary = json.loads((tmp_path / "phirl" / "summary.json").read_text())
+    assert f"{summary['eval_success']:.0%} success, return {summary['eval_return']:.1f}" in said
