@@ -320,6 +320,9 @@ class LabelImport(BaseModel):
         description="Whose labels these are (created as an annotator if new).",
     )
     source: Source = Source.human
+    #: The progress campaign of the dataset the labels join (so that training jobs take them);
+    #: None: no campaign (export and agreement only).
+    campaign_id: Id | None = None
 
     @model_validator(mode="after")
     def _one_input(self) -> LabelImport:
@@ -332,8 +335,12 @@ class ImportOut(BaseModel):
     """What an import stored."""
 
     demos: int
+    #: Labels stored by this import.
     labels: int
+    #: Labels of the file that were stored already (an import repeated adds nothing).
+    already: int = 0
     annotator_id: int
+    campaign_id: int | None = None
 
 
 # -- jobs ------------------------------------------------------------------------------------------

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
@@ -24,10 +25,11 @@ from backend.db.models import (
 from phirl.demos.hdf5 import demo_sort_key
 from phirl.labels.progress import DemoProgress
 from phirl.labels.progress import Segment as LabelSegment
+from phirl.labels.reference_json import LabelFormatError
 
 
-class LabelImportError(ValueError):
-    """Labels that do not fit the dataset (unknown demos, frames past a demo's end)."""
+class LabelImportError(LabelFormatError):
+    """Labels that do not fit the dataset or campaign; ``problems`` lists every one."""
 
 
 def add_progress_label(
@@ -101,6 +103,16 @@ def undo_progress_label(label: ProgressLabel) -> None:
     label.deleted_at = utcnow()
 
 
+@dataclass
+class ImportResult:
+    """What :func:`import_reference` did."""
+
+    #: Labels stored.
+    added: int
+    #: Labels the file has that were stored already (same annotator, campaign, segment, value).
+    already: int
+
+
 def import_reference(
     session: Session,
     dataset: Dataset,
@@ -108,52 +120,92 @@ def import_reference(
     annotator: Annotator,
     source: Source = Source.human,
     by: Annotator | None = None,
-) -> int:
-    """Store reference-format labels for ``dataset`` as ``annotator``'s; returns the label count.
+    campaign: Campaign | None = None,
+) -> ImportResult:
+    """Store reference-format labels for ``dataset`` as ``annotator``'s, in ``campaign`` if given.
 
     ``by``: who imported them, recorded in each label's history when it is not ``annotator``.
-
-    Segments with the file's own boundaries are added where the dataset lacks them. Everything is
-    checked before anything is added; the caller's transaction makes the import all or nothing.
+    Importing the same labels again adds nothing: a label the annotator already has, live, on
+    the same segment of the same campaign with the same value is counted in ``already``; one
+    with another value is a conflict. Segments with the file's own boundaries are added where
+    the dataset lacks them. Everything is checked first, and :class:`LabelImportError` lists every
+    problem (demos not in the dataset or the campaign, frames past a demo's end, conflicts); the
+    caller's transaction makes the import all or nothing.
     """
     demos = {d.name: d for d in session.scalars(select(Demo).where(Demo.dataset_id == dataset.id))}
+    problems: list[str] = []
     unknown = sorted(set(labels) - set(demos), key=demo_sort_key)
     if unknown:
         shown = ", ".join(unknown[:5]) + (" ..." if len(unknown) > 5 else "")
-        raise LabelImportError(f"{len(unknown)} demos are not in dataset {dataset.name!r}: {shown}")
+        problems.append(f"{len(unknown)} demos are not in dataset {dataset.name!r}: {shown}")
+    if campaign is not None:
+        chosen = {d.name for d in campaign.demos}
+        outside = sorted((set(labels) & set(demos)) - chosen, key=demo_sort_key)
+        if outside:
+            shown = ", ".join(outside[:5]) + (" ..." if len(outside) > 5 else "")
+            problems.append(f"{len(outside)} demos are not in campaign {campaign.id}: {shown}")
+    stored = {
+        label.segment_id: label
+        for label in session.scalars(
+            select(ProgressLabel)
+            .join(Segment, Segment.id == ProgressLabel.segment_id)
+            .join(Demo, Demo.id == Segment.demo_id)
+            .where(
+                Demo.dataset_id == dataset.id,
+                ProgressLabel.annotator_id == annotator.id,
+                ProgressLabel.campaign_id == (campaign.id if campaign is not None else None),
+                ProgressLabel.deleted_at.is_(None),
+            )
+        )
+    }
+    plan: list[tuple[Demo, Segment | None, LabelSegment]] = []
+    already = 0
     for name, progress in labels.items():
-        last = demos[name].length - 1
+        if name not in demos:
+            continue
+        demo = demos[name]
+        last = demo.length - 1
+        existing = {(s.start_frame, s.end_frame): s for s in demo.segments}
         for i, seg in enumerate(progress.segments):
             if seg.end_step > last:
-                raise LabelImportError(
+                problems.append(
                     f"{name}: segment {i} ends at frame {seg.end_step}, past the demo's last frame {last}"
                 )
-    count = 0
-    for name, progress in labels.items():
-        demo = demos[name]
-        existing = {(s.start_frame, s.end_frame): s for s in demo.segments}
-        for seg in progress.segments:
+                continue
             segment = existing.get((seg.start_step, seg.end_step))
-            if segment is None:
-                segment = Segment(demo_id=demo.id, start_frame=seg.start_step, end_frame=seg.end_step)
-                session.add(segment)
-                session.flush()
-                existing[(seg.start_step, seg.end_step)] = segment
-            add_progress_label(
-                session,
-                segment,
-                annotator,
-                seg.end_progress,
-                source=source,
-                start_value=seg.start_progress,
-                by=by if by is not None and by.id != annotator.id else None,
-            )
-            count += 1
-    return count
+            label = stored.get(segment.id) if segment is not None else None
+            if label is None:
+                plan.append((demo, segment, seg))
+            elif label.value == seg.end_progress:
+                already += 1
+            else:
+                problems.append(
+                    f"{name}: segment {i} (frames {seg.start_step}-{seg.end_step}) already has "
+                    f"{label.value:g} from {annotator.name!r} (label {label.id}); the file says "
+                    f"{seg.end_progress:g} (edit that label instead)"
+                )
+    if problems:
+        raise LabelImportError(problems)
+    for demo, segment, seg in plan:
+        if segment is None:
+            segment = Segment(demo_id=demo.id, start_frame=seg.start_step, end_frame=seg.end_step)
+            session.add(segment)
+            session.flush()
+        add_progress_label(
+            session,
+            segment,
+            annotator,
+            seg.end_progress,
+            campaign_id=campaign.id if campaign is not None else None,
+            source=source,
+            start_value=seg.start_progress,
+            by=by if by is not None and by.id != annotator.id else None,
+        )
+    return ImportResult(added=len(plan), already=already)
 
 
 def _live_labels(
-    session: Session, dataset: Dataset, annotator_id: int | None
+    session: Session, dataset: Dataset, annotator_id: int | None, campaign_id: int | None = None
 ) -> list[tuple[Demo, Segment, ProgressLabel]]:
     query = (
         select(Demo, Segment, ProgressLabel)
@@ -164,19 +216,45 @@ def _live_labels(
     )
     if annotator_id is not None:
         query = query.where(ProgressLabel.annotator_id == annotator_id)
+    if campaign_id is not None:
+        query = query.where(ProgressLabel.campaign_id == campaign_id)
     return [tuple(row) for row in session.execute(query)]  # type: ignore[misc]
 
 
-def export_reference(
-    session: Session, dataset: Dataset, annotator_id: int | None = None
-) -> dict[str, DemoProgress]:
-    """The live labels per demo in the reference format (one annotator's, or everyone's).
+class MixedExportError(ValueError):
+    """A reference export would mix annotators, or one annotator's overlapping segmentations."""
 
-    A segment's ``start_progress`` is the value given for it (imports) or else the previous
-    segment's end value (0 before the first).
+
+def export_reference(
+    session: Session, dataset: Dataset, annotator_id: int | None = None, campaign_id: int | None = None
+) -> dict[str, DemoProgress]:
+    """One annotator's live labels per demo in the reference format (of one campaign, if given).
+
+    The reference format is one person's labels on one segmentation of each demo, so
+    :class:`MixedExportError` says what to choose when the selection holds several annotators'
+    labels, or one annotator's on overlapping segments (two campaigns, or a campaign and an
+    import, over the same demo). A segment's ``start_progress`` is the value given for it
+    (imports) or else the previous segment's end value (0 before the first).
     """
+    rows = _live_labels(session, dataset, annotator_id, campaign_id)
+    annotators = sorted({label.annotator_id for _d, _s, label in rows})
+    if len(annotators) > 1:
+        raise MixedExportError(
+            f"labels of {len(annotators)} annotators (ids {', '.join(map(str, annotators[:10]))}): "
+            "the reference format holds one person's; choose one with annotator_id (CSV has them all)"
+        )
+    last_end: dict[int, tuple[int, int | None]] = {}
+    for demo, segment, label in rows:
+        seen = last_end.get(demo.id)
+        if seen is not None and segment.start_frame < seen[0]:
+            campaigns = sorted({str(seen[1]), str(label.campaign_id)})
+            raise MixedExportError(
+                f"{demo.name}: labels on overlapping segments (campaigns {', '.join(campaigns)}; "
+                "None: imported into no campaign): choose one with campaign_id"
+            )
+        last_end[demo.id] = (max(segment.end_frame, seen[0] if seen else 0), label.campaign_id)
     out: dict[str, DemoProgress] = {}
-    for demo, segment, label in _live_labels(session, dataset, annotator_id):
+    for demo, segment, label in rows:
         progress = out.setdefault(demo.name, DemoProgress(demo=demo.name, segments=[]))
         previous = progress.segments[-1].end_progress if progress.segments else 0.0
         start = label.start_value if label.start_value is not None else previous
@@ -193,16 +271,19 @@ CSV_FIELDS = (
     "annotator",
     "source",
     "label_id",
+    "campaign_id",
 )
 
 
-def export_csv(session: Session, dataset: Dataset, annotator_id: int | None = None) -> str:
-    """Every live label as one CSV row."""
+def export_csv(
+    session: Session, dataset: Dataset, annotator_id: int | None = None, campaign_id: int | None = None
+) -> str:
+    """Every live label (of one annotator, one campaign, if given) as one CSV row."""
     names = {a.id: a.name for a in session.scalars(select(Annotator))}
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(CSV_FIELDS)
-    for demo, segment, label in _live_labels(session, dataset, annotator_id):
+    for demo, segment, label in _live_labels(session, dataset, annotator_id, campaign_id):
         writer.writerow(
             [
                 demo.name,
@@ -213,6 +294,7 @@ def export_csv(session: Session, dataset: Dataset, annotator_id: int | None = No
                 names.get(label.annotator_id, ""),
                 label.source.value,
                 label.id,
+                "" if label.campaign_id is None else label.campaign_id,
             ]
         )
     return buf.getvalue()

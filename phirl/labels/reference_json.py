@@ -6,8 +6,9 @@ One JSON list per demo, in a file named after the demo (``demo_N.json``), one ob
 
 Known quirks, all accepted: segment counts vary per demo; a segment's ``start_progress`` may differ
 from the previous ``end_progress`` (hand edits); progress may decrease. Malformed files (not a list,
-a missing or non-numeric field, progress outside 0-100, negative or reversed steps) are rejected
-with a message naming the file and the segment.
+a missing or non-numeric field, progress outside 0-100, negative or reversed steps, segments that
+overlap) are rejected with a message naming the file and the segment, every problem of a set of
+files at once (:class:`LabelFormatError`'s ``problems``), so that one reading fixes them all.
 """
 
 from __future__ import annotations
@@ -26,7 +27,20 @@ FIELDS = ("start_step", "end_step", "start_progress", "end_progress")
 
 
 class LabelFormatError(ValueError):
-    """A label file does not follow the reference format; the message says where and why."""
+    """Label files do not follow the reference format; every problem says where and why.
+
+    ``problems`` lists them all; the message shows the first :data:`SHOWN` and how many more.
+    """
+
+    #: Problems the message shows (``problems`` has all of them).
+    SHOWN = 20
+
+    def __init__(self, problems: str | list[str]) -> None:
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        shown = self.problems[: self.SHOWN]
+        more = len(self.problems) - len(shown)
+        text = "; ".join(shown) + (f"; and {more} more" if more else "")
+        super().__init__(text if len(self.problems) == 1 else f"{len(self.problems)} problems: {text}")
 
 
 @dataclass
@@ -72,29 +86,67 @@ def _number(value: object, where: str, name: str) -> float:
     return number
 
 
+def _segment(item: object, at: str) -> Segment:
+    """One segment object, checked (the first thing wrong with it raises)."""
+    if not isinstance(item, dict):
+        raise LabelFormatError(f"{at}: expected an object, got {type(item).__name__}")
+    missing = [k for k in FIELDS if k not in item]
+    if missing:
+        raise LabelFormatError(f"{at}: missing {', '.join(missing)}")
+    start, end = (_number(item[k], at, k) for k in ("start_step", "end_step"))
+    if start != int(start) or end != int(end) or start < 0 or end < start or end > MAX_STEP:
+        raise LabelFormatError(
+            f"{at}: steps must be whole numbers with 0 <= start_step <= end_step <= {MAX_STEP}"
+        )
+    p0, p1 = (_number(item[k], at, k) for k in ("start_progress", "end_progress"))
+    for name, p in (("start_progress", p0), ("end_progress", p1)):
+        if not 0.0 <= p <= 100.0:
+            raise LabelFormatError(f"{at}: '{name}' must be within 0-100, got {p}")
+    return Segment(int(start), int(end), p0, p1)
+
+
 def parse_segments(payload: object, where: str) -> list[Segment]:
-    """Validate one demo's JSON payload and return its segments."""
+    """Validate one demo's JSON payload and return its segments.
+
+    Raises :class:`LabelFormatError` listing every bad segment (and every overlap) of the demo.
+    """
     if not isinstance(payload, list) or not payload:
         raise LabelFormatError(f"{where}: expected a non-empty JSON list of segments")
-    segments = []
+    segments: list[Segment] = []
+    problems: list[str] = []
+    previous: Segment | None = None
     for i, item in enumerate(payload):
         at = f"{where}: segment {i}"
-        if not isinstance(item, dict):
-            raise LabelFormatError(f"{at}: expected an object, got {type(item).__name__}")
-        missing = [k for k in FIELDS if k not in item]
-        if missing:
-            raise LabelFormatError(f"{at}: missing {', '.join(missing)}")
-        start, end = (_number(item[k], at, k) for k in ("start_step", "end_step"))
-        if start != int(start) or end != int(end) or start < 0 or end < start or end > MAX_STEP:
-            raise LabelFormatError(
-                f"{at}: steps must be whole numbers with 0 <= start_step <= end_step <= {MAX_STEP}"
+        try:
+            segment = _segment(item, at)
+        except LabelFormatError as exc:
+            problems.extend(exc.problems)
+            previous = None
+            continue
+        if previous is not None and segment.start_step < previous.end_step:
+            problems.append(
+                f"{at}: starts at step {segment.start_step}, before segment {i - 1} ends "
+                f"({previous.end_step}); segments must not overlap"
             )
-        p0, p1 = (_number(item[k], at, k) for k in ("start_progress", "end_progress"))
-        for name, p in (("start_progress", p0), ("end_progress", p1)):
-            if not 0.0 <= p <= 100.0:
-                raise LabelFormatError(f"{at}: '{name}' must be within 0-100, got {p}")
-        segments.append(Segment(int(start), int(end), p0, p1))
+        segments.append(segment)
+        previous = segment
+    if problems:
+        raise LabelFormatError(problems)
     return segments
+
+
+def parse_labels(payloads: dict[str, object], where: str = "labels") -> dict[str, DemoProgress]:
+    """``{demo name: [segments]}`` checked whole: :class:`LabelFormatError` lists every problem."""
+    labels: dict[str, DemoProgress] = {}
+    problems: list[str] = []
+    for name, payload in payloads.items():
+        try:
+            labels[name] = DemoProgress(demo=name, segments=parse_segments(payload, f"{where}[{name!r}]"))
+        except LabelFormatError as exc:
+            problems.extend(exc.problems)
+    if problems:
+        raise LabelFormatError(problems)
+    return labels
 
 
 def read_file(path: str | os.PathLike[str]) -> DemoProgress:
@@ -125,10 +177,17 @@ def read_labels(path: str | os.PathLike[str]) -> tuple[dict[str, DemoProgress], 
         raise LabelFormatError(f"{path}: no such file or directory")
     labels: dict[str, DemoProgress] = {}
     report = ImportReport()
+    problems: list[str] = []
     for file in files:
-        demo = read_file(file)
+        try:
+            demo = read_file(file)
+        except LabelFormatError as exc:  # every file is read, so that all problems are listed
+            problems.extend(exc.problems)
+            continue
         labels[demo.demo] = demo
         report.add(demo)
+    if problems:
+        raise LabelFormatError(problems)
     return labels, report
 
 

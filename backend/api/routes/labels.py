@@ -32,6 +32,7 @@ from backend.api.schemas import (
 )
 from backend.db.models import (
     Annotator,
+    Campaign,
     Dataset,
     Mode,
     ProgressLabel,
@@ -42,14 +43,14 @@ from backend.services.label_writer import ProgressSubmission, ProgressWriter
 from backend.services.labels import (
     LabelGoneError,
     LabelImportError,
+    MixedExportError,
     edit_progress_label,
     export_csv,
     export_reference,
     import_reference,
     undo_progress_label,
 )
-from phirl.labels.progress import DemoProgress
-from phirl.labels.reference_json import LabelFormatError, parse_segments, read_labels, to_payload
+from phirl.labels.reference_json import LabelFormatError, parse_labels, read_labels, to_payload
 
 router = APIRouter(tags=["labels"])
 
@@ -196,10 +197,7 @@ def import_labels(
         if body.path is not None:
             labels, _report = read_labels(server_path(settings, body.path))
         else:
-            labels = {
-                name: DemoProgress(demo=name, segments=parse_segments(payload, f"labels[{name!r}]"))
-                for name, payload in (body.labels or {}).items()
-            }
+            labels = parse_labels(body.labels or {})
     except (LabelFormatError, OSError) as exc:
         raise HTTPException(422, str(exc)) from exc
     if not labels:
@@ -218,11 +216,28 @@ def import_labels(
                 f"{body.annotator_name!r} is a person's account: import as yourself or name a new "
                 "import account",
             )
+    campaign = None
+    if body.campaign_id is not None:
+        campaign = session.get(Campaign, body.campaign_id)
+        if campaign is None:
+            raise HTTPException(status.HTTP_404_NOT_FOUND, f"campaign {body.campaign_id} not found")
+        if campaign.dataset_id != dataset.id or campaign.mode != Mode.progress:
+            raise HTTPException(
+                422, f"campaign {campaign.id} is not a progress campaign of dataset {dataset.id}"
+            )
     try:
-        count = import_reference(session, dataset, labels, owner, source=body.source, by=who)
+        done = import_reference(
+            session, dataset, labels, owner, source=body.source, by=who, campaign=campaign
+        )
     except LabelImportError as exc:
         raise HTTPException(422, str(exc)) from exc
-    return ImportOut(demos=len(labels), labels=count, annotator_id=owner.id)
+    return ImportOut(
+        demos=len(labels),
+        labels=done.added,
+        already=done.already,
+        annotator_id=owner.id,
+        campaign_id=body.campaign_id,
+    )
 
 
 @router.get(
@@ -246,10 +261,22 @@ def export_labels(
     annotator_id: Annotated[
         int | None, Query(ge=1, le=INT_MAX, description="Only this annotator's labels.")
     ] = None,
+    campaign_id: Annotated[
+        int | None, Query(ge=1, le=INT_MAX, description="Only this campaign's labels.")
+    ] = None,
 ) -> JSONResponse | PlainTextResponse:
-    """Live progress labels: reference JSON (``{demo: [segments]}``) or CSV."""
+    """Live progress labels: reference JSON (``{demo: [segments]}``, one annotator's) or CSV (all).
+
+    JSON is one person's labels on one segmentation per demo: 422 naming what to choose
+    (``annotator_id``, ``campaign_id``) when the selection mixes annotators or overlapping segments.
+    """
     dataset = _dataset(session, dataset_id)
     if format == "csv":
-        return PlainTextResponse(export_csv(session, dataset, annotator_id), media_type="text/csv")
-    exported = export_reference(session, dataset, annotator_id)
+        return PlainTextResponse(
+            export_csv(session, dataset, annotator_id, campaign_id), media_type="text/csv"
+        )
+    try:
+        exported = export_reference(session, dataset, annotator_id, campaign_id)
+    except MixedExportError as exc:
+        raise HTTPException(422, str(exc)) from exc
     return JSONResponse({name: to_payload(p) for name, p in exported.items()})

@@ -85,3 +85,26 @@ def test_simulated_labels_follow_the_oracle(mh_dataset) -> None:
     assert labels.segments[-1].end_step == len(demo) - 1
     frames, values = labels.boundaries()
     assert values[-1] == pytest.approx(round(progress_from_state(demo.states[frames[-1]])))
+
+
+def test_every_problem_of_every_file_is_listed_and_overlaps_are_refused(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from phirl.cli import app
+
+    seg = {"start_step": 0, "end_step": 10, "start_progress": 0, "end_progress": 10}
+    (tmp_path / "demo_0.json").write_text(json.dumps([seg, seg | {"start_step": 5, "end_step": 20}]))
+    (tmp_path / "demo_1.json").write_text(json.dumps([seg | {"end_progress": 101}, seg | {"start_step": -1}]))
+    (tmp_path / "demo_2.json").write_text(json.dumps([seg]))  # a good one among them
+    with pytest.raises(LabelFormatError) as caught:
+        read_labels(tmp_path)
+    problems = caught.value.problems
+    assert len(problems) == 3 and str(caught.value).startswith("3 problems: ")
+    assert "demo_0.json: segment 1: starts at step 5, before segment 0 ends (10)" in problems[0]
+    assert "demo_1.json: segment 0: 'end_progress' must be within 0-100" in problems[1]
+    assert "demo_1.json: segment 1: steps must be whole numbers" in problems[2]
+    r = CliRunner().invoke(app, ["labels", "check", str(tmp_path)])
+    assert r.exit_code == 2 and "3 problems" in r.output and "overlap" in " ".join(r.output.split())
+    # a long list is cut in the message, never in ``problems``
+    many = LabelFormatError([f"p{i}" for i in range(30)])
+    assert len(many.problems) == 30 and str(many).endswith("p19; and 10 more")
