@@ -91,9 +91,9 @@ def list_accounts() -> None:
             .where(Token.usable(utcnow()))
             .group_by(Token.annotator_id)
         )
-        tokens = dict(session.execute(live).tuples().all())
+        tokens = dict(session.execute(live).all())
         members = select(CampaignMember.annotator_id, func.count()).group_by(CampaignMember.annotator_id)
-        campaigns = dict(session.execute(members).tuples().all())
+        campaigns = dict(session.execute(members).all())
         table = Table("id", "name", "role", "active", "tokens in use", "campaigns", title="accounts")
         for a in session.scalars(select(Annotator).order_by(Annotator.id)):
             table.add_row(

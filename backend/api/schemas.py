@@ -108,6 +108,19 @@ class AnnotatorOut(ORM):
     active: bool
 
 
+class MemberProgress(BaseModel):
+    """One person's work in one campaign."""
+
+    campaign_id: int
+    annotator_id: int
+    #: A member of the campaign (else: labels there, e.g. imported, without being one).
+    member: bool
+    #: Live labels (progress) or answers other than skips (preference).
+    labelled: int
+    #: The campaign's segments or pairs: the most one person can give.
+    total: int
+
+
 class AnnotatorWithToken(AnnotatorOut):
     """A new account and its token, shown this once."""
 

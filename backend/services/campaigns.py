@@ -130,3 +130,55 @@ def next_pair(
     )
     remaining = session.scalar(select(func.count()).select_from(query.subquery())) or 0
     return session.scalars(query.limit(1)).first(), int(remaining)
+
+
+def member_progress(session: Session) -> list[dict[str, int | bool]]:
+    """Each person's work per campaign: members, and anyone else with labels in it.
+
+    ``labelled``: their live labels (progress campaigns) or answers other than skips (preference
+    campaigns); ``total``: the campaign's segments (the dataset's own ten per chosen demo) or
+    pairs, the most one person can give.
+    """
+    membership = select(CampaignMember.campaign_id, CampaignMember.annotator_id)
+    members = set(session.execute(membership).all())
+    done: dict[tuple[int, int], int] = {}
+    progress = (
+        select(ProgressLabel.campaign_id, ProgressLabel.annotator_id, func.count())
+        .where(ProgressLabel.campaign_id.is_not(None), ProgressLabel.deleted_at.is_(None))
+        .group_by(ProgressLabel.campaign_id, ProgressLabel.annotator_id)
+    )
+    answers = (
+        select(PreferencePair.campaign_id, PreferenceLabel.annotator_id, func.count())
+        .join(PreferencePair, PreferencePair.id == PreferenceLabel.pair_id)
+        .where(PreferenceLabel.deleted_at.is_(None), PreferenceLabel.choice != Choice.skip)
+        .group_by(PreferencePair.campaign_id, PreferenceLabel.annotator_id)
+    )
+    for query in (progress, answers):
+        for campaign_id, annotator_id, count in session.execute(query).all():
+            done[(int(campaign_id), int(annotator_id))] = int(count)
+    segments = (
+        select(CampaignDemo.campaign_id, func.count(Segment.id))
+        .join(Segment, Segment.demo_id == CampaignDemo.demo_id)
+        .where(Segment.index.is_not(None))
+        .group_by(CampaignDemo.campaign_id)
+    )
+    pairs = select(PreferencePair.campaign_id, func.count()).group_by(PreferencePair.campaign_id)
+    modes = dict(session.execute(select(Campaign.id, Campaign.mode)).all())
+    totals = {
+        "progress": dict(session.execute(segments).all()),
+        "preference": dict(session.execute(pairs).all()),
+    }
+    rows = []
+    for campaign_id, annotator_id in sorted(members | set(done)):
+        if campaign_id not in modes:
+            continue
+        rows.append(
+            {
+                "campaign_id": campaign_id,
+                "annotator_id": annotator_id,
+                "member": (campaign_id, annotator_id) in members,
+                "labelled": done.get((campaign_id, annotator_id), 0),
+                "total": int(totals[modes[campaign_id].value].get(campaign_id, 0)),
+            }
+        )
+    return rows

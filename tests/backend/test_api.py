@@ -481,3 +481,40 @@ def test_campaign_instructions_and_their_examples(client: TestClient, demo_file:
     ):
         r = client.post("/api/campaigns", json={**base, **bad})
         assert r.status_code == 422 and said in r.text, (bad, r.text)
+
+
+def test_people_members_by_name_and_each_person_s_progress(client: TestClient, demo_file: Path) -> None:
+    # issue 19, 8: the dashboard's people screen
+    ds = _register(client, demo_file)
+    (a1, h1), (a2, _h2) = add_user(client, "p1"), add_user(client, "p2")
+    _rid, researcher = add_user(client, "res", role="researcher")
+    names = [a["name"] for a in client.get("/api/annotators", headers=researcher).json()]
+    assert {"p1", "p2", "res"} <= set(names)  # researchers see names, to choose members by them
+    camp = _campaign(client, ds["id"], [a1, a2], fraction=2 / 12, k=2)
+    for _ in range(3):
+        item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=h1).json()
+        body = {"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": 30}
+        assert client.post("/api/labels/progress", json=body, headers=h1).status_code == 201
+    pairs = _campaign(client, ds["id"], [a1], mode="preference", pairs=4)
+    pair = client.get("/api/queue/next-pair", params={"campaign_id": pairs["id"]}, headers=h1).json()
+    answer = {"pair_id": pair["pair_id"], "choice": "left"}
+    assert client.post("/api/labels/preference", json=answer, headers=h1).status_code == 201
+    rows = client.get("/api/annotators/progress", headers=researcher).json()
+    got = {(r["campaign_id"], r["annotator_id"]): (r["member"], r["labelled"], r["total"]) for r in rows}
+    assert got == {
+        (camp["id"], a1): (True, 3, 20),  # 2 demos x 10 segments
+        (camp["id"], a2): (True, 0, 20),
+        (pairs["id"], a1): (True, 1, 4),
+    }
+    # removing a member: they stop labelling there, their labels stay and still count
+    r = client.delete(f"/api/campaigns/{camp['id']}/members/{a1}", headers=researcher)
+    assert r.status_code == 200 and r.json()["member_ids"] == [a2]
+    assert client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=h1).status_code == 403
+    again = client.delete(f"/api/campaigns/{camp['id']}/members/{a1}", headers=researcher)
+    assert again.status_code == 404 and "not a member" in again.text
+    assert client.delete(f"/api/campaigns/{camp['id']}/members/{a1}", headers=h1).status_code == 403
+    rows = client.get("/api/annotators/progress").json()
+    assert {(r["campaign_id"], r["annotator_id"], r["member"], r["labelled"]) for r in rows} >= {
+        (camp["id"], a1, False, 3)
+    }
+    assert client.get("/api/annotators/progress", headers=h1).status_code == 403

@@ -7,10 +7,18 @@ from datetime import timedelta
 from fastapi import APIRouter, HTTPException, status
 from sqlalchemy import select
 
-from backend.api.deps import Admin, CurrentAnnotator, PageDep, PathId, SessionDep
-from backend.api.schemas import AnnotatorCreate, AnnotatorOut, AnnotatorWithToken, TokenCreate, TokenOut
+from backend.api.deps import Admin, CurrentAnnotator, PageDep, PathId, Researcher, SessionDep
+from backend.api.schemas import (
+    AnnotatorCreate,
+    AnnotatorOut,
+    AnnotatorWithToken,
+    MemberProgress,
+    TokenCreate,
+    TokenOut,
+)
 from backend.db.models import Annotator, utcnow
 from backend.services.accounts import create_annotator, issue_token, revoke_tokens
+from backend.services.campaigns import member_progress
 
 router = APIRouter(tags=["annotators"])
 
@@ -33,9 +41,15 @@ def add_annotator(body: AnnotatorCreate, session: SessionDep, _admin: Admin) -> 
 
 
 @router.get("/annotators", response_model=list[AnnotatorOut])
-def list_annotators(session: SessionDep, _admin: Admin, page: PageDep) -> list[Annotator]:
-    """Every account, paged."""
+def list_annotators(session: SessionDep, _who: Researcher, page: PageDep) -> list[Annotator]:
+    """Every account, paged (researchers too: they choose campaign members by name)."""
     return page.rows(session, select(Annotator), Annotator.id)
+
+
+@router.get("/annotators/progress", response_model=list[MemberProgress])
+def people_progress(session: SessionDep, _who: Researcher) -> list[dict[str, int | bool]]:
+    """Each person's labels per campaign (members, and anyone else with labels in one)."""
+    return member_progress(session)
 
 
 @router.post(

@@ -209,6 +209,22 @@ def add_members(
     return campaign_out(campaign)
 
 
+@router.delete("/campaigns/{campaign_id}/members/{annotator_id}", response_model=CampaignOut)
+def remove_member(
+    campaign_id: PathId, annotator_id: PathId, session: SessionDep, who: Researcher
+) -> CampaignOut:
+    """Stop an annotator labelling in a campaign (their labels stay); 404 if not a member."""
+    campaign = get_campaign(session, campaign_id, who)
+    kept = [m for m in campaign.members if m.id != annotator_id]
+    if len(kept) == len(campaign.members):
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"annotator {annotator_id} is not a member of campaign {campaign_id}"
+        )
+    campaign.members = kept
+    session.flush()
+    return campaign_out(campaign)
+
+
 @router.get("/campaigns/{campaign_id}/agreement")
 def agreement(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict:
     """Krippendorff's alpha (interval), each annotator's offset and scale, coverage.
