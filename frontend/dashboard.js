@@ -1,43 +1,10 @@
-// The researcher dashboard: datasets, campaigns with live coverage, a form to create a campaign.
+// The researcher dashboard: campaigns with live coverage, people, datasets, jobs, experiments,
+// one view at a time (dashboard/views.js); the people screen is dashboard/people.js.
 
 import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
-
-const $ = (id) => document.getElementById(id);
-
-function say(message, isError = false) {
-  $("status").textContent = message;
-  $("status").classList.toggle("error", isError);
-}
-
-function cells(row, values) {
-  for (const v of values) {
-    const td = document.createElement("td");
-    if (v instanceof Node) td.append(v);
-    else td.textContent = String(v);
-    row.append(td);
-  }
-  return row;
-}
-
-// A row's action button: its visible text, the label screen readers and tests find it by, and
-// what it does (an error shows in the status line).
-function rowButton(text, label, action) {
-  const button = Object.assign(document.createElement("button"), { type: "button", textContent: text });
-  button.setAttribute("aria-label", label);
-  button.addEventListener("click", () => Promise.resolve().then(action).catch((err) => say(err.message, true)));
-  return button;
-}
-
-function coverageBar(fraction) {
-  const meter = document.createElement("meter");
-  meter.min = 0;
-  meter.max = 1;
-  meter.value = fraction;
-  const span = document.createElement("span");
-  span.className = "coverage";
-  span.append(meter, ` ${(100 * fraction).toFixed(1)}%`);
-  return span;
-}
+import { refreshPeople, setAdmin, wirePeople } from "./dashboard/people.js";
+import { $, cells, coverageBar, rowButton, say } from "./dashboard/ui.js";
+import { wireViews } from "./dashboard/views.js";
 
 let datasets = [];
 // Datasets a campaign or a job may use: not those a background import is still writing.
@@ -66,6 +33,7 @@ async function refresh() {
   const campaigns = await api("/campaigns");
   await refreshJobs(campaigns);
   await refreshExperiments(campaigns);
+  await refreshPeople(campaigns);
   const rows = await Promise.all(
     campaigns.map(async (c) => {
       let coverage = "";
@@ -501,10 +469,7 @@ async function showCurve(job) {
 async function createCampaign(event) {
   event.preventDefault();
   const f = new FormData(event.target);
-  const members = String(f.get("members") || "")
-    .split(/[\s,]+/)
-    .filter(Boolean)
-    .map(Number);
+  const members = f.getAll("members").map(Number);
   const body = {
     name: f.get("name"),
     dataset_id: Number(f.get("dataset_id")),
@@ -550,13 +515,7 @@ async function start() {
     $("sign-in").hidden = true;
     $("board").hidden = false;
     $("sign-out").hidden = false;
-    try {
-      const people = await apiAll("/annotators");
-      $("annotator-list").textContent =
-        "Accounts: " + people.map((p) => `${p.id} ${p.name} (${p.role})`).join(", ");
-    } catch {
-      // only admins may list accounts; researchers type the ids they were given
-    }
+    setAdmin(me.role === "admin");
     await refresh();
     setInterval(() => refresh().catch((err) => say(err.message, true)), 5000);
   } catch (err) {
@@ -569,6 +528,8 @@ async function start() {
 }
 
 wireSignIn(start);
+wireViews();
+wirePeople();
 $("new-campaign").addEventListener("submit", createCampaign);
 $("new-job").addEventListener("submit", submitJob);
 $("new-experiment").addEventListener("submit", submitExperiment);

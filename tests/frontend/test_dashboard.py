@@ -20,12 +20,16 @@ def test_researcher_creates_a_campaign_and_sees_coverage_move(
     page.goto(f"{live_server.url}/dashboard.html?token={ADMIN}")
     page.get_by_role("heading", name="Campaigns").wait_for()
     assert "token=" not in page.url
+    page.get_by_role("link", name="Datasets").click()  # one view at a time, named in the address
     page.locator("#datasets tbody tr", has_text="fl2").wait_for()
+    assert page.url.endswith("#datasets") and not page.locator("#campaigns").is_visible()
+    page.go_back()
+    page.get_by_role("heading", name="Campaigns").wait_for()
 
     form = page.locator("#new-campaign")
     form.get_by_label("Name").fill("Half the demos")
     form.get_by_label("Share of demos (%)").fill("50")
-    form.get_by_label("Members (annotator ids, comma separated)").fill(str(live_server.annotator_id))
+    form.get_by_role("checkbox", name="ann", exact=True).check()  # members by name
     form.get_by_role("button", name="Create campaign").click()
     row = page.locator("#campaigns tbody tr", has_text="Half the demos")
     row.wait_for()
@@ -59,7 +63,7 @@ def test_researcher_creates_a_campaign_and_sees_coverage_move(
     page.wait_for_function("document.getElementById('demo-clip').readyState >= 2")
     # a bad form is refused with the server's message, and nothing is created
     form.get_by_label("Name").fill("Nobody's")
-    form.get_by_label("Members (annotator ids, comma separated)").fill("999999")
+    form.get_by_label("Example for 0 (demo:segment)").fill("demo_99:1")
     form.get_by_role("button", name="Create campaign").click()
     page.locator("#status.error").wait_for()
     assert not [c for c in live_server.admin.get("/api/campaigns").json() if c["name"] == "Nobody's"]
@@ -73,7 +77,7 @@ def test_researcher_creates_a_campaign_and_sees_coverage_move(
         "dataset_id",
         "members",
         "Create campaign",
-        "Submit experiment",
+        "People",
     ):
         assert wanted in reached, reached
     shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path
@@ -91,6 +95,7 @@ def test_a_dataset_still_importing_is_marked_and_offered_to_no_form(
     with session_scope(make_session_factory(make_engine(f"sqlite:///{tmp_path / 'phirl.db'}"))) as session:
         reserve_dataset(session, "big-import").import_job_id = 7
     page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.get_by_role("link", name="Datasets").click()
     row = page.locator("#datasets tbody tr", has_text="big-import")
     row.wait_for()
     assert "importing, job 7" in row.inner_text()

@@ -35,6 +35,7 @@ def test_submit_a_grid_follow_it_and_read_the_report(page, live_server: LiveServ
     )
     try:
         page.goto(f"{live_server.url}/dashboard.html?token={ADMIN}")
+        page.get_by_role("link", name="Experiments").click()
         form = page.locator("#new-experiment")
         form.locator("[name=dataset_id_0] option").first.wait_for(state="attached")
         form.get_by_label("Name").fill("ui grid")

@@ -46,6 +46,8 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         }
         job_id = admin.post("/api/jobs", json=tiny).raise_for_status().json()["id"]
         page.goto(f"{live_server.url}/dashboard.html?token={ADMIN}")
+        page.get_by_role("link", name="Jobs").click()
+        assert page.url.endswith("/dashboard.html#jobs")
         row = page.locator(f"#jobs tbody tr[data-job-id='{job_id}']")
         row.wait_for()
         wait_status(page, job_id, "succeeded", 90_000)
@@ -69,12 +71,14 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
             body = {"segment_id": item["segment"]["id"], "campaign_id": live_server.campaign_id, "value": 40}
             assert c.post("/api/labels/progress", json=body).status_code == 201
         page.reload()
+        page.get_by_role("link", name="Campaigns").click()
         page.get_by_role("button", name="Agreement of Lift progress").click()
         page.locator("#heatmap tr").nth(1).get_by_role("button").click()
         page.wait_for_function("document.getElementById('timeline').dataset.curves === '1'")
         assert page.evaluate("document.getElementById('timeline').dataset.labels") == "1"
 
         # submit through the form, then cancel it from the list
+        page.get_by_role("link", name="Jobs").click()
         form = page.locator("#new-job")
         form.get_by_label("Algorithm").select_option("airl")
         form.get_by_label("Steps").fill("10000000")

@@ -56,7 +56,10 @@ def test_pages_pass_their_csp_and_the_token_link_stays_in_the_browser(
     assert sent and all("token" not in urlparse(url).query and not referer for url, referer in sent)
 
     page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
-    page.locator("#jobs").wait_for()
+    page.locator("#campaigns").wait_for()
+    for view in ("People", "Datasets", "Jobs", "Experiments"):  # every view under the policy
+        page.get_by_role("link", name=view).click()
+        page.locator("nav.views a[aria-current=page]", has_text=view).wait_for()
     page.wait_for_timeout(500)
     assert page.evaluate("window.__csp") == []
 
