@@ -2,11 +2,13 @@
 // one view at a time (dashboard/views.js); the people screen is dashboard/people.js.
 
 import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
+import { showCurve, updateCurve } from "./dashboard/curves.js";
 import { refreshPeople, setAdmin, wirePeople } from "./dashboard/people.js";
 import { $, cells, coverageBar, rowButton, say } from "./dashboard/ui.js";
 import { wireViews } from "./dashboard/views.js";
 
 let datasets = [];
+let experimentsSeen = [];
 // Datasets a campaign or a job may use: not those a background import is still writing.
 const readyDatasets = () => datasets.filter((d) => d.status !== "importing");
 
@@ -207,6 +209,92 @@ function fillSelect(select, options, keepFirst = false) {
   if ([...select.options].some((o) => o.value === chosen)) select.value = chosen;
 }
 
+// What a job is: kind and method, dataset, campaign, budget, seed, and its experiment (a link).
+function jobWhat(j, campaigns) {
+  const box = document.createElement("div");
+  const ds = datasets.find((d) => d.id === j.spec.dataset_id);
+  const head = document.createElement("strong");
+  head.textContent = j.kind === "evaluate" ? `evaluate job ${j.spec.train_job_id}` : [j.kind, j.spec.algo].filter(Boolean).join(" ");
+  box.append(head);
+  const facts = [];
+  if (j.kind !== "evaluate") facts.push(ds ? ds.name : `dataset ${j.spec.dataset_id}`);
+  for (const key of ["campaign_id", "preference_campaign_id"]) {
+    const c = campaigns.find((x) => x.id === j.spec[key]);
+    if (j.spec[key]) facts.push(`labels: ${c ? c.name : `campaign ${j.spec[key]}`}`);
+  }
+  if (j.spec.steps) facts.push(`${Number(j.spec.steps).toLocaleString()} steps`);
+  if (j.spec.seed !== undefined) facts.push(`seed ${j.spec.seed}`);
+  if (j.spec.learner === "sac") facts.push("SAC");
+  const line = Object.assign(document.createElement("div"), { className: "keys", textContent: facts.join(" · ") });
+  if (j.experiment_id) {
+    const link = Object.assign(document.createElement("a"), { href: "#experiments", textContent: `experiment ${j.experiment_id}` });
+    link.addEventListener("click", () => {
+      const e = experimentsSeen.find((x) => x.id === j.experiment_id);
+      if (e) showReport(e).catch((err) => say(err.message, true));
+    });
+    line.append(facts.length ? " · " : "", link, j.experiment_run ? ` (${j.experiment_run})` : "");
+  }
+  box.append(line);
+  return box;
+}
+
+function jobStatus(j) {
+  const box = document.createElement("div");
+  box.append(j.status, document.createElement("br"), coverageBar(j.progress));
+  if (j.status === "running" && j.eta_s !== null) box.append(` ${Math.round(j.eta_s)} s left`);
+  return box;
+}
+
+function jobResult(j) {
+  if (j.error) return j.error;
+  if (j.result && j.result.eval_return !== undefined) {
+    return `return ${fmt(j.result.eval_return, 1)}, success ${fmt(100 * j.result.eval_success, 0)}%`;
+  }
+  return j.result ? JSON.stringify(j.result).slice(0, 60) : "";
+}
+
+// A job's file, fetched with the token (a plain link would be a 401) and saved under its name.
+async function download(job, name) {
+  const r = await fetch(`/api/jobs/${job.id}/artifacts/${name}`, { headers: { Authorization: `Bearer ${getToken()}` } });
+  if (!r.ok) throw new ApiError(r.status, `job ${job.id}: ${name} is not there (${r.status})`);
+  const url = URL.createObjectURL(await r.blob());
+  const a = Object.assign(document.createElement("a"), { href: url, download: `job${job.id}-${name}` });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 10_000);
+  say(`Saved job${job.id}-${name}.`);
+}
+
+function jobActions(j, campaigns) {
+  const actions = document.createElement("span");
+  actions.className = "row-actions";
+  if (j.kind === "train") {
+    actions.append(rowButton("Curve", `Learning curve of job ${j.id}`, () => showCurve(j)));
+  }
+  if (j.kind === "train" && j.status === "succeeded") {
+    const score = rowButton("Evaluate", `Evaluate job ${j.id}`, async () => {
+      const made = await api("/jobs", { method: "POST", body: { kind: "evaluate", train_job_id: j.id, episodes: 100 } });
+      say(`evaluation job ${made.id} queued.`);
+      await refreshJobs(campaigns);
+    });
+    score.title = "Queue an evaluation of its final policy on the run's own final seeds";
+    actions.append(score);
+    for (const [name, text] of [["reward_net.pt", "Reward net"], ["policy.zip", "Policy"], ["summary.json", "Summary"]]) {
+      actions.append(rowButton(text, `${text} of job ${j.id}`, () => download(j, name)));
+    }
+  }
+  if (j.status === "queued" || j.status === "running") {
+    actions.append(
+      rowButton("Cancel", `Cancel job ${j.id}`, async () => {
+        await api(`/jobs/${j.id}/cancel`, { method: "POST" });
+        await refreshJobs(campaigns);
+      }),
+    );
+  }
+  return actions;
+}
+
 async function refreshJobs(campaigns) {
   const form = $("new-job");
   fillSelect(form.querySelector("[name=dataset_id]"), readyDatasets().map((d) => [d.id, d.name]));
@@ -222,56 +310,20 @@ async function refreshJobs(campaigns) {
   );
   const jobs = await apiAll("/jobs");
   const rows = jobs.map((j) => {
-    const ds = datasets.find((d) => d.id === j.spec.dataset_id);
-    const result = j.error
-      ? j.error
-      : j.result && j.result.eval_return !== undefined
-        ? `return ${fmt(j.result.eval_return, 1)}, success ${fmt(100 * j.result.eval_success, 0)}%`
-        : j.result
-          ? JSON.stringify(j.result).slice(0, 60)
-          : "";
-    const actions = document.createElement("span");
-    if (j.kind === "train") {
-      actions.append(rowButton("Curve", `Learning curve of job ${j.id}`, () => showCurve(j)));
-    }
-    if (j.kind === "train" && j.status === "succeeded") {
-      const score = Object.assign(document.createElement("button"), { type: "button", textContent: "Evaluate" });
-      score.setAttribute("aria-label", `Evaluate job ${j.id}`);
-      score.title = "Queue an evaluation of its final policy on env seeds 1..100";
-      score.addEventListener("click", async () => {
-        try {
-          const made = await api("/jobs", { method: "POST", body: { kind: "evaluate", train_job_id: j.id, episodes: 100 } });
-          say(`evaluation job ${made.id} queued.`);
-          await refreshJobs(campaigns);
-        } catch (err) {
-          say(err.message, true);
-        }
-      });
-      actions.append(" ", score);
-    }
-    if (j.status === "queued" || j.status === "running") {
-      const stop = rowButton("Cancel", `Cancel job ${j.id}`, async () => {
-        await api(`/jobs/${j.id}/cancel`, { method: "POST" });
-        await refreshJobs(campaigns);
-      });
-      actions.append(" ", stop);
-    }
     const tr = cells(document.createElement("tr"), [
       j.id,
-      j.kind,
-      j.spec.algo ?? "",
-      j.kind === "evaluate" ? `job ${j.spec.train_job_id}` : ds ? ds.name : j.spec.dataset_id,
-      j.status,
-      coverageBar(j.progress),
-      j.eta_s === null || j.status !== "running" ? "" : `${Math.round(j.eta_s)} s`,
-      result,
-      actions,
+      jobWhat(j, campaigns),
+      jobStatus(j),
+      j.started_at ? new Date(j.started_at).toLocaleString() : "",
+      jobResult(j),
+      jobActions(j, campaigns),
     ]);
     tr.dataset.jobId = j.id;
     tr.dataset.status = j.status;
     return tr;
   });
   $("jobs").querySelector("tbody").replaceChildren(...rows);
+  await updateCurve(jobs);
 }
 
 async function submitJob(event) {
@@ -320,6 +372,7 @@ async function refreshExperiments(campaigns) {
     fillSelect(form.querySelector(`[name=preference_campaign_id_${i}]`), prefs, true);
   }
   const experiments = await apiAll("/experiments");
+  experimentsSeen = experiments;
   const rows = experiments.map((e) => {
     const finished = e.counts.succeeded + e.counts.failed + e.counts.cancelled;
     const actions = document.createElement("span");
@@ -332,12 +385,13 @@ async function refreshExperiments(campaigns) {
       actions.append(" ", stop);
     }
     const failed = e.counts.failed ? `, ${e.counts.failed} failed` : "";
+    const cancelled = e.counts.cancelled ? `, ${e.counts.cancelled} cancelled` : "";
     const tr = cells(document.createElement("tr"), [
       e.id,
       e.name,
       e.runs.length,
-      `${e.counts.succeeded} succeeded${failed}`,
-      coverageBar(e.progress),
+      `${finished} (${e.counts.succeeded} succeeded${failed}${cancelled})`,
+      coverageBar(e.runs.length ? finished / e.runs.length : 0), // runs finished, whatever their end
       actions,
     ]);
     tr.dataset.experimentId = e.id;
@@ -429,41 +483,6 @@ async function submitExperiment(event) {
   } catch (err) {
     say(err instanceof ApiError ? err.message : String(err), true);
   }
-}
-
-async function showCurve(job) {
-  const rows = await api(`/jobs/${job.id}/metrics`);
-  $("curve-box").hidden = false;
-  $("curve-title").textContent = `Learning curve: job ${job.id} (${job.spec.algo}, ${rows.length} rounds)`;
-  const canvas = $("curve");
-  canvas.dataset.rounds = String(rows.length);
-  const ctx = canvas.getContext("2d");
-  const w = canvas.width;
-  const h = canvas.height;
-  ctx.clearRect(0, 0, w, h);
-  if (!rows.length) return;
-  const maxSteps = Math.max(...rows.map((r) => r.steps), 1);
-  const evals = rows.filter((r) => r.eval_return !== undefined && r.eval_return !== null);
-  const lo = Math.min(0, ...evals.map((r) => r.eval_return));
-  const hi = Math.max(1, ...evals.map((r) => r.eval_return));
-  const x = (steps) => 40 + ((w - 80) * steps) / maxSteps;
-  const yRet = (v) => h - 20 - ((h - 40) * (v - lo)) / (hi - lo || 1);
-  const yAcc = (v) => h - 20 - (h - 40) * v;
-  ctx.strokeStyle = "#ccc";
-  ctx.strokeRect(40, 20, w - 80, h - 40);
-  ctx.fillStyle = "#5d6370";
-  ctx.font = "11px system-ui";
-  ctx.fillText(fmt(hi, 0), 4, 24);
-  ctx.fillText(fmt(lo, 0), 4, h - 20);
-  ctx.fillText(`${maxSteps} steps`, w - 110, h - 4);
-  const line = (points, colour) => {
-    ctx.strokeStyle = colour;
-    ctx.beginPath();
-    points.forEach(([px, py], i) => (i ? ctx.lineTo(px, py) : ctx.moveTo(px, py)));
-    ctx.stroke();
-  };
-  line(evals.map((r) => [x(r.steps), yRet(r.eval_return)]), "#2457c5");
-  line(rows.filter((r) => r.disc_acc !== undefined).map((r) => [x(r.steps), yAcc(r.disc_acc)]), "#c52457");
 }
 
 async function createCampaign(event) {

@@ -619,6 +619,9 @@ class JobOut(ORM):
     label_hash: str | None
     code_version: str | None
     result: dict[str, Any] | None
+    #: The experiment this job is a run of, and which run (``dataset/variant/seed``), if any.
+    experiment_id: int | None = None
+    experiment_run: str | None = None
 
 
 class JobAccepted(BaseModel):

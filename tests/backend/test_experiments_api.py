@@ -66,6 +66,8 @@ def test_a_grid_becomes_one_job_per_run(client: TestClient, demo_file: Path) -> 
     assert len(accepted["job_ids"]) == 10
     exp = client.get(f"/api/experiments/{accepted['id']}").json()
     assert exp["counts"]["queued"] == 10 and exp["progress"] == 0.0
+    job = client.get(f"/api/jobs/{accepted['job_ids'][0]}").json()  # a run's job names its experiment
+    assert job["experiment_id"] == accepted["id"] and job["experiment_run"].count("/") == 2
     cells = {(run["variant"], run["seed"]): run["job_id"] for run in exp["runs"]}
     assert set(cells) == {
         (v, s) for v in ("phirl", "phirl-no-delta", "phirl-f0.5", "airl", "pref") for s in (0, 1)

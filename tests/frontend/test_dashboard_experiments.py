@@ -82,6 +82,14 @@ def test_submit_a_grid_follow_it_and_read_the_report(page, live_server: LiveServ
         report = live_server.admin.get(f"/api/experiments/{exp['id']}/report").json()
         phirl = next(r for r in report["rows"] if r["variant"] == "phirl")
         assert f"{phirl['return_mean']:.1f} +- 0.0" in text
+        assert "100.0%" in row.inner_text()  # every run finished
+        # a run's job links to its experiment
+        run_job = exp["runs"][0]["job_id"]
+        page.get_by_role("link", name="Jobs").click()
+        job_row = page.locator(f"#jobs tbody tr[data-job-id='{run_job}']")
+        job_row.get_by_role("link", name=f"experiment {exp['id']}").click()
+        assert page.url.endswith("#experiments")
+        page.locator("#report-title", has_text="ui grid").wait_for()
     finally:
         worker.terminate()
         worker.wait(timeout=20)

@@ -52,8 +52,19 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         row.wait_for()
         wait_status(page, job_id, "succeeded", 90_000)
         assert "return" in row.inner_text() and "100.0%" in row.inner_text()
+        what = row.locator("td").nth(1).inner_text()
+        assert "train airl" in what and "fl2" in what and "512 steps" in what and "seed 0" in what
+        assert row.locator("td").nth(3).inner_text()  # when it started
+        with page.expect_download() as saved:  # its files, fetched with the token
+            page.get_by_role("button", name=f"Reward net of job {job_id}").click()
+        assert saved.value.suggested_filename == f"job{job_id}-reward_net.pt"
+        assert Path(saved.value.path()).stat().st_size > 1000
         page.get_by_role("button", name=f"Learning curve of job {job_id}").click()
         page.wait_for_function("Number(document.getElementById('curve').dataset.rounds) >= 2")
+        legend = page.locator("#curve .u-legend").all_inner_texts()
+        assert len(legend) == 2  # returns; the learner's diagnostics
+        assert "training return" in legend[0] and "discriminator accuracy" in legend[1]
+        assert "accuracy" in page.locator("#curve").inner_text()  # the right axis is labelled
 
         # evaluate its policy from the list: a new evaluate job, its score in the row
         page.get_by_role("button", name=f"Evaluate job {job_id}").click()
@@ -88,6 +99,13 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         new_id = jobs[0]["id"]
         assert new_id not in (job_id, eval_job["id"]) and jobs[0]["spec"]["steps"] == 10_000_000
         wait_status(page, new_id, "running", 60_000)
+        # its curve grows as rounds arrive, without asking again (issue 19, 11)
+        page.get_by_role("button", name=f"Learning curve of job {new_id}").click()
+        page.wait_for_function("Number(document.getElementById('curve').dataset.rounds) >= 1", timeout=60_000)
+        seen = int(page.locator("#curve").get_attribute("data-rounds") or 0)
+        page.wait_for_function(
+            f"Number(document.getElementById('curve').dataset.rounds) > {seen}", timeout=30_000
+        )
         page.get_by_role("button", name=f"Cancel job {new_id}").click()
         wait_status(page, new_id, "cancelled", 60_000)
         assert admin.get(f"/api/jobs/{new_id}").json()["status"] == "cancelled"

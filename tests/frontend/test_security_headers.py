@@ -3,8 +3,10 @@ and a sign-in link's token reaches neither the server (query, Referer) nor the h
 
 from __future__ import annotations
 
+import json
 import logging
 import time
+from pathlib import Path
 from urllib.parse import urlparse
 
 import pytest
@@ -31,10 +33,37 @@ def poll(page, expression: str, timeout: float = 20.0) -> None:  # type: ignore[
         time.sleep(0.05)
 
 
+def _a_finished_job(root: Path) -> int:
+    """A succeeded training job with a learning curve on disk, as a worker leaves one."""
+    from backend.db.models import Job, JobKind, JobStatus
+    from backend.db.session import make_engine, make_session_factory, session_scope
+
+    out = root / "job-out"
+    out.mkdir()
+    rows = [
+        {"round": r, "steps": 512 * r, "train_env_return": 10.0 + r, "disc_acc": 0.5 + 0.04 * r}
+        | ({"eval_return": 20.0 + r} if r % 2 == 0 else {})
+        for r in range(1, 7)
+    ]
+    (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    with session_scope(make_session_factory(make_engine(f"sqlite:///{root / 'phirl.db'}"))) as session:
+        job = Job(
+            kind=JobKind.train,
+            status=JobStatus.succeeded,
+            spec={"algo": "airl", "dataset_id": 1},
+            out_dir=str(out),
+            progress=1.0,
+        )
+        session.add(job)
+        session.flush()
+        return int(job.id)
+
+
 def test_pages_pass_their_csp_and_the_token_link_stays_in_the_browser(
-    strict_page, live_server: LiveServer
+    strict_page, live_server: LiveServer, tmp_path: Path
 ) -> None:  # type: ignore[no-untyped-def]
     page = strict_page
+    job_id = _a_finished_job(tmp_path)
     sent: list[tuple[str, str | None]] = []
     page.on("request", lambda r: sent.append((r.url, r.headers.get("referer"))))
     page.add_init_script(WATCH_CSP)
@@ -60,6 +89,10 @@ def test_pages_pass_their_csp_and_the_token_link_stays_in_the_browser(
     for view in ("People", "Datasets", "Jobs", "Experiments"):  # every view under the policy
         page.get_by_role("link", name=view).click()
         page.locator("nav.views a[aria-current=page]", has_text=view).wait_for()
+    page.get_by_role("link", name="Jobs").click()
+    page.get_by_role("button", name=f"Learning curve of job {job_id}").click()  # the charts too
+    page.locator("#curve .u-legend").nth(1).wait_for()
+    assert "evaluation return" in page.locator("#curve .u-legend").first.inner_text()
     page.wait_for_timeout(500)
     assert page.evaluate("window.__csp") == []
 
