@@ -38,11 +38,7 @@ async function refresh() {
   await refreshPeople(campaigns);
   const rows = await Promise.all(
     campaigns.map(async (c) => {
-      let coverage = "";
-      if (c.mode === "progress") {
-        const agreement = await api(`/campaigns/${c.id}/agreement`);
-        coverage = coverageBar(agreement.coverage.fraction);
-      }
+      const coverage = coverageBar((await api(`/campaigns/${c.id}/coverage`)).fraction);
       const ds = datasets.find((d) => d.id === c.dataset_id);
       let more = "";
       if (c.mode === "progress") {
@@ -295,19 +291,29 @@ function jobActions(j, campaigns) {
   return actions;
 }
 
+// The job form offers the chosen dataset's campaigns, and its defaults follow the method: phirl
+// takes a progress campaign, pref and airlpref a preference campaign, the others neither.
+const TAKES = { phirl: "progress", pref: "preference", airlpref: "preference" };
+let jobCampaigns = [];
+
+function fillJobCampaigns(followMethod) {
+  const form = $("new-job");
+  const dataset = Number(form.querySelector("[name=dataset_id]").value);
+  const algo = form.querySelector("[name=algo]").value;
+  for (const [name, mode] of [["campaign_id", "progress"], ["preference_campaign_id", "preference"]]) {
+    const select = form.querySelector(`[name=${name}]`);
+    const mine = jobCampaigns.filter((c) => c.mode === mode && c.dataset_id === dataset);
+    fillSelect(select, mine.map((c) => [c.id, c.name]), true);
+    if (followMethod) select.value = TAKES[algo] === mode && mine.length ? String(mine[0].id) : "";
+  }
+}
+
 async function refreshJobs(campaigns) {
   const form = $("new-job");
+  const first = !jobCampaigns.length && campaigns.length;
+  jobCampaigns = campaigns;
   fillSelect(form.querySelector("[name=dataset_id]"), readyDatasets().map((d) => [d.id, d.name]));
-  fillSelect(
-    form.querySelector("[name=campaign_id]"),
-    campaigns.filter((c) => c.mode === "progress").map((c) => [c.id, c.name]),
-    true,
-  );
-  fillSelect(
-    form.querySelector("[name=preference_campaign_id]"),
-    campaigns.filter((c) => c.mode === "preference").map((c) => [c.id, c.name]),
-    true,
-  );
+  fillJobCampaigns(first);
   const jobs = await apiAll("/jobs");
   const rows = jobs.map((j) => {
     const tr = cells(document.createElement("tr"), [
@@ -501,6 +507,7 @@ async function createCampaign(event) {
   };
   if (f.get("min_dwell_ms") !== "") body.min_dwell_ms = Number(f.get("min_dwell_ms"));
   if (body.mode === "progress") body.slider_start = f.get("slider_start");
+  if (body.mode === "preference") body.pairs = Number(f.get("pairs"));
   if (String(f.get("instructions") || "").trim()) body.instructions = String(f.get("instructions")).trim();
   for (const name of ["example_0", "example_100"]) {
     const given = String(f.get(name) || "").trim();
@@ -551,5 +558,8 @@ wireViews();
 wirePeople();
 $("new-campaign").addEventListener("submit", createCampaign);
 $("new-job").addEventListener("submit", submitJob);
+for (const name of ["algo", "dataset_id"]) {
+  document.querySelector(`#new-job [name=${name}]`).addEventListener("change", () => fillJobCampaigns(true));
+}
 $("new-experiment").addEventListener("submit", submitExperiment);
 start();

@@ -182,3 +182,24 @@ def member_progress(session: Session) -> list[dict[str, int | bool]]:
             }
         )
     return rows
+
+
+def preference_coverage(session: Session, campaign: Campaign) -> dict[str, float | int]:
+    """Answers up to ``k`` per pair (skips do not count), over pairs x ``k``."""
+    per_pair = (
+        select(PreferencePair.id, func.count(PreferenceLabel.id))
+        .outerjoin(
+            PreferenceLabel,
+            and_(
+                PreferenceLabel.pair_id == PreferencePair.id,
+                PreferenceLabel.deleted_at.is_(None),
+                PreferenceLabel.choice != Choice.skip,
+            ),
+        )
+        .where(PreferencePair.campaign_id == campaign.id)
+        .group_by(PreferencePair.id)
+    )
+    counts = [int(n) for _pair, n in session.execute(per_pair).all()]
+    labelled = sum(min(campaign.k, n) for n in counts)
+    wanted = len(counts) * campaign.k
+    return {"labelled": labelled, "wanted": wanted, "fraction": labelled / wanted if wanted else 0.0}

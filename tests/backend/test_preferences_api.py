@@ -90,3 +90,31 @@ def test_a_skipped_pair_goes_to_someone_else_and_answers_list_newest_first(
     assert [m["choice"] for m in left_now] == ["skip"]
     _outsider, h3 = add_user(client, "s3")
     assert client.get("/api/labels/preference", params=q, headers=h3).status_code == 403
+
+
+def test_a_preference_campaign_s_coverage_counts_answers_up_to_k(client: TestClient, demo_file: Path) -> None:
+    # issue 19, 12: preference campaigns showed no coverage
+    ds = client.post("/api/datasets", json={"path": str(demo_file), "name": "cov"}).json()
+    (i1, h1), (i2, h2) = add_user(client, "c1"), add_user(client, "c2")
+    body = {"name": "pc", "dataset_id": ds["id"], "mode": "preference", "fraction": 0.5, "pairs": 4, "k": 2}
+    camp = client.post("/api/campaigns", json={**body, "members": [i1, i2]}).json()
+    q = {"campaign_id": camp["id"]}
+    assert client.get(f"/api/campaigns/{camp['id']}/coverage").json() == {
+        "labelled": 0,
+        "wanted": 8,
+        "fraction": 0.0,
+    }
+    first = client.get("/api/queue/next-pair", params=q, headers=h1).json()
+    for head, choice in ((h1, "left"), (h2, "right")):
+        answer = {"pair_id": first["pair_id"], "choice": choice}
+        assert client.post("/api/labels/preference", json=answer, headers=head).status_code == 201
+    skipped = client.get("/api/queue/next-pair", params=q, headers=h1).json()
+    skip = {"pair_id": skipped["pair_id"], "choice": "skip"}
+    assert client.post("/api/labels/preference", json=skip, headers=h1).status_code == 201
+    got = client.get(f"/api/campaigns/{camp['id']}/coverage").json()
+    assert got == {"labelled": 2, "wanted": 8, "fraction": 0.25}  # the skip counts for nothing
+    progress = client.post(
+        "/api/campaigns", json={"name": "pp", "dataset_id": ds["id"], "fraction": 1 / 12, "members": [i1]}
+    ).json()
+    assert client.get(f"/api/campaigns/{progress['id']}/coverage").json()["wanted"] == 10
+    assert client.get(f"/api/campaigns/{camp['id']}/coverage", headers=h1).status_code == 403

@@ -102,3 +102,58 @@ def test_a_dataset_still_importing_is_marked_and_offered_to_no_form(
     for select in ("#new-campaign [name=dataset_id]", "#new-job [name=dataset_id]"):
         offered = page.locator(f"{select} option").all_inner_texts()
         assert "big-import" not in offered and "fl2" in offered, (select, offered)
+
+
+def test_no_view_is_wider_than_a_laptop_or_a_tablet(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    # issue 19, 13: the job form's "Labelled by" select was 1317 px wide; agreement buttons were cut
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.get_by_role("button", name="Agreement of Lift progress").click()
+    page.locator("#agreement:not([hidden])").wait_for()
+    for width in (1280, 768):
+        page.set_viewport_size({"width": width, "height": 900})
+        for view in ("campaigns", "people", "datasets", "jobs", "experiments"):
+            page.goto(f"{live_server.url}/dashboard.html#{view}")
+            page.locator(f"[data-view={view}]:not([hidden])").first.wait_for()
+            page.locator("#people tbody tr").first.wait_for(state="attached")  # a refresh drew it
+            wide = page.evaluate(
+                "W => [...document.querySelectorAll('body *')].filter(e => e.getBoundingClientRect().right"
+                " > W + 1).map(e => `${e.tagName}#${e.id} ${Math.round(e.getBoundingClientRect().right)}`)",
+                width,
+            )
+            assert page.evaluate("document.documentElement.scrollWidth") <= width and not wide, (
+                width,
+                view,
+                wide,
+            )
+
+
+def test_forms_follow_the_method_and_a_preference_campaign_has_its_pairs(
+    page, live_server: LiveServer
+) -> None:  # type: ignore[no-untyped-def]
+    # issue 19, 12-13: the job form's campaigns follow the algorithm; preference pairs and coverage
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    form = page.locator("#new-campaign")
+    form.get_by_label("Name").fill("Which is further")
+    form.get_by_label("Mode").select_option("preference")
+    form.get_by_label("Pairs to judge (preferences)").fill("7")
+    form.get_by_label("Labels per item (k)").fill("2")
+    form.get_by_role("button", name="Create campaign").click()
+    row = page.locator("#campaigns tbody tr", has_text="Which is further")
+    row.wait_for()
+    assert "0.0%" in row.inner_text()  # preference campaigns show coverage too
+    made = next(c for c in live_server.admin.get("/api/campaigns").json() if c["name"] == "Which is further")
+    assert live_server.admin.get(f"/api/campaigns/{made['id']}/coverage").json()["wanted"] == 14  # 7 x k
+
+    page.get_by_role("link", name="Jobs").click()
+    job = page.locator("#new-job")
+    job.locator(f"[name=preference_campaign_id] option[value='{made['id']}']").wait_for(state="attached")
+    expected = {
+        "phirl": (str(live_server.campaign_id), ""),
+        "airl": ("", ""),
+        "airlpref": ("", str(made["id"])),
+        "ppo": ("", ""),
+    }
+    for algo, (progress, preference) in expected.items():
+        job.get_by_label("Algorithm").select_option(algo)
+        assert job.get_by_label("Labels from campaign").input_value() == progress, algo
+        assert job.get_by_label("Preferences from campaign").input_value() == preference, algo

@@ -34,7 +34,14 @@ from backend.db.models import (
     Segment,
 )
 from backend.services.agreement import campaign_agreement
-from backend.services.campaigns import choose_demos, is_member, make_pairs, next_pair, next_segment
+from backend.services.campaigns import (
+    choose_demos,
+    is_member,
+    make_pairs,
+    next_pair,
+    next_segment,
+    preference_coverage,
+)
 
 router = APIRouter(tags=["campaigns"])
 
@@ -223,6 +230,18 @@ def remove_member(
     campaign.members = kept
     session.flush()
     return campaign_out(campaign)
+
+
+@router.get("/campaigns/{campaign_id}/coverage")
+def coverage(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict[str, float | int]:
+    """How far a campaign is, labels up to k per item over items x k.
+
+    Items are segments (progress) or pairs (preference, where skips are no answer).
+    """
+    campaign = get_campaign(session, campaign_id, who)
+    if campaign.mode == Mode.preference:
+        return preference_coverage(session, campaign)
+    return campaign_agreement(session, campaign)["coverage"]
 
 
 @router.get("/campaigns/{campaign_id}/agreement")
