@@ -75,7 +75,7 @@ def budget(runs: dict[int, dict[str, Any]], target: float = 0.8) -> dict[str, An
     }
 
 
-def figure(runs: dict[int, dict[str, Any]], result: dict[str, Any], path: Path) -> None:
+def figure(runs: dict[int, dict[str, Any]], result: dict[str, Any], path: Path, title: str) -> None:
     """Success against budget: each seed thin, the mean thick, the target dashed."""
     import matplotlib
 
@@ -93,7 +93,7 @@ def figure(runs: dict[int, dict[str, Any]], result: dict[str, Any], path: Path) 
     ax.axhline(result["target_success"], color="grey", ls="--", lw=1)
     ax.set(xlabel="env steps (budget)", ylabel="success (20 selection episodes)", ylim=(-0.02, 1.02))
     ax2.set(xlabel="env steps (budget)", ylabel="return (20 selection episodes)")
-    ax.set_title("PPO, tuned, on Lift's true reward: success")
+    ax.set_title(f"{title}: success")
     ax2.set_title("return")
     ax.legend(fontsize=7, loc="upper left")
     for a in (ax, ax2):
@@ -109,6 +109,7 @@ def main() -> int:
     ap.add_argument("root", type=Path, help="results/budget/<name> (bench/study_results.py export)")
     ap.add_argument("--target", type=float, default=0.8)
     ap.add_argument("--figure", type=Path, default=None)
+    ap.add_argument("--title", default="PPO, tuned, on Lift's true reward", help="The figure's title.")
     args = ap.parse_args()
     runs = load(args.root)
     if not runs:
@@ -117,7 +118,7 @@ def main() -> int:
     (args.root / "budget.json").write_text(json.dumps(result, indent=1))
     print(json.dumps({k: v for k, v in result.items() if k != "curve"}, indent=1))
     if args.figure is not None:
-        figure(runs, result, args.figure)
+        figure(runs, result, args.figure, args.title)
     return 0
 
 
