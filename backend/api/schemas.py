@@ -251,6 +251,8 @@ class LabelEditOut(ORM):
     at: datetime
     #: Who made the change for the label's annotator (an import's researcher), else null.
     by_id: int | None = None
+    #: Why (an exclusion's reason).
+    note: str | None = None
 
 
 class ProgressOut(ORM):
@@ -266,7 +268,37 @@ class ProgressOut(ORM):
     created_at: datetime
     updated_at: datetime
     deleted: bool
+    #: A researcher excluded it: training jobs and the JSON export leave it out.
+    excluded: bool = False
+    excluded_reason: str | None = None
     history: list[LabelEditOut] = []
+
+
+class LabelExclusion(BaseModel):
+    """Why a label is left out of training."""
+
+    reason: str = Field(min_length=1, max_length=500, pattern=PRINTABLE)
+
+
+class LabelRow(BaseModel):
+    """One progress label as the dashboard's label table shows it."""
+
+    id: int
+    demo_id: int
+    demo: str
+    segment_id: int
+    #: The segment's place in its demo (0-9), or None for a segment an import added.
+    segment_index: int | None
+    start_frame: int
+    end_frame: int
+    annotator_id: int
+    annotator: str
+    value: float
+    source: Source
+    created_at: datetime
+    updated_at: datetime
+    excluded: bool
+    excluded_reason: str | None
 
 
 class QueueItem(BaseModel):

@@ -271,6 +271,10 @@ class ProgressLabel(Base):
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     #: Set by undo; undone labels are kept (with their history) but count for nothing.
     deleted_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    #: Set when a researcher excludes the label (training jobs and the JSON export leave it out);
+    #: the reason is kept here and in the history entry.
+    excluded_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    excluded_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
     segment: Mapped[Segment] = relationship()
     history: Mapped[list[ProgressLabelEdit]] = relationship(
         back_populates="label", cascade="all, delete-orphan", order_by="ProgressLabelEdit.id"
@@ -278,12 +282,14 @@ class ProgressLabel(Base):
 
 
 class ProgressLabelEdit(Base):
-    """One change to a progress label: created, edited, undone."""
+    """One change to a progress label: created, edited, undone, excluded, included."""
 
     __tablename__ = "progress_label_edits"
     id: Mapped[int] = mapped_column(primary_key=True)
     label_id: Mapped[int] = mapped_column(ForeignKey("progress_labels.id", ondelete="CASCADE"), index=True)
     action: Mapped[str] = mapped_column(String(16))
+    #: Why (an exclusion's reason).
+    note: Mapped[str | None] = mapped_column(Text, nullable=True, default=None)
     old_value: Mapped[float | None] = mapped_column(Float, nullable=True)
     new_value: Mapped[float | None] = mapped_column(Float, nullable=True)
     at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

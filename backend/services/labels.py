@@ -6,6 +6,7 @@ import csv
 import io
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
@@ -95,6 +96,67 @@ def edit_progress_label(session: Session, label: ProgressLabel, value: float) ->
         if label.deleted_at is not None:
             raise LabelGoneError(f"label {label.id} was undone")
     raise RuntimeError(f"label {label.id}: too many concurrent edits")
+
+
+def exclude_progress_label(label: ProgressLabel, reason: str, by: Annotator) -> None:
+    """Leave a label out of training and the JSON export; the reason goes into its history."""
+    label.excluded_at = utcnow()
+    label.excluded_reason = reason
+    label.history.append(
+        ProgressLabelEdit(
+            action="excluded", old_value=label.value, new_value=label.value, by_id=by.id, note=reason
+        )
+    )
+
+
+def include_progress_label(label: ProgressLabel, by: Annotator) -> None:
+    """Undo :func:`exclude_progress_label` (the history keeps both)."""
+    label.excluded_at = None
+    label.excluded_reason = None
+    label.history.append(
+        ProgressLabelEdit(action="included", old_value=label.value, new_value=label.value, by_id=by.id)
+    )
+
+
+def label_rows(
+    session: Session, campaign_id: int, page: Any, annotator_id: int | None = None
+) -> list[dict[str, Any]]:
+    """A campaign's live labels with demo, segment and annotator, in ``page`` (by label id)."""
+    query = select(ProgressLabel).where(
+        ProgressLabel.campaign_id == campaign_id, ProgressLabel.deleted_at.is_(None)
+    )
+    if annotator_id is not None:
+        query = query.where(ProgressLabel.annotator_id == annotator_id)
+    labels = page.rows(session, query, ProgressLabel.id)
+    segment_ids = {x.segment_id for x in labels}
+    segments = {s.id: s for s in session.scalars(select(Segment).where(Segment.id.in_(segment_ids)))}
+    demo_ids = {s.demo_id for s in segments.values()}
+    demos = {d.id: d.name for d in session.scalars(select(Demo).where(Demo.id.in_(demo_ids)))}
+    who = {x.annotator_id for x in labels}
+    names = dict(session.execute(select(Annotator.id, Annotator.name).where(Annotator.id.in_(who))).all())
+    rows = []
+    for x in labels:
+        seg = segments[x.segment_id]
+        rows.append(
+            {
+                "id": x.id,
+                "demo_id": seg.demo_id,
+                "demo": demos[seg.demo_id],
+                "segment_id": seg.id,
+                "segment_index": seg.index,
+                "start_frame": seg.start_frame,
+                "end_frame": seg.end_frame,
+                "annotator_id": x.annotator_id,
+                "annotator": names.get(x.annotator_id, ""),
+                "value": x.value,
+                "source": x.source,
+                "created_at": x.created_at,
+                "updated_at": x.updated_at,
+                "excluded": x.excluded_at is not None,
+                "excluded_reason": x.excluded_reason,
+            }
+        )
+    return rows
 
 
 def undo_progress_label(label: ProgressLabel) -> None:
@@ -205,7 +267,11 @@ def import_reference(
 
 
 def _live_labels(
-    session: Session, dataset: Dataset, annotator_id: int | None, campaign_id: int | None = None
+    session: Session,
+    dataset: Dataset,
+    annotator_id: int | None,
+    campaign_id: int | None = None,
+    with_excluded: bool = True,
 ) -> list[tuple[Demo, Segment, ProgressLabel]]:
     query = (
         select(Demo, Segment, ProgressLabel)
@@ -218,6 +284,8 @@ def _live_labels(
         query = query.where(ProgressLabel.annotator_id == annotator_id)
     if campaign_id is not None:
         query = query.where(ProgressLabel.campaign_id == campaign_id)
+    if not with_excluded:
+        query = query.where(ProgressLabel.excluded_at.is_(None))
     return [tuple(row) for row in session.execute(query)]  # type: ignore[misc]
 
 
@@ -230,13 +298,15 @@ def export_reference(
 ) -> dict[str, DemoProgress]:
     """One annotator's live labels per demo in the reference format (of one campaign, if given).
 
+    Labels a researcher excluded are left out (the CSV export keeps them, with the reason).
+
     The reference format is one person's labels on one segmentation of each demo, so
     :class:`MixedExportError` says what to choose when the selection holds several annotators'
     labels, or one annotator's on overlapping segments (two campaigns, or a campaign and an
     import, over the same demo). A segment's ``start_progress`` is the value given for it
     (imports) or else the previous segment's end value (0 before the first).
     """
-    rows = _live_labels(session, dataset, annotator_id, campaign_id)
+    rows = _live_labels(session, dataset, annotator_id, campaign_id, with_excluded=False)
     annotators = sorted({label.annotator_id for _d, _s, label in rows})
     if len(annotators) > 1:
         raise MixedExportError(
@@ -272,6 +342,7 @@ CSV_FIELDS = (
     "source",
     "label_id",
     "campaign_id",
+    "excluded_reason",
 )
 
 
@@ -295,6 +366,7 @@ def export_csv(
                 label.source.value,
                 label.id,
                 "" if label.campaign_id is None else label.campaign_id,
+                label.excluded_reason or "",
             ]
         )
     return buf.getvalue()
@@ -307,6 +379,7 @@ def count_training_labels(
     query = select(func.count(ProgressLabel.id)).where(
         ProgressLabel.campaign_id == campaign_id,
         ProgressLabel.deleted_at.is_(None),
+        ProgressLabel.excluded_at.is_(None),
         ProgressLabel.source.in_(list(sources)),
     )
     if annotators is not None:
@@ -332,6 +405,7 @@ def training_labels(
         .where(
             ProgressLabel.campaign_id == campaign_id,
             ProgressLabel.deleted_at.is_(None),
+            ProgressLabel.excluded_at.is_(None),  # a researcher left it out
             ProgressLabel.source.in_(list(sources)),
         )
         .order_by(Demo.id, Segment.start_frame, Segment.end_frame, ProgressLabel.id)

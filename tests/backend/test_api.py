@@ -518,3 +518,64 @@ def test_people_members_by_name_and_each_person_s_progress(client: TestClient, d
         (camp["id"], a1, False, 3)
     }
     assert client.get("/api/annotators/progress", headers=h1).status_code == 403
+
+
+def test_a_researcher_excludes_a_label_with_a_reason_and_training_leaves_it_out(
+    client: TestClient, demo_file: Path, settings: object
+) -> None:
+    # issue 19, 9: flag or exclude a label with a reason, kept in history, respected by training
+    from backend.db.session import make_engine, make_session_factory, session_scope
+    from backend.services.labels import training_labels
+
+    ds = _register(client, demo_file)
+    a1, h1 = add_user(client, "x1")
+    _r, researcher = add_user(client, "xr", role="researcher")
+    camp = _campaign(client, ds["id"], [a1], fraction=1 / 12)
+    ids = []
+    for value in (10, 20, 90):
+        item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=h1).json()
+        body = {"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": value}
+        ids.append(client.post("/api/labels/progress", json=body, headers=h1).json()["id"])
+    table = client.get(f"/api/campaigns/{camp['id']}/label-table", headers=researcher).json()
+    assert [(r["id"], r["annotator"], r["value"], r["segment_index"]) for r in table] == [
+        (ids[0], "x1", 10.0, 0),
+        (ids[1], "x1", 20.0, 1),
+        (ids[2], "x1", 90.0, 2),
+    ]
+    assert table[0]["demo"].startswith("demo_") and table[0]["end_frame"] > table[0]["start_frame"]
+    url = f"/api/labels/progress/{ids[2]}"
+    refused = [
+        (client.post(f"{url}/exclude", json={"reason": ""}, headers=researcher), 422),
+        (client.post(f"{url}/exclude", json={"reason": "x" * 501}, headers=researcher), 422),
+        (client.post(f"{url}/exclude", json={"reason": "jumped"}, headers=h1), 403),  # not the annotator's
+        (client.post("/api/labels/progress/999999/exclude", json={"reason": "?"}, headers=researcher), 404),
+        (client.post(f"{url}/include", headers=researcher), 409),  # not excluded
+    ]
+    assert [r.status_code for r, _ in refused] == [code for _, code in refused]
+    r = client.post(f"{url}/exclude", json={"reason": "90 at segment 3: a slip"}, headers=researcher)
+    assert (
+        r.status_code == 200
+        and r.json()["excluded"]
+        and r.json()["excluded_reason"] == "90 at segment 3: a slip"
+    )
+    last = r.json()["history"][-1]
+    assert last["action"] == "excluded" and last["note"] == "90 at segment 3: a slip" and last["by_id"] == _r
+    assert client.post(f"{url}/exclude", json={"reason": "again"}, headers=researcher).status_code == 409
+    factory = make_session_factory(make_engine(settings.resolved_database_url))  # type: ignore[attr-defined]
+    with session_scope(factory) as session:
+        labels, label_ids = training_labels(session, camp["id"], ["human", "simulated"])
+    assert label_ids == ids[:2]  # training takes the other two
+    assert [s.end_progress for s in next(iter(labels.values())).segments] == [10.0, 20.0]
+    exported = client.get(f"/api/datasets/{ds['id']}/labels/export").json()
+    assert [s["end_progress"] for s in next(iter(exported.values()))] == [10.0, 20.0]
+    csv_text = client.get(f"/api/datasets/{ds['id']}/labels/export", params={"format": "csv"}).text
+    assert "90 at segment 3: a slip" in csv_text  # the CSV keeps it, with why
+    assert client.get(f"/api/campaigns/{camp['id']}/label-table").json()[2]["excluded"] is True
+    back = client.post(f"{url}/include", headers=researcher).json()
+    assert not back["excluded"] and [h["action"] for h in back["history"]] == [
+        "created",
+        "excluded",
+        "included",
+    ]
+    with session_scope(factory) as session:
+        assert training_labels(session, camp["id"], ["human"])[1] == ids

@@ -25,7 +25,9 @@ from backend.api.schemas import (
     INT_MAX,
     ImportOut,
     LabelEditOut,
+    LabelExclusion,
     LabelImport,
+    LabelRow,
     ProgressCreate,
     ProgressEdit,
     ProgressOut,
@@ -45,9 +47,12 @@ from backend.services.labels import (
     LabelImportError,
     MixedExportError,
     edit_progress_label,
+    exclude_progress_label,
     export_csv,
     export_reference,
     import_reference,
+    include_progress_label,
+    label_rows,
     undo_progress_label,
 )
 from phirl.labels.reference_json import LabelFormatError, parse_labels, read_labels, to_payload
@@ -68,6 +73,8 @@ def label_out(label: ProgressLabel) -> ProgressOut:
         created_at=label.created_at,
         updated_at=label.updated_at,
         deleted=label.deleted_at is not None,
+        excluded=label.excluded_at is not None,
+        excluded_reason=label.excluded_reason,
         history=[LabelEditOut.model_validate(h) for h in label.history],
     )
 
@@ -139,6 +146,52 @@ def campaign_progress_labels(
         ProgressLabel.campaign_id == campaign_id, ProgressLabel.deleted_at.is_(None)
     )
     return [label_out(label) for label in page.rows(session, query, ProgressLabel.id)]
+
+
+@router.get("/campaigns/{campaign_id}/label-table", response_model=list[LabelRow])
+def campaign_label_table(
+    campaign_id: PathId,
+    session: SessionDep,
+    who: Researcher,
+    page: PageDep,
+    annotator_id: Annotated[int | None, Query(ge=1, le=INT_MAX, description="Only this annotator's.")] = None,
+) -> list[LabelRow]:
+    """A campaign's live labels with their demo, segment and annotator (the dashboard's table), paged."""
+    get_campaign(session, campaign_id, who)
+    return [LabelRow(**row) for row in label_rows(session, campaign_id, page, annotator_id)]
+
+
+@router.post("/labels/progress/{label_id}/exclude", response_model=ProgressOut)
+def exclude_progress(
+    label_id: PathId, body: LabelExclusion, session: SessionDep, who: Researcher
+) -> ProgressOut:
+    """Leave a label out of training (and of the JSON export), with a reason kept in its history."""
+    label = _label(session, label_id)
+    if label.excluded_at is not None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"label {label_id} is excluded already")
+    exclude_progress_label(label, body.reason, who)
+    session.flush()
+    return label_out(label)
+
+
+@router.post("/labels/progress/{label_id}/include", response_model=ProgressOut)
+def include_progress(label_id: PathId, session: SessionDep, who: Researcher) -> ProgressOut:
+    """Take an excluded label back into training (its history keeps both changes)."""
+    label = _label(session, label_id)
+    if label.excluded_at is None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"label {label_id} is not excluded")
+    include_progress_label(label, who)
+    session.flush()
+    return label_out(label)
+
+
+def _label(session: SessionDep, label_id: int) -> ProgressLabel:
+    label = session.get(ProgressLabel, label_id)
+    if label is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"label {label_id} not found")
+    if label.deleted_at is not None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"label {label_id} was undone")
+    return label
 
 
 def _own_label(session: SessionDep, label_id: int, who: Annotator, write: bool) -> ProgressLabel:
