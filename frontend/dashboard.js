@@ -3,6 +3,7 @@
 
 import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 import { showCurve, updateCurve } from "./dashboard/curves.js";
+import { refreshLabels, wireLabels } from "./dashboard/labels.js";
 import { refreshPeople, setAdmin, wirePeople } from "./dashboard/people.js";
 import { $, cells, coverageBar, rowButton, say } from "./dashboard/ui.js";
 import { wireViews } from "./dashboard/views.js";
@@ -36,6 +37,7 @@ async function refresh() {
   await refreshJobs(campaigns);
   await refreshExperiments(campaigns);
   await refreshPeople(campaigns);
+  await refreshLabels(campaigns);
   const rows = await Promise.all(
     campaigns.map(async (c) => {
       const coverage = coverageBar((await api(`/campaigns/${c.id}/coverage`)).fraction);
@@ -556,6 +558,7 @@ async function start() {
 wireSignIn(start);
 wireViews();
 wirePeople();
+wireLabels();
 $("new-campaign").addEventListener("submit", createCampaign);
 $("new-job").addEventListener("submit", submitJob);
 for (const name of ["algo", "dataset_id"]) {

@@ -1,7 +1,7 @@
 // The dashboard's sections as views: the address bar's fragment names the one shown (#jobs), so a
 // reload or a shared link opens the same view, and Back goes to the one before.
 
-export const VIEWS = ["campaigns", "people", "datasets", "jobs", "experiments"];
+export const VIEWS = ["campaigns", "people", "labels", "datasets", "jobs", "experiments"];
 
 export function currentView() {
   const wanted = location.hash.slice(1);

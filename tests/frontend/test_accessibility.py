@@ -55,7 +55,7 @@ def test_sign_in_and_dashboard_have_no_serious_violations(page, live_server: Liv
     page.goto(f"{live_server.url}/dashboard.html#token=phirl_browser-admin")
     page.locator("#campaigns tbody tr").first.wait_for()
     assert audit(page) == []
-    for view in ("people", "datasets", "jobs", "experiments"):  # each view of the dashboard
+    for view in ("people", "labels", "datasets", "jobs", "experiments"):  # each view of the dashboard
         page.goto(f"{live_server.url}/dashboard.html#{view}")
         page.locator(f"[data-view={view}]:not([hidden])").first.wait_for()
         page.locator("#people tbody tr").first.wait_for(state="attached")

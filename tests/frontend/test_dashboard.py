@@ -111,7 +111,7 @@ def test_no_view_is_wider_than_a_laptop_or_a_tablet(page, live_server: LiveServe
     page.locator("#agreement:not([hidden])").wait_for()
     for width in (1280, 768):
         page.set_viewport_size({"width": width, "height": 900})
-        for view in ("campaigns", "people", "datasets", "jobs", "experiments"):
+        for view in ("campaigns", "people", "labels", "datasets", "jobs", "experiments"):
             page.goto(f"{live_server.url}/dashboard.html#{view}")
             page.locator(f"[data-view={view}]:not([hidden])").first.wait_for()
             page.locator("#people tbody tr").first.wait_for(state="attached")  # a refresh drew it

@@ -86,7 +86,7 @@ def test_pages_pass_their_csp_and_the_token_link_stays_in_the_browser(
 
     page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
     page.locator("#campaigns").wait_for()
-    for view in ("People", "Datasets", "Jobs", "Experiments"):  # every view under the policy
+    for view in ("People", "Labels", "Datasets", "Jobs", "Experiments"):  # every view under the policy
         page.get_by_role("link", name=view).click()
         page.locator("nav.views a[aria-current=page]", has_text=view).wait_for()
     page.get_by_role("link", name="Jobs").click()

@@ -1,0 +1,166 @@
+// Labels: review a campaign's labels (filter by annotator, demo, exclusion; sort by column), watch
+// a label's clip beside the table, exclude a label from training with a reason or take it back,
+// and export a campaign's labels (JSON: one annotator's; CSV: all).
+
+import { api, apiAll, ApiError, getToken, media } from "../api.js";
+import { $, cells, rowButton, say } from "./ui.js";
+import { currentView } from "./views.js";
+
+let campaigns = [];
+let rows = [];
+let sortKey = "place";
+let sortUp = true;
+let chosen = null; // the label shown beside the table
+
+const form = () => $("label-filters");
+const field = (name) => form().querySelector(`[name=${name}]`);
+const campaign = () => campaigns.find((c) => c.id === Number(field("campaign").value));
+
+const KEYS = {
+  place: (r) => [r.demo_id, r.segment_index ?? -1, r.start_frame],
+  annotator: (r) => [r.annotator.toLowerCase(), r.id],
+  value: (r) => [r.value, r.id],
+  when: (r) => [r.created_at, r.id],
+};
+
+function compare(a, b) {
+  const [x, y] = [KEYS[sortKey](a), KEYS[sortKey](b)];
+  for (let i = 0; i < x.length; i++) if (x[i] !== y[i]) return (x[i] < y[i] ? -1 : 1) * (sortUp ? 1 : -1);
+  return 0;
+}
+
+function shownRows() {
+  const who = field("annotator").value;
+  const demo = field("demo").value.trim().toLowerCase();
+  const excludedOnly = field("excluded").checked;
+  return rows
+    .filter((r) => !who || r.annotator_id === Number(who))
+    .filter((r) => !demo || r.demo.toLowerCase().includes(demo))
+    .filter((r) => !excludedOnly || r.excluded)
+    .sort(compare);
+}
+
+function where(r) {
+  return `${r.demo}, segment ${r.segment_index === null ? `${r.start_frame}-${r.end_frame}` : r.segment_index + 1}`;
+}
+
+async function show(r, excluding) {
+  chosen = r;
+  $("label-side").hidden = false;
+  $("label-side-title").textContent = `${where(r)}: ${r.value} by ${r.annotator}`;
+  $("exclude-form").hidden = !excluding;
+  if (excluding) $("exclude-form").querySelector("[name=reason]").focus();
+  try {
+    $("label-clip").src = await media(r.segment_id, "clip");
+  } catch {
+    $("label-clip").removeAttribute("src"); // a segment without a clip: the row still shows
+  }
+}
+
+function render() {
+  for (const th of $("label-table").querySelectorAll("thead th")) {
+    const key = th.querySelector("button")?.dataset.sort;
+    if (key === sortKey) th.setAttribute("aria-sort", sortUp ? "ascending" : "descending");
+    else th.removeAttribute("aria-sort");
+  }
+  const body = $("label-table").querySelector("tbody");
+  const list = shownRows();
+  body.replaceChildren(
+    ...list.map((r) => {
+      const status = r.excluded ? `excluded: ${r.excluded_reason}` : "";
+      const actions = document.createElement("span");
+      actions.className = "row-actions";
+      actions.append(rowButton("Clip", `Clip of label ${r.id}`, () => show(r, false)));
+      if (r.excluded) {
+        actions.append(
+          rowButton("Include", `Include label ${r.id}`, async () => {
+            await api(`/labels/progress/${r.id}/include`, { method: "POST" });
+            say(`Label ${r.id} is used for training again.`);
+            await refreshLabels();
+          }),
+        );
+      } else {
+        actions.append(rowButton("Exclude", `Exclude label ${r.id}`, () => show(r, true)));
+      }
+      const tr = cells(document.createElement("tr"), [
+        where(r), r.annotator, r.value, new Date(r.created_at).toLocaleString(), status, actions,
+      ]);
+      tr.dataset.labelId = r.id;
+      if (r.excluded) tr.classList.add("excluded");
+      return tr;
+    }),
+  );
+  $("label-table").dataset.rows = String(list.length);
+}
+
+export async function refreshLabels(allCampaigns = null) {
+  if (allCampaigns) campaigns = allCampaigns.filter((c) => c.mode === "progress");
+  if (currentView() !== "labels") return; // the table is read when one looks at it
+  const select = field("campaign");
+  const keep = select.value;
+  select.replaceChildren(
+    ...campaigns.map((c) => Object.assign(document.createElement("option"), { value: c.id, textContent: c.name })),
+  );
+  if (keep && campaigns.some((c) => String(c.id) === keep)) select.value = keep;
+  const c = campaign();
+  rows = c ? await apiAll(`/campaigns/${c.id}/label-table`) : [];
+  const who = field("annotator");
+  const keepWho = who.value;
+  const people = [...new Map(rows.map((r) => [r.annotator_id, r.annotator])).entries()];
+  who.replaceChildren(
+    who.options[0] ?? Object.assign(document.createElement("option"), { value: "", textContent: "everyone" }),
+    ...people.map(([id, name]) => Object.assign(document.createElement("option"), { value: id, textContent: name })),
+  );
+  if (keepWho && people.some(([id]) => String(id) === keepWho)) who.value = keepWho;
+  render();
+}
+
+async function exclude(event) {
+  event.preventDefault();
+  const reason = String(new FormData(event.target).get("reason")).trim();
+  await api(`/labels/progress/${chosen.id}/exclude`, { method: "POST", body: { reason } });
+  say(`Label ${chosen.id} is left out of training: ${reason}`);
+  event.target.reset();
+  $("exclude-form").hidden = true;
+  await refreshLabels();
+}
+
+async function exportLabels(format) {
+  const c = campaign();
+  if (!c) throw new Error("no progress campaign to export");
+  const query = new URLSearchParams({ format, campaign_id: String(c.id) });
+  if (field("annotator").value) query.set("annotator_id", field("annotator").value);
+  const r = await fetch(`/api/datasets/${c.dataset_id}/labels/export?${query}`, {
+    headers: { Authorization: `Bearer ${getToken()}` },
+  });
+  if (!r.ok) {
+    const detail = (await r.json().catch(() => ({}))).detail;
+    throw new ApiError(r.status, typeof detail === "string" ? detail : `export failed (${r.status})`);
+  }
+  const who = field("annotator").selectedOptions[0]?.textContent;
+  const name = `${c.name.replace(/[^A-Za-z0-9_.-]+/g, "_")}${field("annotator").value ? `-${who}` : ""}.${format}`;
+  const url = URL.createObjectURL(await r.blob());
+  const a = Object.assign(document.createElement("a"), { href: url, download: name });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 10_000);
+  say(`Saved ${name}.`);
+}
+
+export function wireLabels() {
+  const guarded = (fn) => (...args) => Promise.resolve().then(() => fn(...args)).catch((err) => say(err.message, true));
+  field("campaign").addEventListener("change", guarded(() => refreshLabels()));
+  for (const name of ["annotator", "demo", "excluded"]) field(name).addEventListener("input", render);
+  for (const button of $("label-table").querySelectorAll("thead button")) {
+    button.addEventListener("click", () => {
+      sortUp = sortKey === button.dataset.sort ? !sortUp : true;
+      sortKey = button.dataset.sort;
+      render();
+    });
+  }
+  $("exclude-form").addEventListener("submit", guarded(exclude));
+  $("export-json").addEventListener("click", guarded(() => exportLabels("json")));
+  $("export-csv").addEventListener("click", guarded(() => exportLabels("csv")));
+  window.addEventListener("hashchange", guarded(() => currentView() === "labels" && refreshLabels()));
+}

@@ -1,0 +1,66 @@
+"""The dashboard's Labels view (issue 19, 9): review a campaign's labels with filters, sorting and
+the clip beside the row; exclude one from training with a reason and take it back; export."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.frontend.live import ADMIN, LiveServer
+
+pytestmark = pytest.mark.browser
+
+
+def test_review_exclude_include_and_export(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    camp = live_server.campaign_id
+    with live_server.as_annotator() as c:
+        for value in (10.0, 95.0, 30.0):
+            item = c.get("/api/queue/next", params={"campaign_id": camp}).json()
+            body = {"segment_id": item["segment"]["id"], "campaign_id": camp, "value": value}
+            c.post("/api/labels/progress", json=body).raise_for_status()
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.get_by_role("link", name="Labels").click()
+    page.wait_for_function("document.getElementById('label-table').dataset.rows === '3'")
+    table = page.locator("#label-table tbody tr")
+    assert [t.split("\t")[2] for t in table.all_inner_texts()] == ["10", "95", "30"]  # demo order
+    page.get_by_role("button", name="Value").click()  # sort by value, then the other way
+    assert [t.split("\t")[2] for t in table.all_inner_texts()] == ["10", "30", "95"]
+    page.get_by_role("button", name="Value").click()
+    assert [t.split("\t")[2] for t in table.all_inner_texts()] == ["95", "30", "10"]
+    assert page.locator("th[aria-sort=descending]").inner_text() == "Value"
+    page.locator("#label-filters").get_by_label("Demo").fill("no-such-demo")
+    page.wait_for_function("document.getElementById('label-table').dataset.rows === '0'")
+    page.locator("#label-filters").get_by_label("Demo").fill("")
+
+    # the odd one: its clip beside the row, then excluded with a reason
+    slip = table.filter(has_text="95")
+    label_id = int(slip.get_attribute("data-label-id") or 0)
+    page.get_by_role("button", name=f"Clip of label {label_id}").click()
+    page.wait_for_function("document.getElementById('label-clip').readyState >= 2")
+    page.get_by_role("button", name=f"Exclude label {label_id}").click()
+    page.get_by_label("Why leave it out of training").fill("95 after 10: a slip")
+    page.get_by_role("button", name="Exclude", exact=True).click()
+    page.get_by_text("is left out of training").wait_for()
+    table.filter(has_text="excluded: 95 after 10: a slip").wait_for()
+    stored = live_server.admin.get(f"/api/labels/progress/{label_id}").json()
+    assert stored["excluded"] and stored["history"][-1]["note"] == "95 after 10: a slip"
+    page.get_by_label("Excluded only").check()
+    page.wait_for_function("document.getElementById('label-table').dataset.rows === '1'")
+
+    # export: JSON without the excluded label, CSV with it and why
+    with page.expect_download() as saved:
+        page.get_by_role("button", name="Export JSON").click()
+    exported = json.loads(Path(saved.value.path()).read_text())
+    assert sorted(s["end_progress"] for segs in exported.values() for s in segs) == [10.0, 30.0]
+    with page.expect_download() as saved:
+        page.get_by_role("button", name="Export CSV").click()
+    rows = list(csv.DictReader(io.StringIO(Path(saved.value.path()).read_text())))
+    assert len(rows) == 3 and {r["excluded_reason"] for r in rows} == {"", "95 after 10: a slip"}
+
+    page.get_by_role("button", name=f"Include label {label_id}").click()
+    page.get_by_text(f"Label {label_id} is used for training again.").wait_for()
+    assert not live_server.admin.get(f"/api/labels/progress/{label_id}").json()["excluded"]
