@@ -3,7 +3,7 @@
 // and export a campaign's labels (JSON: one annotator's; CSV: all).
 
 import { api, apiAll, ApiError, getToken, media } from "../api.js";
-import { $, cells, rowButton, say } from "./ui.js";
+import { $, cells, rowButton, saveAs, say } from "./ui.js";
 import { currentView } from "./views.js";
 
 let campaigns = [];
@@ -139,13 +139,7 @@ async function exportLabels(format) {
   }
   const who = field("annotator").selectedOptions[0]?.textContent;
   const name = `${c.name.replace(/[^A-Za-z0-9_.-]+/g, "_")}${field("annotator").value ? `-${who}` : ""}.${format}`;
-  const url = URL.createObjectURL(await r.blob());
-  const a = Object.assign(document.createElement("a"), { href: url, download: name });
-  document.body.append(a);
-  a.click();
-  a.remove();
-  setTimeout(() => URL.revokeObjectURL(url), 10_000);
-  say(`Saved ${name}.`);
+  await saveAs(r, name);
 }
 
 export function wireLabels() {

@@ -36,3 +36,27 @@ export function coverageBar(fraction) {
   span.append(meter, ` ${(100 * fraction).toFixed(1)}%`);
   return span;
 }
+
+// Save a fetched file under ``name`` (a download the browser shows), then say so.
+export async function saveAs(response, name) {
+  const url = URL.createObjectURL(await response.blob());
+  const a = Object.assign(document.createElement("a"), { href: url, download: name });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 10_000);
+  say(`Saved ${name}.`);
+}
+
+export const fmt = (x, digits = 2) => (x === null || x === undefined ? "-" : Number(x).toFixed(digits));
+
+// A select's options (value, text), keeping the first (a "none") if asked and the chosen value.
+export function fillSelect(select, options, keepFirst = false) {
+  const chosen = select.value;
+  const first = keepFirst ? [select.options[0]] : [];
+  select.replaceChildren(
+    ...first,
+    ...options.map(([value, text]) => Object.assign(document.createElement("option"), { value, textContent: text })),
+  );
+  if ([...select.options].some((o) => o.value === chosen)) select.value = chosen;
+}
