@@ -280,8 +280,8 @@ class LabelExclusion(BaseModel):
     reason: str = Field(min_length=1, max_length=500, pattern=PRINTABLE)
 
 
-class LabelRow(BaseModel):
-    """One progress label as the dashboard's label table shows it."""
+class LabelRow(ORM):
+    """One progress label as the dashboard's label table shows it (times in UTC)."""
 
     id: int
     demo_id: int

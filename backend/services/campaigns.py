@@ -144,7 +144,12 @@ def member_progress(session: Session) -> list[dict[str, int | bool]]:
     done: dict[tuple[int, int], int] = {}
     progress = (
         select(ProgressLabel.campaign_id, ProgressLabel.annotator_id, func.count())
-        .where(ProgressLabel.campaign_id.is_not(None), ProgressLabel.deleted_at.is_(None))
+        .join(Segment, Segment.id == ProgressLabel.segment_id)
+        .where(
+            ProgressLabel.campaign_id.is_not(None),
+            ProgressLabel.deleted_at.is_(None),
+            Segment.index.is_not(None),  # the segments ``total`` counts
+        )
         .group_by(ProgressLabel.campaign_id, ProgressLabel.annotator_id)
     )
     answers = (

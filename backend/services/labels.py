@@ -187,7 +187,9 @@ def import_reference(
     """Store reference-format labels for ``dataset`` as ``annotator``'s, in ``campaign`` if given.
 
     ``by``: who imported them, recorded in each label's history when it is not ``annotator``.
-    Importing the same labels again adds nothing: a label the annotator already has, live, on
+    Into a campaign, every segment must be one of the campaign's own (the dataset's ten per demo),
+    so that its labels never overlap. Importing the same labels again adds nothing: a label the
+    annotator already has, live, on
     the same segment of the same campaign with the same value is counted in ``already``; one
     with another value is a conflict. Segments with the file's own boundaries are added where
     the dataset lacks them. Everything is checked first, and :class:`LabelImportError` lists every
@@ -235,6 +237,16 @@ def import_reference(
                 )
                 continue
             segment = existing.get((seg.start_step, seg.end_step))
+            if campaign is not None and (segment is None or segment.index is None):
+                # a campaign's labels are on its own segments: others would overlap them
+                own = ", ".join(
+                    f"{s.start_frame}-{s.end_frame}" for s in demo.segments if s.index is not None
+                )
+                problems.append(
+                    f"{name}: segment {i} (frames {seg.start_step}-{seg.end_step}) is not one of the "
+                    f"campaign's segments of this demo ({own})"
+                )
+                continue
             label = stored.get(segment.id) if segment is not None else None
             if label is None:
                 plan.append((demo, segment, seg))
@@ -282,7 +294,9 @@ def _live_labels(
     )
     if annotator_id is not None:
         query = query.where(ProgressLabel.annotator_id == annotator_id)
-    if campaign_id is not None:
+    if campaign_id == 0:  # imported into no campaign
+        query = query.where(ProgressLabel.campaign_id.is_(None))
+    elif campaign_id is not None:
         query = query.where(ProgressLabel.campaign_id == campaign_id)
     if not with_excluded:
         query = query.where(ProgressLabel.excluded_at.is_(None))
@@ -320,7 +334,7 @@ def export_reference(
             campaigns = sorted({str(seen[1]), str(label.campaign_id)})
             raise MixedExportError(
                 f"{demo.name}: labels on overlapping segments (campaigns {', '.join(campaigns)}; "
-                "None: imported into no campaign): choose one with campaign_id"
+                "None: imported into no campaign): choose one with campaign_id (0: no campaign)"
             )
         last_end[demo.id] = (max(segment.end_frame, seen[0] if seen else 0), label.campaign_id)
     out: dict[str, DemoProgress] = {}

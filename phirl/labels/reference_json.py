@@ -42,6 +42,12 @@ class LabelFormatError(ValueError):
         text = "; ".join(shown) + (f"; and {more} more" if more else "")
         super().__init__(text if len(self.problems) == 1 else f"{len(self.problems)} problems: {text}")
 
+    def every(self) -> str:
+        """All the problems in one message (the service's refusal lists every one)."""
+        if len(self.problems) == 1:
+            return self.problems[0]
+        return f"{len(self.problems)} problems: " + "; ".join(self.problems)
+
 
 @dataclass
 class ImportReport:

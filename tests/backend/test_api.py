@@ -543,6 +543,7 @@ def test_a_researcher_excludes_a_label_with_a_reason_and_training_leaves_it_out(
         (ids[2], "x1", 90.0, 2),
     ]
     assert table[0]["demo"].startswith("demo_") and table[0]["end_frame"] > table[0]["start_frame"]
+    assert table[0]["created_at"].endswith(("Z", "+00:00"))  # UTC, on SQLite too (it keeps no zone)
     url = f"/api/labels/progress/{ids[2]}"
     refused = [
         (client.post(f"{url}/exclude", json={"reason": ""}, headers=researcher), 422),

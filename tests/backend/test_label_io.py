@@ -101,6 +101,9 @@ def test_csv_export(client: TestClient, lift_names_file: Path) -> None:
 
 
 SEG = {"start_step": 0, "end_step": 9, "start_progress": 0, "end_progress": 20}
+#: The dataset's own first two segments of a 100-step demo (frames 0-10, 10-20): a campaign's.
+GRID = {"start_step": 0, "end_step": 10, "start_progress": 0, "end_progress": 20}
+GRID2 = {"start_step": 10, "end_step": 20, "start_progress": 20, "end_progress": 35}
 
 
 def test_an_import_joins_a_campaign_and_a_repeat_adds_nothing(
@@ -111,10 +114,7 @@ def test_an_import_joins_a_campaign_and_a_repeat_adds_nothing(
     dataset_id = _register(client, lift_names_file)
     body = {"name": "c", "dataset_id": dataset_id, "demo_names": ["demo_1", "demo_2"], "members": []}
     campaign = client.post("/api/campaigns", json=body).json()["id"]
-    labels = {
-        "demo_1": [SEG, {"start_step": 9, "end_step": 19, "start_progress": 20, "end_progress": 35}],
-        "demo_2": [SEG],
-    }
+    labels = {"demo_1": [GRID, GRID2], "demo_2": [GRID]}
     payload = {"labels": labels, "annotator_name": "ref", "campaign_id": campaign}
     url = f"/api/datasets/{dataset_id}/labels/import"
     first = client.post(url, json=payload)
@@ -143,11 +143,14 @@ def test_an_import_joins_a_campaign_and_a_repeat_adds_nothing(
     )
     assert len(csv_rows) == 3 and {r["campaign_id"] for r in csv_rows} == {str(campaign)}
     # a changed value is a conflict, named, and nothing of that import is stored
-    changed = {"demo_1": [SEG | {"end_progress": 25}], "demo_2": [SEG]}
+    changed = {"demo_1": [GRID | {"end_progress": 25}], "demo_2": [GRID]}
     r = client.post(url, json={**payload, "labels": changed})
     assert r.status_code == 422 and "already has 20 from 'ref'" in r.text and "the file says 25" in r.text
     # demos outside the campaign, and a campaign of another mode or unknown
-    r = client.post(url, json={**payload, "labels": {"demo_7": [SEG]}})
+    r = client.post(url, json={**payload, "labels": {"demo_2": [SEG]}})  # not the campaign's own
+    assert r.status_code == 422 and "(frames 0-9) is not one of the campaign's segments" in r.text
+    assert "0-10, 10-20" in r.text  # it names them
+    r = client.post(url, json={**payload, "labels": {"demo_7": [GRID]}})
     assert r.status_code == 422 and "1 demos are not in campaign" in r.text and "demo_7" in r.text
     prefs = client.post("/api/campaigns", json={**body, "name": "p", "mode": "preference", "pairs": 1})
     r = client.post(url, json={**payload, "campaign_id": prefs.json()["id"]})
@@ -193,6 +196,10 @@ def test_a_refused_import_lists_every_problem(
         client.get(f"/api/datasets/{dataset_id}/labels/export", params={"format": "csv"}).text.count("\n")
         == 1
     )
+    # more problems than a message shows: the refusal still lists every one
+    many = {f"demo_{i}": [SEG | {"end_progress": 101}] for i in range(30)}
+    detail = client.post(url, json={"labels": many}).json()["detail"]
+    assert detail.startswith("30 problems") and all(f"'demo_{i}'" in detail for i in range(30))
 
 
 def test_the_reference_export_is_one_annotator_s_on_one_segmentation(
@@ -210,8 +217,8 @@ def test_the_reference_export_is_one_annotator_s_on_one_segmentation(
     # one annotator, two segmentations of demo_1 (no campaign, and a campaign with other boundaries)
     body = {"name": "c", "dataset_id": dataset_id, "demo_names": ["demo_1"], "members": []}
     campaign = client.post("/api/campaigns", json=body).json()["id"]
-    other = [SEG | {"end_step": 14}]
-    client.post(url, json={"labels": {"demo_1": other}, "annotator_name": "b", "campaign_id": campaign})
+    into = {"labels": {"demo_1": [GRID]}, "annotator_name": "b", "campaign_id": campaign}
+    client.post(url, json=into).raise_for_status()
     r = client.get(export, params={"annotator_id": b})
     assert (
         r.status_code == 422
@@ -219,4 +226,6 @@ def test_the_reference_export_is_one_annotator_s_on_one_segmentation(
         and "campaign_id" in r.text
     )
     only = client.get(export, params={"annotator_id": b, "campaign_id": campaign}).json()
-    assert only == {"demo_1": _as_floats(other)}
+    assert only == {"demo_1": _as_floats([GRID])}
+    loose = client.get(export, params={"annotator_id": b, "campaign_id": 0}).json()  # in no campaign
+    assert loose == {"demo_1": _as_floats([SEG])}

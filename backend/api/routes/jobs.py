@@ -110,8 +110,10 @@ def check_labels(session: SessionDep, body: TrainJob | TuneJob) -> None:
         who = f" by annotators {body.annotators}" if body.annotators is not None else ""
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
-            f"campaign {progress} has no progress labels from sources {sources}{who}: "
-            "label its segments first (the seeded demo campaign: `phirl seed --simulated-labels`)",
+            f"campaign {progress} has no progress labels from sources {sources}{who}: label its "
+            "segments first (its members, in the annotation app), or import labels into it "
+            "(labels/import with campaign_id); `phirl seed --simulated-labels` labels the seeded "
+            "demo campaign",
         )
     prefs = body.preference_campaign_id
     if prefs is not None and not count_answers(session, prefs, body.sources):

@@ -251,7 +251,9 @@ def import_labels(
             labels, _report = read_labels(server_path(settings, body.path))
         else:
             labels = parse_labels(body.labels or {})
-    except (LabelFormatError, OSError) as exc:
+    except LabelFormatError as exc:
+        raise HTTPException(422, exc.every()) from exc
+    except OSError as exc:
         raise HTTPException(422, str(exc)) from exc
     if not labels:
         raise HTTPException(422, "no labels to import")
@@ -283,7 +285,7 @@ def import_labels(
             session, dataset, labels, owner, source=body.source, by=who, campaign=campaign
         )
     except LabelImportError as exc:
-        raise HTTPException(422, str(exc)) from exc
+        raise HTTPException(422, exc.every()) from exc
     return ImportOut(
         demos=len(labels),
         labels=done.added,
@@ -315,7 +317,8 @@ def export_labels(
         int | None, Query(ge=1, le=INT_MAX, description="Only this annotator's labels.")
     ] = None,
     campaign_id: Annotated[
-        int | None, Query(ge=1, le=INT_MAX, description="Only this campaign's labels.")
+        int | None,
+        Query(ge=0, le=INT_MAX, description="Only this campaign's labels (0: those in no campaign)."),
     ] = None,
 ) -> JSONResponse | PlainTextResponse:
     """Live progress labels: reference JSON (``{demo: [segments]}``, one annotator's) or CSV (all).
