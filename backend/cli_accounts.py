@@ -138,16 +138,25 @@ def new_token(
         int, typer.Option(help="The token stops working after this many days (0: never).", min=0, max=3650)
     ] = 0,
     url: Annotated[str, typer.Option(help=_URL_HELP)] = DEFAULT_URL,
+    revoke_others: Annotated[
+        bool, typer.Option(help="Revoke the account's other tokens first (a lost one stops working).")
+    ] = False,
 ) -> None:
-    """Issue another token for an account (its others keep working); prints it and a link once."""
+    """Issue another token for an account; prints it and a link once.
+
+    The account's other tokens keep working unless ``--revoke-others``.
+    """
     from backend.db.models import utcnow
-    from backend.services.accounts import issue_token
+    from backend.services.accounts import issue_token, revoke_tokens
 
     with _session() as session:
         account = _account(session, name)
         if not account.active:
             raise _fail(f"account {name!r} is deactivated: its tokens would not sign in")
         expires = utcnow() + timedelta(days=expires_in_days) if expires_in_days else None
+        if revoke_others:
+            count = revoke_tokens(session, account)
+            console.print(f"revoked {count} other token{'s' if count != 1 else ''} of {name!r}")
         token = issue_token(session, account, expires_at=expires)
         _show_token(name, account.role.value, token, url, expires)
 

@@ -8,10 +8,22 @@ import { refreshLabels, wireLabels } from "./dashboard/labels.js";
 import { refreshPeople, setAdmin, wirePeople } from "./dashboard/people.js";
 import { hooks, readyDatasets, seen } from "./dashboard/state.js";
 import { $, cells, coverageBar, fmt, rowButton, say } from "./dashboard/ui.js";
-import { wireViews } from "./dashboard/views.js";
+import { currentView, wireViews } from "./dashboard/views.js";
 
 
+// A refresh redraws rows: the control a person had focused gets the focus back (by its label).
 async function refresh() {
+  const focused = document.activeElement?.getAttribute("aria-label");
+  try {
+    await refreshNow();
+  } finally {
+    if (focused && (document.activeElement === document.body || !document.activeElement)) {
+      document.querySelector(`[aria-label="${CSS.escape(focused)}"]`)?.focus();
+    }
+  }
+}
+
+async function refreshNow() {
   const datasets = await apiAll("/datasets");
   seen.datasets = datasets;
   const dsBody = $("datasets").querySelector("tbody");
@@ -33,10 +45,13 @@ async function refresh() {
   if (chosen) select.value = chosen;
 
   const campaigns = await api("/campaigns");
-  await refreshJobs(campaigns);
-  await refreshExperiments(campaigns);
-  await refreshPeople(campaigns);
+  // Every view's choices are filled; only the shown view's lists are read (every 5 s).
+  const view = currentView();
+  await refreshJobs(campaigns, view === "jobs");
+  await refreshExperiments(campaigns, view === "experiments");
+  if (view === "people" || view === "campaigns") await refreshPeople(campaigns); // members by name
   await refreshLabels(campaigns);
+  if (view !== "campaigns") return;
   const rows = await Promise.all(
     campaigns.map(async (c) => {
       const coverage = coverageBar((await api(`/campaigns/${c.id}/coverage`)).fraction);
@@ -257,6 +272,9 @@ async function start() {
 }
 
 hooks.refresh = refresh;
+window.addEventListener("hashchange", () => {
+  if (getToken() && !$("board").hidden) refresh().catch((err) => say(err.message, true));
+});
 wireSignIn(start);
 wireViews();
 wirePeople();

@@ -8,7 +8,8 @@ import { $, cells, coverageBar, fillSelect, fmt, rowButton, say } from "./ui.js"
 let shownReport = null;
 let reportRequest = 0; // only the latest request draws (a slower, older one must not overwrite it)
 
-export async function refreshExperiments(campaigns) {
+// The form's choices always (cheap); the list and an open report when ``withList``.
+export async function refreshExperiments(campaigns, withList = true) {
   const form = $("new-experiment");
   const dsOptions = readyDatasets().map((d) => [d.id, d.name]);
   const progress = campaigns.filter((c) => c.mode === "progress").map((c) => [c.id, c.name]);
@@ -18,6 +19,7 @@ export async function refreshExperiments(campaigns) {
     fillSelect(form.querySelector(`[name=campaign_id_${i}]`), progress, true);
     fillSelect(form.querySelector(`[name=preference_campaign_id_${i}]`), prefs, true);
   }
+  if (!withList) return;
   const experiments = await apiAll("/experiments");
   seen.experiments = experiments;
   const rows = experiments.map((e) => {

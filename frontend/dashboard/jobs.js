@@ -104,12 +104,14 @@ function fillJobCampaigns(followMethod) {
   }
 }
 
-export async function refreshJobs(campaigns) {
+// The form's choices always (cheap); the list and the curve when ``withList`` (the jobs view).
+export async function refreshJobs(campaigns, withList = true) {
   const form = $("new-job");
   const first = !jobCampaigns.length && campaigns.length;
   jobCampaigns = campaigns;
   fillSelect(form.querySelector("[name=dataset_id]"), readyDatasets().map((d) => [d.id, d.name]));
   fillJobCampaigns(first);
+  if (!withList) return;
   const jobs = await apiAll("/jobs");
   const rows = jobs.map((j) => {
     const tr = cells(document.createElement("tr"), [

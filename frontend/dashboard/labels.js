@@ -83,7 +83,7 @@ function render() {
         actions.append(rowButton("Exclude", `Exclude label ${r.id}`, () => show(r, true)));
       }
       const tr = cells(document.createElement("tr"), [
-        where(r), r.annotator, r.value, new Date(r.created_at).toLocaleString(), status, actions,
+        where(r), r.annotator, r.value, r.source, new Date(r.created_at).toLocaleString(), status, actions,
       ]);
       tr.dataset.labelId = r.id;
       if (r.excluded) tr.classList.add("excluded");
@@ -144,7 +144,14 @@ async function exportLabels(format) {
 
 export function wireLabels() {
   const guarded = (fn) => (...args) => Promise.resolve().then(() => fn(...args)).catch((err) => say(err.message, true));
-  field("campaign").addEventListener("change", guarded(() => refreshLabels()));
+  field("campaign").addEventListener(
+    "change",
+    guarded(() => {
+      chosen = null; // the side panel showed a label of the campaign before
+      $("label-side").hidden = true;
+      return refreshLabels();
+    }),
+  );
   for (const name of ["annotator", "demo", "excluded"]) field(name).addEventListener("input", render);
   for (const button of $("label-table").querySelectorAll("thead button")) {
     button.addEventListener("click", () => {
@@ -156,5 +163,4 @@ export function wireLabels() {
   $("exclude-form").addEventListener("submit", guarded(exclude));
   $("export-json").addEventListener("click", guarded(() => exportLabels("json")));
   $("export-csv").addEventListener("click", guarded(() => exportLabels("csv")));
-  window.addEventListener("hashchange", guarded(() => currentView() === "labels" && refreshLabels()));
 }

@@ -67,6 +67,7 @@ function actions(person) {
     }),
     rowButton("Revoke", `Revoke sign-in of ${person.name}`, async () => {
       const done = await api(`/annotators/${person.id}/tokens`, { method: "DELETE" });
+      $("new-link").hidden = true; // a link on screen may be one that no longer signs in
       say(`Revoked ${done.revoked} token(s) of ${person.name}; a new link signs them in again.`);
     }),
   );
@@ -178,5 +179,10 @@ export function wirePeople() {
   $("new-person").addEventListener("submit", guarded(addPerson));
   $("add-member").addEventListener("submit", guarded(addMember));
   $("copy-link").addEventListener("click", () => copyLink().catch((err) => say(err.message, true)));
+  // A link is shown once: leaving the view takes it off the screen.
+  window.addEventListener("hashchange", () => {
+    $("new-link").hidden = true;
+    $("new-link-url").value = "";
+  });
   $("members-campaign").addEventListener("change", () => refreshPeople(campaignsSeen).catch((err) => say(err.message, true)));
 }

@@ -121,11 +121,14 @@ def test_accounts_from_the_server_s_machine(env: Path) -> None:
         revoked = runner.invoke(app, ["accounts", "revoke", "ann"])
         assert revoked.exit_code == 0 and "revoked 1 token of 'ann'" in revoked.output
         assert who(ann) == 401
+        fresh = runner.invoke(app, ["accounts", "token", "admin", "--revoke-others"])
+        assert "revoked 2 other tokens of 'admin'" in fresh.output  # the lost one, the recovered one
+        assert who(lost) == 401 and who(_token(fresh.output)) == "admin"
     listed = runner.invoke(app, ["accounts", "list"]).output
     lines = [line for line in listed.splitlines() if line.count("│") > 5]
     cells = [[c.strip() for c in line.split("│")[1:-1]] for line in lines]
     rows = {c[1]: c for c in cells}  # id, name, role, active, tokens in use, campaigns
     assert set(rows) == {"admin", "demo-annotator", "ann", "boss"}
     assert rows["ann"][2:5] == ["annotator", "yes", "0"]  # no token in use after the revoke
-    assert rows["admin"][4] == "2"  # the lost one and the recovered one
+    assert rows["admin"][4] == "1"  # only the newest after --revoke-others
     assert rows["demo-annotator"][5] == "1" and rows["boss"][2] == "researcher"

@@ -27,6 +27,7 @@ def test_review_exclude_include_and_export(page, live_server: LiveServer) -> Non
     page.wait_for_function("document.getElementById('label-table').dataset.rows === '3'")
     table = page.locator("#label-table tbody tr")
     assert [t.split("\t")[2] for t in table.all_inner_texts()] == ["10", "95", "30"]  # demo order
+    assert {t.split("\t")[3] for t in table.all_inner_texts()} == {"human"}  # the source
     page.get_by_role("button", name="Value").click()  # sort by value, then the other way
     assert [t.split("\t")[2] for t in table.all_inner_texts()] == ["10", "30", "95"]
     page.get_by_role("button", name="Value").click()

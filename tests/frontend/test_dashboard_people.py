@@ -64,10 +64,17 @@ def test_people_links_members_and_progress(page, live_server: LiveServer) -> Non
     page.get_by_role("button", name="Revoke sign-in of Bea").click()
     page.get_by_text("Revoked 1 token(s) of Bea").wait_for()
     assert me(live_server, link) == 401
+    assert not page.locator("#new-link").is_visible()  # a dead link is not left on screen
     page.get_by_role("button", name="New link for Bea").click()
     page.get_by_text("A new sign-in link for Bea").wait_for()
     fresh = page.locator("#new-link-url").input_value()
     assert fresh != link and me(live_server, fresh) == "Bea"
+
+    # the 5 s refresh redraws the rows; the button one had focused keeps the focus
+    page.get_by_role("button", name="Revoke sign-in of ann").focus()
+    first_row = page.evaluate_handle("document.querySelector('#people tbody tr')")
+    page.wait_for_function("row => !row.isConnected", arg=first_row, timeout=15_000)  # redrawn
+    assert page.evaluate("document.activeElement.getAttribute('aria-label')") == "Revoke sign-in of ann"
 
     # a tablet: nothing wider than the screen on this view
     page.set_viewport_size({"width": 768, "height": 1024})
