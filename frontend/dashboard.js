@@ -5,9 +5,10 @@ import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn
 import { refreshExperiments, wireExperiments } from "./dashboard/experiments.js";
 import { refreshJobs, wireJobs } from "./dashboard/jobs.js";
 import { refreshLabels, wireLabels } from "./dashboard/labels.js";
-import { refreshPeople, setAdmin, wirePeople } from "./dashboard/people.js";
+import { accounts, refreshPeople, setAdmin, wirePeople } from "./dashboard/people.js";
 import { hooks, readyDatasets, seen } from "./dashboard/state.js";
 import { $, cells, coverageBar, fmt, rowButton, say } from "./dashboard/ui.js";
+import { drawTimeline } from "./dashboard/timeline.js";
 import { currentView, wireViews } from "./dashboard/views.js";
 
 
@@ -111,8 +112,6 @@ async function showAgreement(campaign) {
   table.replaceChildren(head, ...rows);
 }
 
-const COLOURS = ["#2457c5", "#c52457", "#1f9d55", "#b7791f", "#6b46c1", "#2c7a7b"];
-
 async function showDemo(campaign, demoName) {
   const demos = await apiAll(`/datasets/${campaign.dataset_id}/demos`);
   const demo = demos.find((d) => d.name === demoName);
@@ -144,69 +143,12 @@ async function showDemo(campaign, demoName) {
     }
   }
   const ends = new Map(segments.map((s) => [s.id, s.end_frame]));
-  const mine = labels.filter((l) => ends.has(l.segment_id));
-  const annotators = [...new Set(mine.map((l) => l.annotator_id))];
-  const canvas = $("timeline");
-  const draw = () => {
-    const ctx = canvas.getContext("2d");
-    const w = canvas.width;
-    const h = canvas.height;
-    const x = (frame) => 30 + ((w - 40) * frame) / Math.max(1, demo.length);
-    const y = (v) => h - 20 - ((h - 30) * v) / 100;
-    ctx.clearRect(0, 0, w, h);
-    ctx.strokeStyle = "#ccc";
-    ctx.fillStyle = "#5d6370";
-    ctx.font = "11px system-ui";
-    for (const v of [0, 50, 100]) {
-      ctx.beginPath();
-      ctx.moveTo(30, y(v));
-      ctx.lineTo(w - 10, y(v));
-      ctx.stroke();
-      ctx.fillText(String(v), 4, y(v) + 4);
-    }
-    for (const s of segments) {
-      ctx.beginPath();
-      ctx.moveTo(x(s.end_frame), h - 20);
-      ctx.lineTo(x(s.end_frame), h - 14);
-      ctx.stroke();
-    }
-    for (const l of mine) {
-      ctx.fillStyle = COLOURS[annotators.indexOf(l.annotator_id) % COLOURS.length];
-      ctx.beginPath();
-      ctx.arc(x(ends.get(l.segment_id)), y(l.value), 4, 0, 2 * Math.PI);
-      ctx.fill();
-    }
-    curves.forEach((c, k) => {
-      // min-max scaled to the label axis: the shape over the demo is what compares with progress
-      const lo = Math.min(...c.values);
-      const span = Math.max(...c.values) - lo || 1;
-      ctx.strokeStyle = COLOURS[(k + 3) % COLOURS.length];
-      ctx.setLineDash([4, 3]);
-      ctx.beginPath();
-      c.values.forEach((v, f) => {
-        const px = x(f);
-        const py = y((100 * (v - lo)) / span);
-        if (f) ctx.lineTo(px, py);
-        else ctx.moveTo(px, py);
-      });
-      ctx.stroke();
-      ctx.setLineDash([]);
-      ctx.fillStyle = ctx.strokeStyle;
-      ctx.fillText(`job ${c.job.id} (${c.job.spec.algo}) reward`, w - 170, 14 + 12 * k);
-    });
-    if (video.duration) {
-      const frame = (video.currentTime / video.duration) * demo.length;
-      ctx.strokeStyle = "#1d1f23";
-      ctx.beginPath();
-      ctx.moveTo(x(frame), 6);
-      ctx.lineTo(x(frame), h - 14);
-      ctx.stroke();
-    }
-  };
-  canvas.dataset.labels = String(mine.length);
-  canvas.dataset.curves = String(curves.length);
-  draw();
-  video.ontimeupdate = draw;
+  const names = new Map(accounts().map((p) => [p.id, p.name]));
+  const marks = labels
+    .filter((l) => ends.has(l.segment_id))
+    .map((l) => ({ frame: ends.get(l.segment_id), value: l.value, annotator: names.get(l.annotator_id) ?? `annotator ${l.annotator_id}` }));
+  const rewards = curves.map((c) => ({ name: `job ${c.job.id} (${c.job.spec.algo}) reward`, values: c.values }));
+  drawTimeline($("timeline"), demo.length, marks, rewards, video);
 }
 
 async function createCampaign(event) {

@@ -61,6 +61,11 @@ def test_researcher_creates_a_campaign_and_sees_coverage_move(
     page.locator("#demo-view:not([hidden])").wait_for()
     page.wait_for_function("document.getElementById('timeline').dataset.labels === '2'")
     page.wait_for_function("document.getElementById('demo-clip').readyState >= 2")
+    legend = page.locator("#timeline .u-legend").inner_text()
+    assert "ann" in legend  # the annotator's series, drawn with the chart library
+    from tests.frontend.test_accessibility import audit
+
+    assert audit(page) == []  # the agreement and demo views open, their charts included
     # a bad form is refused with the server's message, and nothing is created
     form.get_by_label("Name").fill("Nobody's")
     form.get_by_label("Example for 0 (demo:segment)").fill("demo_99:1")

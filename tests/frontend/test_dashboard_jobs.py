@@ -65,6 +65,9 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         assert len(legend) == 2  # returns; the learner's diagnostics
         assert "training return" in legend[0] and "discriminator accuracy" in legend[1]
         assert "accuracy" in page.locator("#curve").inner_text()  # the right axis is labelled
+        from tests.frontend.test_accessibility import audit
+
+        assert audit(page) == []  # the jobs view with its charts
 
         # evaluate its policy from the list: a new evaluate job, its score in the row
         page.get_by_role("button", name=f"Evaluate job {job_id}").click()
