@@ -2,6 +2,7 @@
 // other screens in dashboard/ (people, labels, jobs, experiments), one view at a time (views.js).
 
 import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
+import { renderDatasets, wireDatasets } from "./dashboard/datasets.js";
 import { refreshExperiments, wireExperiments } from "./dashboard/experiments.js";
 import { refreshJobs, wireJobs } from "./dashboard/jobs.js";
 import { refreshLabels, wireLabels } from "./dashboard/labels.js";
@@ -27,17 +28,7 @@ async function refresh() {
 async function refreshNow() {
   const datasets = await apiAll("/datasets");
   seen.datasets = datasets;
-  const dsBody = $("datasets").querySelector("tbody");
-  dsBody.replaceChildren(
-    ...datasets.map((d) =>
-      cells(document.createElement("tr"), [
-        d.status === "importing" ? `${d.name} (importing, job ${d.import_job_id})` : d.name,
-        d.env_name,
-        d.num_demos,
-        d.summary?.steps ?? "",
-      ]),
-    ),
-  );
+  renderDatasets();
   const select = document.querySelector("#new-campaign [name=dataset_id]");
   const chosen = select.value;
   select.replaceChildren(
@@ -223,5 +214,6 @@ wirePeople();
 wireLabels();
 $("new-campaign").addEventListener("submit", createCampaign);
 wireJobs();
+wireDatasets();
 wireExperiments();
 start();

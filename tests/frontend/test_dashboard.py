@@ -162,3 +162,32 @@ def test_forms_follow_the_method_and_a_preference_campaign_has_its_pairs(
         job.get_by_label("Algorithm").select_option(algo)
         assert job.get_by_label("Labels from campaign").input_value() == progress, algo
         assert job.get_by_label("Preferences from campaign").input_value() == preference, algo
+
+
+def test_upload_a_dataset_and_render_its_clips_from_the_dashboard(
+    page, live_server: LiveServer, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
+    # issue 19: a researcher's day without curl starts with demonstrations
+    from phirl.demos.generate import generate_fastlift
+    from phirl.demos.hdf5 import write_dataset
+
+    demos = tmp_path / "my_demos.hdf5"
+    write_dataset(demos, generate_fastlift("mh", 4, seed=7))
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.get_by_role("link", name="Datasets").click()
+    form = page.locator("#upload-dataset")
+    form.get_by_label("Demonstrations (robomimic HDF5)").set_input_files(str(demos))
+    form.get_by_role("button", name="Upload").click()
+    page.get_by_text("Dataset my_demos registered: 4 demos.").wait_for()
+    row = page.locator("#datasets tbody tr", has_text="my_demos")
+    row.wait_for()
+    made = next(d for d in live_server.admin.get("/api/datasets").json() if d["name"] == "my_demos")
+    assert made["num_demos"] == 4
+    page.get_by_role("button", name="Render clips of my_demos").click()
+    page.get_by_text("queued for my_demos").wait_for()
+    job = live_server.admin.get("/api/jobs").json()[0]
+    assert job["kind"] == "render" and job["spec"]["dataset_id"] == made["id"]
+    form.get_by_label("Demonstrations (robomimic HDF5)").set_input_files(str(demos))  # the same name
+    form.get_by_role("button", name="Upload").click()
+    page.locator("#status.error").wait_for()  # refused with the server's reason
+    assert "my_demos" in page.locator("#status").inner_text()
