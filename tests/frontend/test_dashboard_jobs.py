@@ -13,6 +13,8 @@ from tests.frontend.live import ADMIN, LiveServer
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
+SHOTS = Path(__file__).resolve().parents[2] / "docs" / "img"
+
 
 def wait_status(page, job_id: int, status: str, timeout: int) -> None:  # type: ignore[no-untyped-def]
     """Wait until the jobs table shows ``status`` for ``job_id`` (it refreshes every 5 s)."""
@@ -68,6 +70,8 @@ def test_jobs_list_curve_submit_and_cancel(page, live_server: LiveServer, tmp_pa
         from tests.frontend.test_accessibility import audit
 
         assert audit(page) == []  # the jobs view with its charts
+        shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path
+        page.screenshot(path=str(shots / "dashboard_jobs.png"), full_page=True)
 
         # evaluate its policy from the list: a new evaluate job, its score in the row
         page.get_by_role("button", name=f"Evaluate job {job_id}").click()

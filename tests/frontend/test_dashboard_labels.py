@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -14,8 +15,10 @@ from tests.frontend.live import ADMIN, LiveServer
 
 pytestmark = pytest.mark.browser
 
+SHOTS = Path(__file__).resolve().parents[2] / "docs" / "img"
 
-def test_review_exclude_include_and_export(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+
+def test_review_exclude_include_and_export(page, live_server: LiveServer, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     camp = live_server.campaign_id
     with live_server.as_annotator() as c:
         for value in (10.0, 95.0, 30.0):
@@ -26,12 +29,15 @@ def test_review_exclude_include_and_export(page, live_server: LiveServer) -> Non
     page.get_by_role("link", name="Labels").click()
     page.wait_for_function("document.getElementById('label-table').dataset.rows === '3'")
     table = page.locator("#label-table tbody tr")
-    assert [t.split("\t")[2] for t in table.all_inner_texts()] == ["10", "95", "30"]  # demo order
-    assert {t.split("\t")[3] for t in table.all_inner_texts()} == {"human"}  # the source
+
+    def column(n: int) -> list[str]:
+        return page.locator(f"#label-table tbody tr td:nth-child({n})").all_inner_texts()
+    assert column(3) == ["10", "95", "30"]  # demo order
+    assert set(column(4)) == {"human"}  # the source
     page.get_by_role("button", name="Value").click()  # sort by value, then the other way
-    assert [t.split("\t")[2] for t in table.all_inner_texts()] == ["10", "30", "95"]
+    assert column(3) == ["10", "30", "95"]
     page.get_by_role("button", name="Value").click()
-    assert [t.split("\t")[2] for t in table.all_inner_texts()] == ["95", "30", "10"]
+    assert column(3) == ["95", "30", "10"]
     assert page.locator("th[aria-sort=descending]").inner_text() == "Value"
     page.locator("#label-filters").get_by_label("Demo").fill("no-such-demo")
     page.wait_for_function("document.getElementById('label-table').dataset.rows === '0'")
@@ -49,6 +55,8 @@ def test_review_exclude_include_and_export(page, live_server: LiveServer) -> Non
     table.filter(has_text="excluded: 95 after 10: a slip").wait_for()
     stored = live_server.admin.get(f"/api/labels/progress/{label_id}").json()
     assert stored["excluded"] and stored["history"][-1]["note"] == "95 after 10: a slip"
+    shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path
+    page.screenshot(path=str(shots / "dashboard_labels.png"), full_page=True)
     page.get_by_label("Excluded only").check()
     page.wait_for_function("document.getElementById('label-table').dataset.rows === '1'")
 

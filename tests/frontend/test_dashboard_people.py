@@ -3,12 +3,17 @@ by name and each person's progress per campaign; the views are named in the addr
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import httpx
 import pytest
 
 from tests.frontend.live import ADMIN, LiveServer
 
 pytestmark = pytest.mark.browser
+
+SHOTS = Path(__file__).resolve().parents[2] / "docs" / "img"
 
 
 def me(server: LiveServer, link: str) -> object:
@@ -18,7 +23,7 @@ def me(server: LiveServer, link: str) -> object:
     return r.json()["name"] if r.status_code == 200 else r.status_code
 
 
-def test_people_links_members_and_progress(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+def test_people_links_members_and_progress(page, live_server: LiveServer, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     page.context.grant_permissions(["clipboard-read", "clipboard-write"], origin=live_server.url)
     page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
     page.get_by_role("link", name="People").click()
@@ -75,6 +80,9 @@ def test_people_links_members_and_progress(page, live_server: LiveServer) -> Non
     first_row = page.evaluate_handle("document.querySelector('#people tbody tr')")
     page.wait_for_function("row => !row.isConnected", arg=first_row, timeout=15_000)  # redrawn
     assert page.evaluate("document.activeElement.getAttribute('aria-label')") == "Revoke sign-in of ann"
+
+    shots = SHOTS if os.environ.get("PHIRL_UPDATE_SCREENSHOTS") else tmp_path
+    page.screenshot(path=str(shots / "dashboard_people.png"), full_page=True)
 
     # a tablet: nothing wider than the screen on this view
     page.set_viewport_size({"width": 768, "height": 1024})
