@@ -66,6 +66,7 @@ function actions(person) {
       say(`A new sign-in link for ${person.name}: copy it now, it is not shown again.`);
     }),
     rowButton("Revoke", `Revoke sign-in of ${person.name}`, async () => {
+      if (!window.confirm(`Revoke every sign-in of ${person.name}? Their links stop working at once.`)) return;
       const done = await api(`/annotators/${person.id}/tokens`, { method: "DELETE" });
       $("new-link").hidden = true; // a link on screen may be one that no longer signs in
       say(`Revoked ${done.revoked} token(s) of ${person.name}; a new link signs them in again.`);

@@ -65,7 +65,12 @@ def test_people_links_members_and_progress(page, live_server: LiveServer, tmp_pa
     assert bea["id"] not in live_server.admin.get(f"/api/campaigns/{camp['id']}").json()["member_ids"]
     row.get_by_text("(not a member) 1 / ").wait_for()  # her label stays and counts
 
-    # revoke, then a new link that works again
+    # revoke (asked first; a "no" changes nothing), then a new link that works again
+    page.once("dialog", lambda dialog: dialog.dismiss())
+    page.get_by_role("button", name="Revoke sign-in of Bea").click()
+    page.wait_for_timeout(200)
+    assert me(live_server, link) == "Bea"
+    page.once("dialog", lambda dialog: dialog.accept())
     page.get_by_role("button", name="Revoke sign-in of Bea").click()
     page.get_by_text("Revoked 1 token(s) of Bea").wait_for()
     assert me(live_server, link) == 401
