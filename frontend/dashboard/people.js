@@ -3,6 +3,7 @@
 // people and manage their campaigns' members.
 
 import { api, apiAll } from "../api.js";
+import { hooks } from "./state.js";
 import { $, cells, rowButton, say } from "./ui.js";
 
 let people = [];
@@ -98,7 +99,7 @@ function renderMembers(progress) {
         rowButton("Remove", `Remove ${person.name} from ${campaign.name}`, async () => {
           await api(`/campaigns/${campaign.id}/members/${id}`, { method: "DELETE" });
           say(`${person.name} no longer labels in ${campaign.name} (their labels stay).`);
-          await refreshPeople(await api("/campaigns"));
+          await hooks.refresh();
         }),
       ]);
     }),
@@ -162,7 +163,7 @@ async function addPerson(event) {
   showLink(made, made.token);
   say(`Added ${made.role} ${made.name}: copy the sign-in link now, it is not shown again.`);
   event.target.reset();
-  await refreshPeople(await api("/campaigns"));
+  await hooks.refresh();
 }
 
 async function addMember(event) {
@@ -172,7 +173,7 @@ async function addMember(event) {
   const done = await api(`/campaigns/${campaign}/members`, { method: "POST", body: { annotator_ids: [id] } });
   const person = people.find((p) => p.id === id);
   say(`${person ? person.name : id} now labels in ${done.name}.`);
-  await refreshPeople(await api("/campaigns"));
+  await hooks.refresh();
 }
 
 export function wirePeople() {
