@@ -677,6 +677,9 @@ def experiment_run(
     spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML or JSON; see phirl.experiment).")],
     out: Annotated[Path | None, typer.Option(help="Output folder (default data/experiments/NAME).")] = None,
     workers: Annotated[int, typer.Option(help="Runs training at once, one process each.")] = 1,
+    seed: Annotated[
+        list[int] | None, typer.Option(help="Train only this seed's runs (repeat for several).")
+    ] = None,
 ) -> None:
     """Train every run of the grid not finished yet (resuming checkpoints), then report."""
     from phirl.experiment import expand, load_spec, report, run_experiment
@@ -687,6 +690,14 @@ def experiment_run(
     except (OSError, ValueError) as exc:  # SpecError is a ValueError
         raise _fail(str(exc)) from exc
     out = out or Path("data") / "experiments" / str(data.get("name", spec.stem))
+    only = sorted(set(seed)) if seed else None
+    if only is not None:
+        unknown = sorted(set(only) - {r.seed for r in runs})
+        if unknown:
+            raise _fail(
+                f"the grid has no runs with seeds {unknown} (its seeds: {sorted({r.seed for r in runs})})"
+            )
+        runs = [r for r in runs if r.seed in only]
     bar = tqdm(total=len(runs), unit="run", desc=str(data.get("name", spec.stem)), dynamic_ncols=True)
     failed = []
 
@@ -697,7 +708,7 @@ def experiment_run(
             bar.set_postfix({"last": run.path, "return": f"{summary['eval_return']:.1f}"})
         bar.update(1)
 
-    run_experiment(data, out, workers=workers, root=spec.parent, on_run=on_run)
+    run_experiment(data, out, workers=workers, root=spec.parent, on_run=on_run, only_seeds=only)
     bar.close()
     result = report(out)
     _print_report(result)

@@ -290,8 +290,13 @@ def run_experiment(
     workers: int = 1,
     root: str | os.PathLike[str] = ".",
     on_run: Callable[[Run, dict[str, Any] | None], None] | None = None,
+    only_seeds: Sequence[int] | None = None,
 ) -> list[Run]:
     """Train every run of ``spec`` that has no ``summary.json`` yet; returns all runs.
+
+    ``only_seeds``: train only the runs of these seeds (the others are neither trained nor
+    reported to ``on_run``; ``experiment.json`` still lists the whole grid). A seed the grid does
+    not have is refused with :class:`SpecError`.
 
     ``workers`` runs train at once, each in its own process (spawned: MuJoCo and torch do not
     survive a fork). ``experiment.json`` records the spec and the runs. ``on_run`` is called as
@@ -300,6 +305,12 @@ def run_experiment(
     """
     out = Path(out)
     runs = expand(spec, root)
+    if only_seeds is not None:
+        unknown = sorted(set(only_seeds) - {r.seed for r in runs})
+        if unknown:
+            raise SpecError(
+                f"the grid has no runs with seeds {unknown} (its seeds: {sorted({r.seed for r in runs})})"
+            )
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(
         out / "experiment.json",
@@ -309,6 +320,8 @@ def run_experiment(
     )
     todo = []
     for run in runs:
+        if only_seeds is not None and run.seed not in only_seeds:
+            continue
         summary_file = out / run.path / "summary.json"
         if summary_file.exists():
             if on_run is not None:

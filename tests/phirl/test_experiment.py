@@ -111,6 +111,13 @@ def test_seeds_by_variant_and_the_headline_runs_first(mh_files, mh_preferences: 
 
 def test_a_grid_runs_resumes_and_reports(tmp_path: Path, mh_files, mh_preferences: Path) -> None:
     spec = _spec(mh_files, mh_preferences)
+    with pytest.raises(SpecError, match=r"no runs with seeds \[7\]"):
+        run_experiment(spec, tmp_path, only_seeds=[7])
+    # one seed first (as a study continued seed by seed does), then the rest
+    first: list[str] = []
+    run_experiment(spec, tmp_path, workers=2, on_run=lambda r, s: first.append(r.path), only_seeds=[1])
+    assert sorted(first) == ["mh/airl/seed1", "mh/phirl-no-delta/seed1", "mh/phirl/seed1"]
+    assert not any((tmp_path / p).exists() for p in ("mh/airl/seed0", "mh/phirl/seed0"))
     seen: list[str] = []
     runs = run_experiment(spec, tmp_path, workers=2, on_run=lambda r, s: seen.append(r.path))
     assert len(runs) == 6 and sorted(seen) == sorted(r.path for r in runs)
