@@ -7,9 +7,10 @@ Runs the same short PHIRL training (10 MH demos of the task, half labelled; 8 en
 subprocesses; an in-training evaluation every round, 4 episodes; a 4-episode final evaluation)
 with the code of ``--old`` and of this tree, each in its own Python process (``PYTHONPATH``), and
 compares every logged number (``metrics.jsonl`` without times, the summary's evaluation returns).
-This tree runs with ``collector="sb3"`` (SB3's synchronous rollouts, the older trees' only
-collector): the fast step's changes (fewer sensors, observations and checks computed directly,
-the goal without the controller update) and evaluation on every core must not change a number.
+Both trees run with the same rollout collector (``--collector``, default "workers", the default
+since session 9; "sb3" for trees older than that, which had no other): the fast step's changes
+(fewer sensors, observations and checks computed directly, the goal without the controller
+update, session 15's compiled goal, reward and observation) must not change a number.
 Exit status 1 when anything differs.
 """
 
@@ -51,6 +52,7 @@ def main() -> None:
     ap.add_argument("--old", type=Path, required=True, help="a worktree of the older commit")
     ap.add_argument("--task", default="lift", choices=["lift", "can"])
     ap.add_argument("--steps", type=int, default=4096)
+    ap.add_argument("--collector", default="workers", choices=["workers", "sb3", "async"])
     ap.add_argument("--out", type=Path, default=None, help="also write the comparison as JSON here")
     args = ap.parse_args()
     sys.path.insert(0, str(HERE / "bench"))
@@ -71,9 +73,10 @@ def main() -> None:
         "eval_episodes": 4,
         "checkpoint_every": 0,
         "seed": 3,
+        "collector": args.collector,
     }
     old_lines, old_returns = run(args.old.resolve(), config, OUT / "old")
-    new_lines, new_returns = run(HERE, {**config, "collector": "sb3"}, OUT / "new")
+    new_lines, new_returns = run(HERE, config, OUT / "new")
     same = old_lines == new_lines and old_returns == new_returns
     for a, b in zip(old_lines, new_lines, strict=False):
         for key in sorted(set(a) | set(b)):

@@ -64,8 +64,12 @@ def _numpy_policy_us(obs_dim: int, act_dim: int, calls: int = 5000) -> float:
     return (time.perf_counter() - t0) / calls * 1e6
 
 
-def breakdown(task: str, steps: int) -> dict[str, Any]:
-    """Per-part seconds of ``steps`` fast steps, and raw physics for as many."""
+def breakdown(task: str, steps: int, compiled: bool = True) -> dict[str, Any]:
+    """Per-part seconds of ``steps`` fast steps, and raw physics for as many.
+
+    ``compiled=False`` turns Lift's compiled reward and observation (``phirl.tasks.fast_task``) off:
+    robosuite's reward, a full forward pass and the fast observer, as before session 15.
+    """
     import mujoco
 
     from phirl.tasks import make_env
@@ -75,7 +79,15 @@ def breakdown(task: str, steps: int) -> dict[str, Any]:
     fast, inner = outer._fast, outer._env
     if fast is None:
         raise SystemExit(f"the fast path is off for {task}")
+    if not compiled:
+        outer._kernel = None
+        outer._task_kernel = lambda: None
     acc: collections.Counter[str] = collections.Counter()
+    kernel = outer._kernel
+    if kernel is not None:
+        _timed(kernel, "reward", "reward (compiled)", acc)
+        _timed(kernel, "observe", "observation and is_success (compiled)", acc)
+        _timed(kernel, "after_physics", "after physics", acc)
     _timed(fast, "_run_substeps", "kernel substeps", acc)
     _timed(inner.sim, "step1", "first substep's step1", acc)
     _timed(fast, "_policy_substep", "policy substep (goal, gripper)", acc)
@@ -110,10 +122,15 @@ def breakdown(task: str, steps: int) -> dict[str, Any]:
     raw = raw_physics()  # zero control after a reset, as bench/env_speed.py: the arm sags
     policy_us = _numpy_policy_us(int(outer.observation_space.shape[0]), int(outer.action_space.shape[0]))
     env.close()
+    if kernel is not None:  # what after_physics spends beside the two compiled calls
+        acc["mj_kinematics after step"] = (
+            acc.pop("after physics") - acc["reward (compiled)"] - acc["observation and is_success (compiled)"]
+        )
     parts = {k: v / steps * 1e6 for k, v in acc.most_common()}
     parts["rest (wrapper, clip, actions, resets)"] = (total - sum(acc.values())) / steps * 1e6
     return {
         "task": task,
+        "compiled_task_kernel": kernel is not None,
         "steps": steps,
         "step_us": total / steps * 1e6,
         "raw_physics_us": raw / steps * 1e6,
@@ -130,17 +147,22 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
-    result = breakdown(args.task, args.steps)
-    step = result["step_us"]
-    print(
-        f"{args.task}: step {step:.0f} us; raw physics, zero control {result['raw_physics_us']:.0f} us "
-        f"({result['raw_over_step']:.3f} of the step), last torques held "
-        f"{result['raw_physics_torques_held_us']:.0f} us; NumPy policy "
-        f"{result['numpy_policy_us_per_env_step']:.0f} us per env step"
-    )
-    for name, us in result["parts_us"].items():
-        print(f"  {name:38s} {us:7.1f} us  {us / step:6.1%}")
-    (OUT / f"step_breakdown_{args.task}.json").write_text(json.dumps(result, indent=2))
+    results = [breakdown(args.task, args.steps)]
+    if results[0]["compiled_task_kernel"]:  # and without, in the same run, to compare
+        results.append(breakdown(args.task, args.steps, compiled=False))
+    for result in results:
+        step = result["step_us"]
+        label = "compiled reward and observation" if result["compiled_task_kernel"] else "robosuite's reward"
+        print(
+            f"{args.task} ({label}): step {step:.0f} us; raw physics, zero control "
+            f"{result['raw_physics_us']:.0f} us ({result['raw_over_step']:.3f} of the step), last torques "
+            f"held {result['raw_physics_torques_held_us']:.0f} us; NumPy policy "
+            f"{result['numpy_policy_us_per_env_step']:.0f} us per env step"
+        )
+        for name, us in result["parts_us"].items():
+            print(f"  {name:38s} {us:7.1f} us  {us / step:6.1%}")
+    out = results[0] if len(results) == 1 else {"compiled": results[0], "robosuite_reward": results[1]}
+    (OUT / f"step_breakdown_{args.task}.json").write_text(json.dumps(out, indent=2))
 
 
 if __name__ == "__main__":

@@ -41,11 +41,13 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+from phirl.tasks.fast_goal import arm_goal
+
 
 def _load_mujoco_c() -> tuple[np.ndarray | None, str | None]:
     """Addresses of MuJoCo's C functions (the library the bindings loaded) for compiled calls.
 
-    Returns ``[mj_step1, mj_step2, mj_jacSite, mj_fullM]`` as int64 addresses (so the compiled
+    Returns ``[mj_step1, mj_step2, mj_jacSite, mj_fullM, mj_kinematics]`` as int64 addresses (so the compiled
     loop takes them as arguments and numba can cache it), or None and the reason.
     """
     folder = os.path.dirname(mujoco.__file__)
@@ -57,7 +59,9 @@ def _load_mujoco_c() -> tuple[np.ndarray | None, str | None]:
         return None, f"MuJoCo's shared library is not in {folder}"
     try:
         lib = ctypes.CDLL(names[0])
-        fns = [getattr(lib, name) for name in ("mj_step1", "mj_step2", "mj_jacSite", "mj_fullM")]
+        fns = [
+            getattr(lib, name) for name in ("mj_step1", "mj_step2", "mj_jacSite", "mj_fullM", "mj_kinematics")
+        ]
     except (OSError, AttributeError) as exc:
         return None, f"cannot use {names[0]}: {exc}"
     return np.array([ctypes.cast(fn, ctypes.c_void_p).value for fn in fns], dtype=np.int64), None
@@ -457,12 +461,17 @@ class _Views(NamedTuple):
 class FastOSCStepper:
     """One robosuite control step with compiled OSC torques at substeps 1..n-1 (module docstring)."""
 
+    #: Whether the policy substep's arm goal may be compiled (off: robosuite's ``transform_utils``).
+    compiled_goal: bool = True
+
     def __init__(self, env: Any) -> None:
         reason = unsupported(env)
         if reason is not None:
             raise ValueError(f"the fast control path does not support this env: {reason}")
         self.env = env
         self._data_ptr: Any = None
+        self._goal_arm: Any = None
+        self._goal_inputs: tuple[np.ndarray, ...] | None = None
 
     def _bind(self) -> None:
         """Look up ids, index arrays and array views for the current sim (robosuite rebuilds it)."""
@@ -511,6 +520,15 @@ class FastOSCStepper:
         self._no_sensors = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         self._data_ptr = data
         self._take_goal(ctrl)
+        self._bind_goal(ctrl)
+
+    def _bind_goal(self, arm: Any) -> None:
+        """Use the compiled arm goal (:mod:`phirl.tasks.fast_goal`) where it is robosuite's to the bit."""
+        from phirl.tasks.fast_goal import arm_goal_inputs, goal_agrees
+
+        self._goal_arm = arm
+        exact = self.compiled_goal and goal_agrees(arm)
+        self._goal_inputs = arm_goal_inputs(arm) if exact else None
 
     def _take_goal(self, ctrl: Any) -> None:
         """The controller's goal and gains, as set at the policy step (constant over the substeps)."""
@@ -557,6 +575,11 @@ class FastOSCStepper:
 
     def step(self, action: np.ndarray) -> tuple[float, bool, dict[str, Any]]:
         """``env.step(action)`` without its observations: returns reward, done, info."""
+        self.step_physics(action)
+        return self.env._post_action(action)
+
+    def step_physics(self, action: np.ndarray) -> None:
+        """``env.step(action)`` up to its ``_post_action`` (reward, done): the control step itself."""
         env = self.env
         if env.done:
             raise ValueError("executing action in terminated episode")
@@ -582,7 +605,6 @@ class FastOSCStepper:
         self._ctrl.torques = torques
         self._ctrl.new_update = True
         env.cur_time += env.control_timestep
-        return env._post_action(action)
 
     def _policy_substep(self, action: np.ndarray) -> bool:
         """Goals and the other parts' commands at the first substep; True right after a reset."""
@@ -615,17 +637,21 @@ class FastOSCStepper:
     def _set_goal(self, action: np.ndarray) -> None:
         """The policy substep's goals, as ``composite.update_state(); composite.set_goal(action)``.
 
-        The arm's goal comes from robosuite's own ``scale_action`` / ``compute_goal_pos`` /
-        ``compute_goal_ori`` with the reference and origin poses read from the sim (what the arm
-        controller's ``update`` would read), without that update's Jacobians and mass matrix,
-        which only robosuite's torque computation uses and the kernel computes itself. Other
-        parts (the gripper) go through robosuite's ``set_goal`` unchanged.
+        The arm's goal is robosuite's ``scale_action`` / ``compute_goal_pos`` / ``compute_goal_ori``
+        with the reference and origin poses read from the sim (what the arm controller's
+        ``update`` would read), without that update's Jacobians and mass matrix, which only
+        robosuite's torque computation uses and the kernel computes itself: compiled
+        (:func:`~phirl.tasks.fast_goal.arm_goal`, the same operations) where that is robosuite's
+        to the bit, robosuite's ``transform_utils`` calls otherwise. Other parts (the gripper)
+        go through robosuite's ``set_goal`` unchanged.
         """
         from robosuite.utils import transform_utils as tu
 
         robot = self.env.robots[0]
         composite = robot.composite_controller
         arm = robot.part_controllers["right"]
+        if arm is not self._goal_arm:  # robosuite made new controllers (a reset can)
+            self._bind_goal(arm)
         data = self._data
         origin_pos = np.array(data.site_xpos[self._origin_id])
         origin_ori = np.array(data.site_xmat[self._origin_id].reshape(3, 3))
@@ -636,6 +662,11 @@ class FastOSCStepper:
             start, end = composite._action_split_indexes[part]
             part_action = action[start:end]
             if part == "right":
+                if self._goal_inputs is not None:
+                    arm.goal_pos, arm.goal_ori = arm_goal(
+                        part_action, *self._goal_inputs, origin_pos, origin_ori, arm.ref_pos, arm.ref_ori_mat
+                    )
+                    continue
                 # robosuite's compute_goal_pos / compute_goal_ori ("achieved" mode, base frame)
                 # with the same transform_utils calls, so the same numbers to the bit, less the
                 # unused quaternion of mat2pose and the repeated pose inversions.

@@ -182,6 +182,8 @@ class RobosuiteTaskEnv(gym.Env):
             if "joint_pos" in name or "eef_vel" in name:
                 self._env.modify_observable(observable_name=name, attribute="active", modifier=True)
         self._fast: Any = None
+        self._kernel: Any = None
+        self._forward_due = False
         if fast:
             from phirl.tasks.fast_control import FastOSCStepper, unsupported
 
@@ -206,13 +208,27 @@ class RobosuiteTaskEnv(gym.Env):
     # -- robomimic-facing helpers -----------------------------------------------------------------
     @property
     def sim(self) -> Any:
-        """The MuJoCo simulation (robosuite's ``MjSim``)."""
+        """The MuJoCo simulation (robosuite's ``MjSim``), every derived quantity up to date."""
+        self._settle()
         return self._env.sim
 
     @property
     def robosuite_env(self) -> Any:
         """The wrapped robosuite env (for privileged checks: grasp, success, target bins)."""
+        self._settle()
         return self._env
+
+    def _settle(self) -> None:
+        """Run the full ``mj_forward`` a compiled step left out (it computed kinematics only).
+
+        After a step on :class:`~phirl.tasks.fast_task.LiftKernel`'s path, MuJoCo's contacts,
+        velocities and forces are still those of the last physics substep; everything that may
+        read them (the ``sim`` and ``robosuite_env`` properties, grasp checks, robomimic's
+        observations, rendering) calls this first, so they see what a full forward gives.
+        """
+        if self._forward_due:
+            self._forward_due = False
+            self._env.sim.forward()
 
     def env_args(self) -> dict[str, Any]:
         """Robomimic's ``env_args``: env name, version, type 1 and the kwargs to rebuild this env."""
@@ -231,6 +247,7 @@ class RobosuiteTaskEnv(gym.Env):
 
     def model_xml(self) -> str:
         """The current scene's MJCF (robomimic's ``model_file`` demo attr)."""
+        self._settle()
         return str(self._env.sim.model.get_xml())
 
     def set_state(self, state: np.ndarray) -> np.ndarray:
@@ -260,6 +277,7 @@ class RobosuiteTaskEnv(gym.Env):
         return self.set_state(state)
 
     def _load_xml(self, xml: str) -> None:
+        self._forward_due = False
         self._env.reset_from_xml_string(self._env.edit_model_xml(xml))
         self._env.sim.reset()
         self._current_xml = xml
@@ -279,6 +297,7 @@ class RobosuiteTaskEnv(gym.Env):
 
     def is_success(self) -> bool:
         """The task's own success check."""
+        self._settle()
         return bool(self._env._check_success())
 
     # -- privileged task state (operators and the progress oracle) ---------------------------------
@@ -312,6 +331,7 @@ class RobosuiteTaskEnv(gym.Env):
 
     def _observe(self) -> dict[str, Any]:
         """All observables of the current simulator state (``obs_passes`` forced passes)."""
+        self._settle()
         raw: dict[str, Any] = {}
         for _ in range(self.obs_passes):
             raw = self._env._get_observations(force_update=True)
@@ -337,9 +357,24 @@ class RobosuiteTaskEnv(gym.Env):
                 warnings.warn(f"robosuite's observables instead of the fast observation: {exc}", stacklevel=2)
                 self._fast_obs = None
             self._fast_obs_data = data
+            self._kernel = self._task_kernel()
         if self._fast_obs is None:
             return self._flat(self._observe())
         return self._fast_obs.observe()
+
+    def _task_kernel(self) -> Any:
+        """The compiled reward and observation for this task's sim (:mod:`phirl.tasks.fast_task`), or None."""
+        if self._fast_obs is None or self.env_name != "Lift" or tuple(self.obs_keys) != POLICY_OBS_KEYS:
+            return None
+        from phirl.tasks.fast_task import LiftKernel
+
+        try:
+            return LiftKernel(self._env, self._fast_obs.observe())
+        except ValueError as exc:
+            warnings.warn(
+                f"robosuite's reward and observation instead of the compiled ones: {exc}", stacklevel=2
+            )
+            return None
 
     def _flat(self, raw: dict[str, Any]) -> np.ndarray:
         parts = [raw["object-state"] if k == "object" else raw[k] for k in self.obs_keys]
@@ -353,6 +388,7 @@ class RobosuiteTaskEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             _reseed(self._env.rng, seed)
+        self._forward_due = False
         self._t = 0
         self._env.reset()
         obs = self._flat_obs()
@@ -361,6 +397,18 @@ class RobosuiteTaskEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One 20 Hz control step; ``truncated`` at the horizon, never ``terminated``."""
         action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        kernel = self._kernel
+        if kernel is not None and kernel.matches(self._env.sim.data._data):
+            # The compiled path: physics, then reward, kinematics, observation and success in
+            # compiled code; the rest of the forward pass waits until something reads the sim.
+            env = self._env
+            self._fast.step_physics(action)
+            reward, success = kernel.after_physics()
+            env.done = (env.timestep >= env.horizon) and not env.ignore_done
+            self._forward_due = True
+            self._t += 1
+            return kernel.obs.copy(), float(reward), False, self._t >= self.horizon, {"is_success": success}
+        self._settle()
         if self._fast is not None:
             reward, _done, info = self._fast.step(action)
         else:
@@ -395,6 +443,7 @@ class RobosuiteTaskEnv(gym.Env):
             # As robosuite renders: visual meshes (group 1) only, collision geoms (group 0) hidden.
             self._scene_option = mujoco.MjvOption()
             self._scene_option.geomgroup[0] = 0
+        self._settle()
         self._renderer.update_scene(self._env.sim.data._data, camera=camera, scene_option=self._scene_option)
         return self._renderer.render()
 
@@ -402,6 +451,7 @@ class RobosuiteTaskEnv(gym.Env):
         """Set the simulator state and recompute kinematics only (no observations; for rendering)."""
         self._env.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
         self._env.sim.forward()
+        self._forward_due = False
 
     def close(self) -> None:
         """Free the simulation and any renderer."""
@@ -447,6 +497,7 @@ class LiftEnv(RobosuiteTaskEnv):
 
     def is_grasping(self) -> bool:
         """Whether the gripper holds the cube."""
+        self._settle()
         return bool(self._env._check_grasp(gripper=self._env.robots[0].gripper, object_geoms=self._env.cube))
 
     def progress(self) -> float:
@@ -502,6 +553,7 @@ class PickPlaceCanEnv(RobosuiteTaskEnv):
 
     def is_grasping(self) -> bool:
         """Whether the gripper holds the can."""
+        self._settle()
         return bool(
             self._env._check_grasp(
                 gripper=self._env.robots[0].gripper, object_geoms=self._obj().contact_geoms

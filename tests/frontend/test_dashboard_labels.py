@@ -32,6 +32,7 @@ def test_review_exclude_include_and_export(page, live_server: LiveServer, tmp_pa
 
     def column(n: int) -> list[str]:
         return page.locator(f"#label-table tbody tr td:nth-child({n})").all_inner_texts()
+
     assert column(3) == ["10", "95", "30"]  # demo order
     assert set(column(4)) == {"human"}  # the source
     page.get_by_role("button", name="Value").click()  # sort by value, then the other way

@@ -199,6 +199,8 @@ def test_the_arm_s_goal_is_robosuite_s_to_the_bit() -> None:
         fast = inner._fast
         robot = inner.robosuite_env.robots[0]
         arm = robot.part_controllers["right"]
+        fast._bind()
+        assert fast._goal_inputs is not None  # the compiled goal (phirl.tasks.fast_goal) is in use
         rng = np.random.default_rng(4)
         for _ in range(30):
             env.step(rng.uniform(-1, 1, 7))
@@ -214,3 +216,43 @@ def test_the_arm_s_goal_is_robosuite_s_to_the_bit() -> None:
             arm.new_update = True
     finally:
         env.close()
+
+
+def test_lift_s_compiled_step_is_the_fast_path_s_to_the_bit() -> None:
+    """Lift's compiled reward, observation and success (phirl.tasks.fast_task) against the same fast
+    physics with robosuite's reward, a full forward pass and the fast observer, from the same seed:
+    states and observations equal to the bit at every step of an operator's episode (reaching,
+    grasping, lifting) and of a random one, rewards too; and what the sim shows afterwards
+    (contacts, velocities) is what the full forward pass gives."""
+    compiled, reference = make_env("lift"), make_env("lift")
+    try:
+        assert compiled.unwrapped._kernel is not None
+        for seed, skill in ((5, "better"), (6, None)):
+            compiled.reset(seed=seed)
+            reference.reset(seed=seed)
+            reference.unwrapped._kernel = None  # robosuite's reward, a full forward, the fast observer
+            op = PickOperator(ARM_SKILLS[skill], np.random.default_rng(0)) if skill else None
+            rng = np.random.default_rng(seed)
+            rewards, successes, worst = [], [], 0.0
+            for _ in range(160):
+                action = op.act(compiled.unwrapped) if op else rng.uniform(-1, 1, 7)
+                ob_c, r_c, _, trunc_c, info_c = compiled.step(action)
+                ob_r, r_r, _, trunc_r, info_r = reference.step(action)
+                np.testing.assert_array_equal(compiled.unwrapped.get_state(), reference.unwrapped.get_state())
+                np.testing.assert_array_equal(ob_c, ob_r)
+                assert info_c == info_r and trunc_c == trunc_r
+                worst = max(worst, abs(r_c - r_r))
+                rewards.append(r_r)
+                successes.append(info_r["is_success"])
+            assert worst == 0.0, worst  # robosuite's arithmetic, the same bits
+            data_c, data_r = compiled.unwrapped.sim.data._data, reference.unwrapped.sim.data._data
+            assert data_c.ncon == data_r.ncon
+            np.testing.assert_array_equal(data_c.contact.geom, data_r.contact.geom)
+            np.testing.assert_array_equal(data_c.cvel, data_r.cvel)
+            np.testing.assert_array_equal(data_c.qacc, data_r.qacc)
+            if op:  # the operator lifted the cube: the success and grasp branches were compared
+                # (rewards are scaled by 1 / 2.25: above 1 / 2.25 only with the grasp bonus, 1 lifted)
+                assert any(successes) and any(1 / 2.25 < r < 1.0 for r in rewards) and max(rewards) == 1.0
+    finally:
+        compiled.close()
+        reference.close()
