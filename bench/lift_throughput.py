@@ -132,8 +132,12 @@ def train_run(
     fast: bool,
     eval_episodes: int = 0,
     collector: str = "sb3",
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, float]:
-    """Steps/s of a training run (and, with ``eval_episodes``, one pooled evaluation's episodes/s)."""
+    """Steps/s of a training run (and, with ``eval_episodes``, one pooled evaluation's episodes/s).
+
+    ``env_kwargs``: more env constructor arguments (``{"compiled": False}``: bench/training_ab.py).
+    """
     from phirl.train import TrainConfig, Trainer
 
     cfg = TrainConfig(
@@ -145,7 +149,7 @@ def train_run(
         total_steps=steps,
         n_envs=n_envs,
         vec_env="subproc",
-        env_kwargs={"fast": fast},
+        env_kwargs={"fast": fast, **(env_kwargs or {})},
         eval_every=0,
         eval_episodes=1,
         checkpoint_every=0,

@@ -41,7 +41,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from phirl.tasks.fast_goal import arm_goal
+from phirl.tasks.fast_goal import arm_goal, panda_gripper_command
 
 
 def _load_mujoco_c() -> tuple[np.ndarray | None, str | None]:
@@ -472,6 +472,7 @@ class FastOSCStepper:
         self._data_ptr: Any = None
         self._goal_arm: Any = None
         self._goal_inputs: tuple[np.ndarray, ...] | None = None
+        self._gripper_inputs: dict[str, tuple[Any, ...]] = {}
 
     def _bind(self) -> None:
         """Look up ids, index arrays and array views for the current sim (robosuite rebuilds it)."""
@@ -524,11 +525,18 @@ class FastOSCStepper:
 
     def _bind_goal(self, arm: Any) -> None:
         """Use the compiled arm goal (:mod:`phirl.tasks.fast_goal`) where it is robosuite's to the bit."""
-        from phirl.tasks.fast_goal import arm_goal_inputs, goal_agrees
+        from phirl.tasks.fast_goal import arm_goal_inputs, goal_agrees, panda_gripper_inputs
 
         self._goal_arm = arm
         exact = self.compiled_goal and goal_agrees(arm)
         self._goal_inputs = arm_goal_inputs(arm) if exact else None
+        robot = self.env.robots[0]
+        grippers = robot.composite_controller.grippers
+        self._gripper_inputs = {}
+        for part in self._other_parts:
+            inputs = panda_gripper_inputs(grippers.get(part), robot.part_controllers[part])
+            if self.compiled_goal and inputs is not None:
+                self._gripper_inputs[part] = inputs
 
     def _take_goal(self, ctrl: Any) -> None:
         """The controller's goal and gains, as set at the policy step (constant over the substeps)."""
@@ -627,6 +635,8 @@ class FastOSCStepper:
         ctrl = self._views.ctrl
         parts = [*self._other_parts, "right"] if stale else self._other_parts
         for part in parts:
+            if not stale and part in self._gripper_inputs:
+                continue  # its command is in ctrl already (_set_goal, compiled)
             controller = robot.part_controllers[part]
             command = controller.run_controller() if stale else self._gripper_command(controller)
             index, low, high = self._part_actuators[part]
@@ -679,8 +689,23 @@ class FastOSCStepper:
                 rotation_error = tu.quat2mat(tu.axisangle2quat(scaled[3:6]))
                 arm.goal_ori = np.dot(rotation_error, eef_in_base[:3, :3])
                 continue
-            if part in composite.grippers:
-                part_action = composite.grippers[part].format_action(part_action)
+            gripper = composite.grippers.get(part)
+            compiled = self._gripper_inputs.get(part)
+            if compiled is not None and gripper is not None:
+                index, low, high = self._part_actuators[part]
+                gripper.current_action, controller.goal_qvel, controller.vels = panda_gripper_command(
+                    float(part_action[0]),
+                    np.asarray(gripper.current_action, dtype=np.float64),
+                    *compiled,
+                    self._views.ctrl,
+                    index,
+                    low,
+                    high,
+                )
+                controller.new_update = True
+                continue
+            if gripper is not None:
+                part_action = gripper.format_action(part_action)
             self._gripper_goal(controller, part_action)
 
     @staticmethod

@@ -83,6 +83,87 @@ def arm_goal(
     return goal_pos, goal_ori
 
 
+@njit(cache=True)
+def panda_gripper_command(
+    action: float,
+    current: np.ndarray,
+    speed: float,
+    scaling: bool,
+    input_min: np.ndarray,
+    input_max: np.ndarray,
+    action_scale: np.ndarray,
+    input_transform: np.ndarray,
+    output_transform: np.ndarray,
+    actuator_min: np.ndarray,
+    actuator_max: np.ndarray,
+    ctrl: np.ndarray,
+    index: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Panda gripper's policy substep: robosuite's arithmetic, elementwise, in its order.
+
+    ``PandaGripper.format_action`` (the fingers' command moves by ``speed`` towards open or
+    closed), ``SimpleGripController.set_goal``'s ``scale_action`` and its ``run_controller``
+    (the goal mapped into the actuators' range), clipped into ``ctrl[index]`` as
+    ``robot.control`` does. Returns the new ``current_action``, ``goal_qvel`` and ``vels``.
+    """
+    sign = np.sign(action)
+    n = actuator_min.shape[0]
+    current_new = np.empty(n)
+    goal = np.empty(n)
+    vels = np.empty(n)
+    for i in range(n):
+        move = ((-1.0 if i == 0 else 1.0) * speed) * sign
+        c = current[i if current.shape[0] == n else 0] + move
+        current_new[i] = min(max(c, -1.0), 1.0)
+        if scaling:
+            a = min(max(current_new[i], input_min[i]), input_max[i])
+            goal[i] = (a - input_transform[i]) * action_scale[i] + output_transform[i]
+            h, lo = actuator_max[i], actuator_min[i]
+            vels[i] = 0.5 * (h + lo) + 0.5 * (h - lo) * goal[i]
+        else:
+            goal[i] = current_new[i]
+            vels[i] = goal[i]
+        v = vels[i]
+        ctrl[index[i]] = low[i] if v < low[i] else (high[i] if v > high[i] else v)
+    return current_new, goal, vels
+
+
+def panda_gripper_inputs(gripper: Any, controller: Any) -> tuple[Any, ...] | None:
+    """:func:`panda_gripper_command`'s constant inputs, or None where it does not apply.
+
+    It applies to robosuite's ``PandaGripper`` (two fingers, one action) on a
+    ``SimpleGripController`` without an interpolator.
+    """
+    from robosuite.controllers.parts.gripper.simple_grip import SimpleGripController
+
+    if type(gripper).__name__ != "PandaGripper" or type(controller) is not SimpleGripController:
+        return None
+    if controller.interpolator is not None or gripper.dof != 1:
+        return None
+    n = len(np.atleast_1d(controller.actuator_min))
+    if n != 2:
+        return None
+    if controller.action_scale is None:  # robosuite computes them lazily, at the first scale_action
+        controller.scale_action(np.zeros(n))
+
+    def vec(x: Any) -> np.ndarray:
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (n,)))
+
+    return (
+        float(gripper.speed),
+        bool(controller.use_action_scaling),
+        vec(controller.input_min),
+        vec(controller.input_max),
+        vec(controller.action_scale),
+        vec(controller.action_input_transform),
+        vec(controller.action_output_transform),
+        vec(controller.actuator_min),
+        vec(controller.actuator_max),
+    )
+
+
 def arm_goal_inputs(arm: Any) -> tuple[np.ndarray, ...]:
     """The controller's action-scaling arrays as :func:`arm_goal` takes them (float64, 6-d)."""
     if arm.action_scale is None:  # robosuite computes them lazily, at the first scale_action

@@ -126,7 +126,10 @@ class RobosuiteTaskEnv(gym.Env):
     ``render_size`` enable ``render()`` (offscreen, ``MUJOCO_GL=egl`` when headless). ``fast``
     (default) steps through :mod:`phirl.tasks.fast_control` (the same torques, several times the
     speed); ``fast=False``, or a setting that path does not support (with a warning), runs
-    robosuite's own ``env.step``.
+    robosuite's own ``env.step``. ``compiled=False`` keeps the fast path's physics but takes the
+    policy substep's goal and gripper command, Lift's reward and observation from robosuite's
+    Python again (:mod:`phirl.tasks.fast_goal`, :mod:`phirl.tasks.fast_task`: the same numbers;
+    the switch is there to measure them).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -139,6 +142,7 @@ class RobosuiteTaskEnv(gym.Env):
         render_camera: str | None = None,
         render_size: int = 256,
         fast: bool = True,
+        compiled: bool = True,
         **env_kwargs: Any,
     ) -> None:
         import robosuite
@@ -182,6 +186,7 @@ class RobosuiteTaskEnv(gym.Env):
             if "joint_pos" in name or "eef_vel" in name:
                 self._env.modify_observable(observable_name=name, attribute="active", modifier=True)
         self._fast: Any = None
+        self._compiled = bool(compiled)
         self._kernel: Any = None
         self._forward_due = False
         if fast:
@@ -190,6 +195,7 @@ class RobosuiteTaskEnv(gym.Env):
             reason = unsupported(self._env)
             if reason is None:
                 self._fast = FastOSCStepper(self._env)
+                self._fast.compiled_goal = bool(compiled)
             else:
                 warnings.warn(
                     f"the fast control path does not support this env ({reason}); using robosuite's step",
@@ -364,7 +370,9 @@ class RobosuiteTaskEnv(gym.Env):
 
     def _task_kernel(self) -> Any:
         """The compiled reward and observation for this task's sim (:mod:`phirl.tasks.fast_task`), or None."""
-        if self._fast_obs is None or self.env_name != "Lift" or tuple(self.obs_keys) != POLICY_OBS_KEYS:
+        if not self._compiled or self._fast_obs is None or self.env_name != "Lift":
+            return None
+        if tuple(self.obs_keys) != POLICY_OBS_KEYS:
             return None
         from phirl.tasks.fast_task import LiftKernel
 

@@ -219,18 +219,18 @@ def test_the_arm_s_goal_is_robosuite_s_to_the_bit() -> None:
 
 
 def test_lift_s_compiled_step_is_the_fast_path_s_to_the_bit() -> None:
-    """Lift's compiled reward, observation and success (phirl.tasks.fast_task) against the same fast
-    physics with robosuite's reward, a full forward pass and the fast observer, from the same seed:
+    """Lift's compiled goal, gripper command, reward, observation and success (phirl.tasks.fast_goal,
+    fast_task) against the same fast physics with robosuite's transform_utils, gripper, reward, a
+    full forward pass and the fast observer (``compiled=False``), from the same seed:
     states and observations equal to the bit at every step of an operator's episode (reaching,
     grasping, lifting) and of a random one, rewards too; and what the sim shows afterwards
     (contacts, velocities) is what the full forward pass gives."""
-    compiled, reference = make_env("lift"), make_env("lift")
+    compiled, reference = make_env("lift"), make_env("lift", compiled=False)
     try:
-        assert compiled.unwrapped._kernel is not None
+        assert compiled.unwrapped._kernel is not None and reference.unwrapped._kernel is None
         for seed, skill in ((5, "better"), (6, None)):
             compiled.reset(seed=seed)
             reference.reset(seed=seed)
-            reference.unwrapped._kernel = None  # robosuite's reward, a full forward, the fast observer
             op = PickOperator(ARM_SKILLS[skill], np.random.default_rng(0)) if skill else None
             rng = np.random.default_rng(seed)
             rewards, successes, worst = [], [], 0.0
@@ -238,6 +238,8 @@ def test_lift_s_compiled_step_is_the_fast_path_s_to_the_bit() -> None:
                 action = op.act(compiled.unwrapped) if op else rng.uniform(-1, 1, 7)
                 ob_c, r_c, _, trunc_c, info_c = compiled.step(action)
                 ob_r, r_r, _, trunc_r, info_r = reference.step(action)
+                fast_c, fast_r = compiled.unwrapped._fast, reference.unwrapped._fast
+                assert fast_c._gripper_inputs and fast_r._goal_inputs is None and not fast_r._gripper_inputs
                 np.testing.assert_array_equal(compiled.unwrapped.get_state(), reference.unwrapped.get_state())
                 np.testing.assert_array_equal(ob_c, ob_r)
                 assert info_c == info_r and trunc_c == trunc_r
