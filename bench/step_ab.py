@@ -6,10 +6,12 @@ One process, uniform random actions, resetting at the horizon. Three arms take t
 ``--block`` control steps, ``--rounds`` times, so that the machine's drifts (this 2-vCPU VM's raw
 physics rate moves by 20-30% within minutes) fall on every arm alike:
 
-- ``before``: the fast path as it was (robosuite's ``transform_utils`` for the arm's goal,
-  robosuite's ``reward()``, a full ``mj_forward`` after the step, the fast observer);
-- ``after``: the default now (the compiled goal, :mod:`phirl.tasks.fast_goal`; on Lift the
-  compiled reward, kinematics-only forward and observation, :mod:`phirl.tasks.fast_task`);
+- ``before``: the fast path as it was, ``compiled=False`` (robosuite's ``transform_utils`` for
+  the arm's goal and its gripper code, robosuite's ``reward()``, a full ``mj_forward`` after the
+  step, the fast observer);
+- ``after``: the default now (the compiled goal and gripper, :mod:`phirl.tasks.fast_goal`; on
+  Lift the compiled reward, kinematics-only forward and observation, :mod:`phirl.tasks.fast_task`;
+  on PickPlaceCan the kinematics-only forward with robosuite's reward and the fast observer);
 - ``raw``: 25 x ``mj_step`` with zero control after a reset (the physics limit's measure).
 
 Prints each arm's median steps/s over the rounds, ``after / before`` and each arm over raw,
@@ -65,11 +67,7 @@ def main() -> None:
     args = ap.parse_args()
     from phirl.tasks import make_env
 
-    before, after, raw_env = make_env(args.task), make_env(args.task), make_env(args.task)
-    before.unwrapped._fast.compiled_goal = False
-    before.unwrapped._fast._goal_arm = None  # re-bind without the compiled goal
-    before.unwrapped._kernel = None
-    before.unwrapped._task_kernel = lambda: None
+    before, after, raw_env = make_env(args.task, compiled=False), make_env(args.task), make_env(args.task)
     rngs = {"before": np.random.default_rng(0), "after": np.random.default_rng(0)}
     envs = {"before": before, "after": after}
     for name, env in envs.items():

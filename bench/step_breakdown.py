@@ -67,21 +67,18 @@ def _numpy_policy_us(obs_dim: int, act_dim: int, calls: int = 5000) -> float:
 def breakdown(task: str, steps: int, compiled: bool = True) -> dict[str, Any]:
     """Per-part seconds of ``steps`` fast steps, and raw physics for as many.
 
-    ``compiled=False`` turns Lift's compiled reward and observation (``phirl.tasks.fast_task``) off:
-    robosuite's reward, a full forward pass and the fast observer, as before session 15.
+    ``compiled=False``: the env without session 15's compiled parts (robosuite's goal and gripper
+    code, reward, a full forward pass and the fast observer), as before.
     """
     import mujoco
 
     from phirl.tasks import make_env
 
-    env = make_env(task)
+    env = make_env(task, compiled=compiled)
     outer = env.unwrapped
     fast, inner = outer._fast, outer._env
     if fast is None:
         raise SystemExit(f"the fast path is off for {task}")
-    if not compiled:
-        outer._kernel = None
-        outer._task_kernel = lambda: None
     acc: collections.Counter[str] = collections.Counter()
     kernel = outer._kernel
     if kernel is not None:
@@ -89,6 +86,7 @@ def breakdown(task: str, steps: int, compiled: bool = True) -> dict[str, Any]:
         _timed(kernel, "observe", "observation and is_success (compiled)", acc)
         _timed(kernel, "after_physics", "after physics", acc)
     _timed(fast, "_run_substeps", "kernel substeps", acc)
+    _timed(outer, "_kinematics", "mj_kinematics after step", acc)
     _timed(inner.sim, "step1", "first substep's step1", acc)
     _timed(fast, "_policy_substep", "policy substep (goal, gripper)", acc)
     _timed(inner, "_post_action", "reward", acc)
@@ -130,6 +128,7 @@ def breakdown(task: str, steps: int, compiled: bool = True) -> dict[str, Any]:
     parts["rest (wrapper, clip, actions, resets)"] = (total - sum(acc.values())) / steps * 1e6
     return {
         "task": task,
+        "compiled": compiled,
         "compiled_task_kernel": kernel is not None,
         "steps": steps,
         "step_us": total / steps * 1e6,
@@ -147,12 +146,11 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
-    results = [breakdown(args.task, args.steps)]
-    if results[0]["compiled_task_kernel"]:  # and without, in the same run, to compare
-        results.append(breakdown(args.task, args.steps, compiled=False))
+    # with the compiled parts and without (compiled=False), in the same run, to compare
+    results = [breakdown(args.task, args.steps), breakdown(args.task, args.steps, compiled=False)]
     for result in results:
         step = result["step_us"]
-        label = "compiled reward and observation" if result["compiled_task_kernel"] else "robosuite's reward"
+        label = "compiled" if result["compiled"] else "compiled=False"
         print(
             f"{args.task} ({label}): step {step:.0f} us; raw physics, zero control "
             f"{result['raw_physics_us']:.0f} us ({result['raw_over_step']:.3f} of the step), last torques "
@@ -161,7 +159,7 @@ def main() -> None:
         )
         for name, us in result["parts_us"].items():
             print(f"  {name:38s} {us:7.1f} us  {us / step:6.1%}")
-    out = results[0] if len(results) == 1 else {"compiled": results[0], "robosuite_reward": results[1]}
+    out = {"compiled": results[0], "compiled_false": results[1]}
     (OUT / f"step_breakdown_{args.task}.json").write_text(json.dumps(out, indent=2))
 
 

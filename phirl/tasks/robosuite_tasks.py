@@ -185,6 +185,9 @@ class RobosuiteTaskEnv(gym.Env):
         for name in self._env.observation_names:
             if "joint_pos" in name or "eef_vel" in name:
                 self._env.modify_observable(observable_name=name, attribute="active", modifier=True)
+        import mujoco
+
+        self._kinematics = mujoco.mj_kinematics
         self._fast: Any = None
         self._compiled = bool(compiled)
         self._kernel: Any = None
@@ -421,14 +424,23 @@ class RobosuiteTaskEnv(gym.Env):
             reward, _done, info = self._fast.step(action)
         else:
             _raw, reward, _done, info = self._env.step(action)
+        info = dict(info)
         # robosuite reads observations right after the last physics substep, when MuJoCo's derived
         # quantities (site positions) still lag qpos by one substep. One forward pass makes the
         # observation a function of the state, so replaying ``states`` reproduces it exactly.
-        self._env.sim.forward()
-        obs = self._flat_obs()
+        data = self._env.sim.data._data
+        if self._compiled and self._fast_obs is not None and self._fast_obs_data is data:
+            # The fast observer's sensors and the success check read poses only: kinematics is
+            # enough for them, the rest of the forward pass waits until something reads the sim.
+            self._kinematics(self._env.sim.model._model, data)
+            self._forward_due = True
+            obs = self._fast_obs.observe()
+            info["is_success"] = bool(self._env._check_success())
+        else:
+            self._env.sim.forward()
+            obs = self._flat_obs()
+            info["is_success"] = self.is_success()
         self._t += 1
-        info = dict(info)
-        info["is_success"] = self.is_success()
         return obs, float(reward), False, self._t >= self.horizon, info
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]

@@ -218,16 +218,20 @@ def test_the_arm_s_goal_is_robosuite_s_to_the_bit() -> None:
         env.close()
 
 
-def test_lift_s_compiled_step_is_the_fast_path_s_to_the_bit() -> None:
-    """Lift's compiled goal, gripper command, reward, observation and success (phirl.tasks.fast_goal,
-    fast_task) against the same fast physics with robosuite's transform_utils, gripper, reward, a
-    full forward pass and the fast observer (``compiled=False``), from the same seed:
+@pytest.mark.parametrize("task", ["lift", "can"])
+def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
+    """The compiled goal and gripper command (phirl.tasks.fast_goal), on Lift the compiled reward,
+    observation and success (fast_task), on Can the kinematics-only forward pass after a step,
+    against the same fast physics with robosuite's transform_utils, gripper, reward, a full
+    forward pass and the fast observer (``compiled=False``), from the same seed:
     states and observations equal to the bit at every step of an operator's episode (reaching,
     grasping, lifting) and of a random one, rewards too; and what the sim shows afterwards
     (contacts, velocities) is what the full forward pass gives."""
-    compiled, reference = make_env("lift"), make_env("lift", compiled=False)
+    compiled, reference = make_env(task), make_env(task, compiled=False)
     try:
-        assert compiled.unwrapped._kernel is not None and reference.unwrapped._kernel is None
+        assert (compiled.unwrapped._kernel is not None) == (
+            task == "lift"
+        ) and reference.unwrapped._kernel is None
         for seed, skill in ((5, "better"), (6, None)):
             compiled.reset(seed=seed)
             reference.reset(seed=seed)
@@ -252,7 +256,7 @@ def test_lift_s_compiled_step_is_the_fast_path_s_to_the_bit() -> None:
             np.testing.assert_array_equal(data_c.contact.geom, data_r.contact.geom)
             np.testing.assert_array_equal(data_c.cvel, data_r.cvel)
             np.testing.assert_array_equal(data_c.qacc, data_r.qacc)
-            if op:  # the operator lifted the cube: the success and grasp branches were compared
+            if op and task == "lift":  # the operator lifted the cube: the reward's branches were compared
                 # (rewards are scaled by 1 / 2.25: above 1 / 2.25 only with the grasp bonus, 1 lifted)
                 assert any(successes) and any(1 / 2.25 < r < 1.0 for r in rewards) and max(rewards) == 1.0
     finally:
