@@ -86,14 +86,22 @@ def main() -> None:
     numbers = sum(len(x) for x in old_lines) + len(old_returns)
     print(f"{len(old_lines)} rounds compared, {numbers} numbers: {'the same' if same else 'DIFFERENT'}")
     if args.out is not None:
-        old_commit = subprocess.run(
-            ["git", "-C", str(args.old), "rev-parse", "HEAD"], capture_output=True, text=True
-        ).stdout.strip()
+
+        def git(tree: Path, *cmd: str) -> str:
+            return subprocess.run(
+                ["git", "-C", str(tree), *cmd], capture_output=True, text=True
+            ).stdout.strip()
+
+        old_commit = git(args.old, "rev-parse", "HEAD")
+        new_commit = git(HERE, "rev-parse", "HEAD")
+        new_dirty = bool(git(HERE, "status", "--porcelain", "--untracked-files=no"))
         args.out.write_text(
             json.dumps(
                 {
                     "task": args.task,
                     "old_commit": old_commit,
+                    "new_commit": new_commit,
+                    "new_tree_has_uncommitted_changes": new_dirty,
                     "config": config,
                     "rounds": len(old_lines),
                     "numbers": numbers,

@@ -6,10 +6,13 @@ copies arrays, builds the mass matrix and the operational-space matrices, and th
 every observable. :class:`FastOSCStepper` does one control step with robosuite's own objects where
 they decide something, and compiled code for the rest:
 
-- the policy substep's decisions are robosuite's: after ``mj_step1`` the composite controller sets
-  its goal from the action (``update_state``, ``set_goal``: action scaling, goal pose in the arm
-  base's frame, the gripper's goal), and the gripper controller computes its command, clipped to
-  the actuators' ``ctrlrange``; with no interpolator it is constant over the step, as in robosuite;
+- the policy substep's decisions are robosuite's: after ``mj_step1`` the arm's goal comes from the
+  action (action scaling, goal pose in the arm base's frame) and the gripper's command from its
+  goal, clipped to the actuators' ``ctrlrange``, constant over the step as in robosuite with no
+  interpolator; both by robosuite's own operations in its order, compiled
+  (:mod:`phirl.tasks.fast_goal`, the same bits; robosuite's functions where that check fails or
+  with ``compiled_goal=False``), and by robosuite's controllers themselves on an episode's first
+  step;
 - every substep's arm torques come from one numba loop that calls MuJoCo's C API itself
   (``mj_step1``, ``mj_jacSite``, ``mj_fullM``, the OSC_POSE law, clip into ``ctrl``,
   ``mj_step2``): the law of ``robosuite.controllers.parts.arm.osc`` (pose error in the base frame,
@@ -41,13 +44,19 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from phirl.tasks.fast_goal import arm_goal, panda_gripper_command
+from phirl.tasks.fast_goal import (
+    arm_goal,
+    arm_goal_inputs,
+    goal_agrees,
+    panda_gripper_command,
+    panda_gripper_inputs,
+)
 
 
 def _load_mujoco_c() -> tuple[np.ndarray | None, str | None]:
     """Addresses of MuJoCo's C functions (the library the bindings loaded) for compiled calls.
 
-    Returns ``[mj_step1, mj_step2, mj_jacSite, mj_fullM, mj_kinematics]`` as int64 addresses (so the compiled
+    Returns ``[mj_step1, mj_step2, mj_jacSite, mj_fullM]`` as int64 addresses (so the compiled
     loop takes them as arguments and numba can cache it), or None and the reason.
     """
     folder = os.path.dirname(mujoco.__file__)
@@ -59,9 +68,7 @@ def _load_mujoco_c() -> tuple[np.ndarray | None, str | None]:
         return None, f"MuJoCo's shared library is not in {folder}"
     try:
         lib = ctypes.CDLL(names[0])
-        fns = [
-            getattr(lib, name) for name in ("mj_step1", "mj_step2", "mj_jacSite", "mj_fullM", "mj_kinematics")
-        ]
+        fns = [getattr(lib, name) for name in ("mj_step1", "mj_step2", "mj_jacSite", "mj_fullM")]
     except (OSError, AttributeError) as exc:
         return None, f"cannot use {names[0]}: {exc}"
     return np.array([ctypes.cast(fn, ctypes.c_void_p).value for fn in fns], dtype=np.int64), None
@@ -461,10 +468,13 @@ class _Views(NamedTuple):
 class FastOSCStepper:
     """One robosuite control step with compiled OSC torques at substeps 1..n-1 (module docstring)."""
 
-    #: Whether the policy substep's arm goal may be compiled (off: robosuite's ``transform_utils``).
-    compiled_goal: bool = True
+    def __init__(self, env: Any, compiled_goal: bool = True) -> None:
+        """Step ``env`` fast; ``compiled_goal``: the arm goal and gripper command compiled.
 
-    def __init__(self, env: Any) -> None:
+        Compiled only where they are robosuite's to the bit (:mod:`phirl.tasks.fast_goal`); with
+        ``compiled_goal=False``, robosuite's functions.
+        """
+        self.compiled_goal = bool(compiled_goal)
         reason = unsupported(env)
         if reason is not None:
             raise ValueError(f"the fast control path does not support this env: {reason}")
@@ -525,8 +535,6 @@ class FastOSCStepper:
 
     def _bind_goal(self, arm: Any) -> None:
         """Use the compiled arm goal (:mod:`phirl.tasks.fast_goal`) where it is robosuite's to the bit."""
-        from phirl.tasks.fast_goal import arm_goal_inputs, goal_agrees, panda_gripper_inputs
-
         self._goal_arm = arm
         exact = self.compiled_goal and goal_agrees(arm)
         self._goal_inputs = arm_goal_inputs(arm) if exact else None
@@ -652,8 +660,9 @@ class FastOSCStepper:
         ``update`` would read), without that update's Jacobians and mass matrix, which only
         robosuite's torque computation uses and the kernel computes itself: compiled
         (:func:`~phirl.tasks.fast_goal.arm_goal`, the same operations) where that is robosuite's
-        to the bit, robosuite's ``transform_utils`` calls otherwise. Other parts (the gripper)
-        go through robosuite's ``set_goal`` unchanged.
+        to the bit, robosuite's ``transform_utils`` calls otherwise. The Panda gripper's goal and
+        command likewise (:func:`~phirl.tasks.fast_goal.panda_gripper_command`, straight into
+        ``ctrl``); another gripper goes through robosuite's ``format_action`` and ``scale_action``.
         """
         from robosuite.utils import transform_utils as tu
 

@@ -19,14 +19,14 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from numba.core.registry import CPUDispatcher as Dispatcher
+from numba.extending import is_jitted
 from robosuite.utils import transform_utils as tu
 
 # robosuite compiles its ``quat2mat`` with numba itself (``macros.ENABLE_NUMBA``, the default);
 # calling that very function keeps its float32 arithmetic exactly as robosuite does it.
 _quat2mat = tu.quat2mat
 #: Why the compiled goal cannot be used here, or None.
-PROBLEM = None if isinstance(_quat2mat, Dispatcher) else "robosuite's numba is off (macros.ENABLE_NUMBA)"
+PROBLEM = None if is_jitted(_quat2mat) else "robosuite's numba is off (macros.ENABLE_NUMBA)"
 
 
 @njit(cache=True)
@@ -108,7 +108,8 @@ def panda_gripper_command(
     (the goal mapped into the actuators' range), clipped into ``ctrl[index]`` as
     ``robot.control`` does. Returns the new ``current_action``, ``goal_qvel`` and ``vels``.
     """
-    sign = np.sign(action)
+    # np.sign as numpy's: -1, 0 (for either zero) or 1, and NaN for NaN
+    sign = 1.0 if action > 0.0 else (-1.0 if action < 0.0 else (0.0 if action == 0.0 else action))
     n = actuator_min.shape[0]
     current_new = np.empty(n)
     goal = np.empty(n)
@@ -137,8 +138,9 @@ def panda_gripper_inputs(gripper: Any, controller: Any) -> tuple[Any, ...] | Non
     ``SimpleGripController`` without an interpolator.
     """
     from robosuite.controllers.parts.gripper.simple_grip import SimpleGripController
+    from robosuite.models.grippers.panda_gripper import PandaGripper
 
-    if type(gripper).__name__ != "PandaGripper" or type(controller) is not SimpleGripController:
+    if type(gripper) is not PandaGripper or type(controller) is not SimpleGripController:
         return None
     if controller.interpolator is not None or gripper.dof != 1:
         return None
@@ -203,13 +205,42 @@ def robosuite_goal(
 _AGREES: bool | None = None
 
 
-def goal_agrees(arm: Any, rng: np.random.Generator | None = None, trials: int = 64) -> bool:
+@njit(cache=True)
+def _sin_cos(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.sin(x), np.cos(x)
+
+
+def _transcendentals_agree(rng: np.random.Generator, n: int = 100_000) -> bool:
+    """Whether numba's ``sin`` / ``cos`` (the C library's) give numpy's bits on half-angles.
+
+    numpy may take its own SIMD versions on some CPUs; :func:`arm_goal` uses them on
+    ``angle / 2`` of the action's rotation (at most a few radians).
+    """
+    x = rng.uniform(0.0, 4.0, n)
+    ours = _sin_cos(x)
+    return bool(np.array_equal(ours[0], np.sin(x)) and np.array_equal(ours[1], np.cos(x)))
+
+
+def _rotation(rng: np.random.Generator) -> np.ndarray:
+    """A random rotation matrix in float64 (MuJoCo's quaternion conversion), like a site's xmat."""
+    import mujoco
+
+    q = rng.normal(size=4)
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, q / np.linalg.norm(q))
+    return out.reshape(3, 3)
+
+
+def goal_agrees(arm: Any, rng: np.random.Generator | None = None, trials: int = 512) -> bool:
     """Whether :func:`arm_goal` equals robosuite's goal to the bit on random poses and actions.
 
-    Rotations come from random unit quaternions, positions and actions from uniform draws (actions
-    beyond the input range too, which both clip), a zero rotation among them. Without ``rng`` the
-    check runs once per process (seed 0) and its answer is kept: robosuite makes new controllers
-    at resets, and the answer depends on the arithmetic, not on the controller's numbers.
+    Rotations are random and float64 (as a site's orientation from the simulator), positions and
+    actions uniform draws (actions beyond the input range too, which both clip), a zero rotation
+    among them; numba's and numpy's ``sin`` / ``cos`` are compared besides on 100,000 angles.
+    Without ``rng`` the check runs once per process (seed 0) and its answer is kept: robosuite
+    makes new controllers at resets, and the answer depends on the arithmetic, not on the
+    controller's numbers. The env tests compare the fast goal with robosuite's own ``set_goal``
+    on live states too.
     """
     global _AGREES
     if PROBLEM is not None:
@@ -218,17 +249,16 @@ def goal_agrees(arm: Any, rng: np.random.Generator | None = None, trials: int = 
         if _AGREES is None:
             _AGREES = goal_agrees(arm, np.random.default_rng(0), trials)
         return _AGREES
+    if not _transcendentals_agree(rng):
+        return False
     inputs = arm_goal_inputs(arm)
     for k in range(trials):
-        poses = []
-        for _ in range(2):
-            q = rng.normal(size=4)
-            poses.append((rng.uniform(-1, 1, 3), tu.quat2mat(q / np.linalg.norm(q))))
+        op, oo = rng.uniform(-1, 1, 3), _rotation(rng)
+        rp, ro = rng.uniform(-1, 1, 3), _rotation(rng)
         action = rng.uniform(-1.3, 1.3, 6)
         if k == 0:
             action[3:6] = 0.0
-        (op, oo), (rp, ro) = poses
-        ours = arm_goal(action, *inputs, op, np.ascontiguousarray(oo), rp, np.ascontiguousarray(ro))
+        ours = arm_goal(action, *inputs, op, oo, rp, ro)
         theirs = robosuite_goal(arm, action, op, oo, rp, ro)
         if not (np.array_equal(ours[0], theirs[0]) and np.array_equal(ours[1], theirs[1])):
             return False

@@ -13,10 +13,9 @@ simulator (:meth:`~phirl.tasks.robosuite_tasks.RobosuiteTaskEnv.sim`).
 The numbers are robosuite's: the observation and success are copies and comparisons (equal to
 the bit, checked at construction against :class:`~phirl.tasks.fast_observe.FastObserver`, which
 is checked against robosuite's observables); the reward is robosuite's arithmetic in the same
-order from compiled checks and distance (its dot product through BLAS as numpy's ``norm`` does
-it, its ``tanh`` numpy's), equal to the bit on the machines measured (checked at construction
-to :data:`REWARD_TOL`, and to the bit at every step of ``tests/phirl/tasks/test_fast_control.py``'s
-episodes). Dynamics are untouched: the kernel reads
+order on the compiled checks, with numpy's ``norm`` and ``tanh``, so the same bits by
+construction (checked at construction, and at every step of
+``tests/phirl/tasks/test_fast_control.py``'s episodes). Dynamics are untouched: the kernel reads
 MuJoCo's arrays and writes none.
 """
 
@@ -27,9 +26,6 @@ from typing import Any
 import mujoco
 import numpy as np
 from numba import njit
-
-#: Largest reward difference from robosuite's accepted at construction (rounding of the distance).
-REWARD_TOL = 1e-12
 
 
 @njit(cache=True)
@@ -57,16 +53,15 @@ def lift_reward_terms(
     pads: np.ndarray,
     cube_geoms: np.ndarray,
     success_z: float,
-) -> tuple[bool, float, bool]:
+) -> tuple[bool, np.ndarray, bool]:
     """What robosuite Lift's ``reward()`` reads, from MuJoCo's arrays as they are after a step.
 
-    Returns the success check, the gripper-to-cube distance (``np.linalg.norm``'s ``sqrt(x . x)``,
-    the dot through BLAS as numpy's) and the grasp check. The reward's ``tanh`` stays numpy's
-    (:meth:`LiftKernel.reward`): numba's is the C library's, which differs in the last bit.
+    Returns the success check, the cube's position minus the grip site's and the grasp check. The
+    distance and the ``tanh`` stay numpy's (:meth:`LiftKernel.reward`): numba's ``tanh`` is the C
+    library's, which differs from numpy's in the last bit, and its dot product calls another BLAS.
     """
     success = xpos[cube, 2] > success_z
-    diff = xpos[cube] - site_xpos[grip_site]
-    return success, np.sqrt(np.dot(diff, diff)), _grasping(geoms, pads, cube_geoms)
+    return success, xpos[cube] - site_xpos[grip_site], _grasping(geoms, pads, cube_geoms)
 
 
 @njit(cache=True)
@@ -118,10 +113,18 @@ class LiftKernel:
     """
 
     def __init__(self, env: Any, reference_obs: np.ndarray) -> None:
+        from robosuite.environments.base import MujocoEnv
+        from robosuite.utils.observables import NO_CORRUPTION, NO_FILTER
+
         from phirl.tasks.fast_observe import FastChecks
 
         if type(env).__name__ != "Lift":
             raise ValueError(f"the Lift kernel does not compute {type(env).__name__}'s reward")
+        if type(env)._post_action is not MujocoEnv._post_action:
+            raise ValueError("the env overrides robosuite's _post_action")
+        for observable in env._observables.values():
+            if observable._corrupter is not NO_CORRUPTION or observable._filter is not NO_FILTER:
+                raise ValueError(f"observable {observable.name} has a corrupter or a filter")
         self.env = env
         model, data = env.sim.model._model, env.sim.data._data
         self._model, self._data = model, data
@@ -143,16 +146,14 @@ class LiftKernel:
         self._scaled = env.reward_scale is not None
         self._scale = float(env.reward_scale / 2.25) if self._scaled else 1.0
         self._views = (data.site_xpos, data.xpos, data.xquat, data.qpos)
+        if reference_obs.shape != (19,):
+            raise ValueError(f"a Lift observation of shape {reference_obs.shape}, not the default keys' 19")
         self.obs = np.empty(reference_obs.shape, dtype=np.float32)
         # robosuite's own reward and success for the current state, and the observation it gives
         reward = float(type(env).reward(env))
         ours = self.reward()
-        if not abs(ours - reward) <= REWARD_TOL:
+        if ours != reward:
             raise ValueError(f"the compiled Lift reward {ours!r} differs from robosuite's {reward!r}")
-        if reference_obs.shape != (19,):
-            raise ValueError(
-                f"a Lift observation of shape {reference_obs.shape}, not the 19 values of the default keys"
-            )
         success = self.observe()
         if not np.array_equal(self.obs, reference_obs):
             raise ValueError("the compiled Lift observation differs from robosuite's")
@@ -170,7 +171,7 @@ class LiftKernel:
         geoms = data.contact.geom
         if data.ncon and geoms.min() < 0:  # a flex contact has no geom: robosuite's own check
             return float(self.env.reward())
-        success, dist, grasped = lift_reward_terms(
+        success, diff, grasped = lift_reward_terms(
             site_xpos,
             xpos,
             geoms,
@@ -185,7 +186,7 @@ class LiftKernel:
         if success:
             reward = 2.25
         elif self._shaping:
-            reward += 1 - np.tanh(10.0 * dist)
+            reward += 1 - np.tanh(10.0 * np.linalg.norm(diff))
             if grasped:
                 reward += 0.25
         if self._scaled:

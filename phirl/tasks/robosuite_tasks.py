@@ -190,6 +190,9 @@ class RobosuiteTaskEnv(gym.Env):
         self._kinematics = mujoco.mj_kinematics
         self._fast: Any = None
         self._compiled = bool(compiled)
+        #: Whether the observation reads poses and joint positions only (the default keys: checked
+        #: to the bit in the tests), so that kinematics alone can stand for the forward pass.
+        self._poses_only = self._compiled and tuple(self.obs_keys) == POLICY_OBS_KEYS
         self._kernel: Any = None
         self._forward_due = False
         if fast:
@@ -197,8 +200,7 @@ class RobosuiteTaskEnv(gym.Env):
 
             reason = unsupported(self._env)
             if reason is None:
-                self._fast = FastOSCStepper(self._env)
-                self._fast.compiled_goal = bool(compiled)
+                self._fast = FastOSCStepper(self._env, compiled_goal=compiled)
             else:
                 warnings.warn(
                     f"the fast control path does not support this env ({reason}); using robosuite's step",
@@ -230,10 +232,12 @@ class RobosuiteTaskEnv(gym.Env):
     def _settle(self) -> None:
         """Run the full ``mj_forward`` a compiled step left out (it computed kinematics only).
 
-        After a step on :class:`~phirl.tasks.fast_task.LiftKernel`'s path, MuJoCo's contacts,
-        velocities and forces are still those of the last physics substep; everything that may
-        read them (the ``sim`` and ``robosuite_env`` properties, grasp checks, robomimic's
-        observations, rendering) calls this first, so they see what a full forward gives.
+        After a fast step (Lift's :class:`~phirl.tasks.fast_task.LiftKernel`, or any task's
+        kinematics-only pass for the default observation), MuJoCo's contacts, velocities and
+        forces are still those of the last physics substep; everything that may read them (the
+        ``sim`` and ``robosuite_env`` properties, grasp checks, robomimic's observations,
+        rendering, the success check) calls this first, so they see what a full forward gives.
+        Code that keeps a reference to ``sim`` across steps bypasses it: take it afresh.
         """
         if self._forward_due:
             self._forward_due = False
@@ -256,7 +260,6 @@ class RobosuiteTaskEnv(gym.Env):
 
     def model_xml(self) -> str:
         """The current scene's MJCF (robomimic's ``model_file`` demo attr)."""
-        self._settle()
         return str(self._env.sim.model.get_xml())
 
     def set_state(self, state: np.ndarray) -> np.ndarray:
@@ -419,7 +422,7 @@ class RobosuiteTaskEnv(gym.Env):
             self._forward_due = True
             self._t += 1
             return kernel.obs.copy(), float(reward), False, self._t >= self.horizon, {"is_success": success}
-        self._settle()
+        # No settle first: the physics' mj_step1 recomputes everything a pending forward would.
         if self._fast is not None:
             reward, _done, info = self._fast.step(action)
         else:
@@ -429,7 +432,7 @@ class RobosuiteTaskEnv(gym.Env):
         # quantities (site positions) still lag qpos by one substep. One forward pass makes the
         # observation a function of the state, so replaying ``states`` reproduces it exactly.
         data = self._env.sim.data._data
-        if self._compiled and self._fast_obs is not None and self._fast_obs_data is data:
+        if self._poses_only and self._fast_obs is not None and self._fast_obs_data is data:
             # The fast observer's sensors and the success check read poses only: kinematics is
             # enough for them, the rest of the forward pass waits until something reads the sim.
             self._kinematics(self._env.sim.model._model, data)

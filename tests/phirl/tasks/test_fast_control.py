@@ -221,13 +221,16 @@ def test_the_arm_s_goal_is_robosuite_s_to_the_bit() -> None:
 @pytest.mark.parametrize("task", ["lift", "can"])
 def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
     """The compiled goal and gripper command (phirl.tasks.fast_goal), on Lift the compiled reward,
-    observation and success (fast_task), on Can the kinematics-only forward pass after a step,
+    observation and success (fast_task), and the kinematics-only forward pass after a step,
     against the same fast physics with robosuite's transform_utils, gripper, reward, a full
-    forward pass and the fast observer (``compiled=False``), from the same seed:
-    states and observations equal to the bit at every step of an operator's episode (reaching,
-    grasping, lifting) and of a random one, rewards too; and what the sim shows afterwards
-    (contacts, velocities) is what the full forward pass gives."""
+    forward pass and the fast observer (``compiled=False``), from the same seed: states,
+    observations, rewards and success equal to the bit at every step of an operator's episode
+    (reaching, grasping, lifting; the operator reads the reference env, so the compiled one is
+    stepped open loop and its forward pass stays deferred from step to step) and of a random one;
+    and what the sim shows afterwards (every derived array, robomimic's observations) is what the
+    full forward pass gives."""
     compiled, reference = make_env(task), make_env(task, compiled=False)
+    derived = ("contact", "efc_force", "qfrc_constraint", "actuator_force", "cvel", "cacc", "cfrc_int")
     try:
         assert (compiled.unwrapped._kernel is not None) == (
             task == "lift"
@@ -239,24 +242,32 @@ def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
             rng = np.random.default_rng(seed)
             rewards, successes, worst = [], [], 0.0
             for _ in range(160):
-                action = op.act(compiled.unwrapped) if op else rng.uniform(-1, 1, 7)
+                action = op.act(reference.unwrapped) if op else rng.uniform(-1, 1, 7)
                 ob_c, r_c, _, trunc_c, info_c = compiled.step(action)
                 ob_r, r_r, _, trunc_r, info_r = reference.step(action)
-                fast_c, fast_r = compiled.unwrapped._fast, reference.unwrapped._fast
-                assert fast_c._gripper_inputs and fast_r._goal_inputs is None and not fast_r._gripper_inputs
+                assert compiled.unwrapped._forward_due and not reference.unwrapped._forward_due
                 np.testing.assert_array_equal(compiled.unwrapped.get_state(), reference.unwrapped.get_state())
                 np.testing.assert_array_equal(ob_c, ob_r)
                 assert info_c == info_r and trunc_c == trunc_r
                 worst = max(worst, abs(r_c - r_r))
                 rewards.append(r_r)
                 successes.append(info_r["is_success"])
+            fast_c, fast_r = compiled.unwrapped._fast, reference.unwrapped._fast
+            assert fast_c._goal_inputs is not None and fast_c._gripper_inputs  # the compiled ones ran
+            assert fast_r._goal_inputs is None and not fast_r._gripper_inputs
             assert worst == 0.0, worst  # robosuite's arithmetic, the same bits
             data_c, data_r = compiled.unwrapped.sim.data._data, reference.unwrapped.sim.data._data
             assert data_c.ncon == data_r.ncon
             np.testing.assert_array_equal(data_c.contact.geom, data_r.contact.geom)
-            np.testing.assert_array_equal(data_c.cvel, data_r.cvel)
-            np.testing.assert_array_equal(data_c.qacc, data_r.qacc)
-            if op and task == "lift":  # the operator lifted the cube: the reward's branches were compared
+            for name in derived[1:]:
+                np.testing.assert_array_equal(getattr(data_c, name), getattr(data_r, name), err_msg=name)
+            obs_c, obs_r = compiled.unwrapped.obs_dict(), reference.unwrapped.obs_dict()
+            assert obs_c.keys() == obs_r.keys()
+            for key in obs_c:
+                np.testing.assert_array_equal(obs_c[key], obs_r[key], err_msg=key)
+            if op and task == "can":  # the operator grasped the can (the staged reward's 0.35 and up)
+                assert max(rewards) >= 0.35, max(rewards)
+            if op and task == "lift":
                 # (rewards are scaled by 1 / 2.25: above 1 / 2.25 only with the grasp bonus, 1 lifted)
                 assert any(successes) and any(1 / 2.25 < r < 1.0 for r in rewards) and max(rewards) == 1.0
     finally:
