@@ -5,6 +5,7 @@ import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn
 import { renderDatasets, wireDatasets } from "./dashboard/datasets.js";
 import { refreshExperiments, wireExperiments } from "./dashboard/experiments.js";
 import { refreshJobs, wireJobs } from "./dashboard/jobs.js";
+import { refreshAnswers, wireAnswers } from "./dashboard/answers.js";
 import { refreshLabels, wireLabels } from "./dashboard/labels.js";
 import { accounts, refreshPeople, setAdmin, wirePeople } from "./dashboard/people.js";
 import { hooks, readyDatasets, seen } from "./dashboard/state.js";
@@ -43,6 +44,7 @@ async function refreshNow() {
   await refreshExperiments(campaigns, view === "experiments");
   if (view === "people" || view === "campaigns") await refreshPeople(campaigns); // members by name
   await refreshLabels(campaigns);
+  await refreshAnswers(campaigns);
   if (view !== "campaigns") return;
   const rows = await Promise.all(
     campaigns.map(async (c) => {
@@ -212,6 +214,7 @@ wireSignIn(start);
 wireViews();
 wirePeople();
 wireLabels();
+wireAnswers();
 $("new-campaign").addEventListener("submit", createCampaign);
 wireJobs();
 wireDatasets();

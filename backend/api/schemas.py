@@ -351,6 +351,35 @@ class PreferenceOut(ORM):
     choice: Choice
     source: Source
     created_at: datetime
+    excluded: bool = False
+    excluded_reason: str | None = None
+
+
+class PreferenceSide(BaseModel):
+    """One side of a pair as the dashboard's answer table shows it."""
+
+    segment_id: int
+    demo: str
+    #: The segment's place in its demo (0-9), or None for a segment an import added.
+    segment_index: int | None
+    start_frame: int
+    end_frame: int
+
+
+class PreferenceRow(ORM):
+    """One live preference answer with its pair's segments and its annotator (times in UTC)."""
+
+    id: int
+    pair_id: int
+    left: PreferenceSide
+    right: PreferenceSide
+    annotator_id: int
+    annotator: str
+    choice: Choice
+    source: Source
+    created_at: datetime
+    excluded: bool
+    excluded_reason: str | None
 
 
 class LabelImport(BaseModel):

@@ -333,6 +333,15 @@ class PreferenceLabel(Base):
     source: Mapped[Source] = mapped_column(_enum(Source), default=Source.human)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     deleted_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    #: A researcher's exclusion from training and the JSON export (who, when, why); None: used.
+    excluded_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    excluded_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
+    excluded_by_id: Mapped[int | None] = mapped_column(ForeignKey("annotators.id"), nullable=True)
+
+    @property
+    def excluded(self) -> bool:
+        """Whether a researcher left this answer out of training."""
+        return self.excluded_at is not None
 
 
 class IdempotencyRecord(Base):

@@ -45,7 +45,7 @@ def test_a_downgrade_past_0007_is_refused_while_a_dataset_is_importing(db_url: s
             downgrade(db_url, "0006")
         with engine.connect() as conn:
             # (SQLite's DDL is not rolled back: the later revisions are undone, 0007 is not)
-            assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() in {"0007", "0010"}
+            assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() in {"0007", "0011"}
             assert conn.execute(text("SELECT status FROM datasets")).scalar() == "importing"
             conn.execute(text("DELETE FROM datasets"))
             conn.commit()

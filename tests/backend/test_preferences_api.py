@@ -118,3 +118,89 @@ def test_a_preference_campaign_s_coverage_counts_answers_up_to_k(client: TestCli
     ).json()
     assert client.get(f"/api/campaigns/{progress['id']}/coverage").json()["wanted"] == 10
     assert client.get(f"/api/campaigns/{camp['id']}/coverage", headers=h1).status_code == 403
+
+
+def test_a_researcher_reviews_and_excludes_preference_answers_and_training_leaves_them_out(
+    client: TestClient, demo_file: Path, settings: object
+) -> None:
+    # issue 19, 9: preference answers, as progress labels, can be reviewed and excluded with a reason
+    from backend.db.session import make_engine, make_session_factory, session_scope
+    from backend.services.preferences import count_answers, preference_rows
+
+    ds = client.post("/api/datasets", json={"path": str(demo_file), "name": "px"}).json()
+    (i1, h1) = add_user(client, "q1")
+    rid, researcher = add_user(client, "qr", role="researcher")
+    body = {
+        "name": "prefx",
+        "dataset_id": ds["id"],
+        "mode": "preference",
+        "fraction": 0.25,
+        "pairs": 3,
+        "k": 1,
+    }
+    camp = client.post("/api/campaigns", json={**body, "members": [i1]}).json()
+    answers = []
+    for choice in ("left", "right", "equal"):
+        item = client.get("/api/queue/next-pair", params={"campaign_id": camp["id"]}, headers=h1).json()
+        r = client.post(
+            "/api/labels/preference", json={"pair_id": item["pair_id"], "choice": choice}, headers=h1
+        )
+        answers.append(r.json()["id"])
+    table = client.get(f"/api/campaigns/{camp['id']}/preference-table", headers=researcher).json()
+    assert [(r["id"], r["annotator"], r["choice"], r["excluded"]) for r in table] == [
+        (answers[0], "q1", "left", False),
+        (answers[1], "q1", "right", False),
+        (answers[2], "q1", "equal", False),
+    ]
+    first = table[0]
+    assert (
+        first["left"]["demo"].startswith("demo_")
+        and first["left"]["segment_id"] != first["right"]["segment_id"]
+    )
+    assert first["left"]["end_frame"] > first["left"]["start_frame"] and first["created_at"].endswith(
+        ("Z", "+00:00")
+    )
+    url = f"/api/labels/preference/{answers[1]}"
+    refused = [
+        (client.get(f"/api/campaigns/{camp['id']}/preference-table", headers=h1), 403),  # an annotator
+        (client.post(f"{url}/exclude", json={"reason": ""}, headers=researcher), 422),
+        (client.post(f"{url}/exclude", json={"reason": "x" * 501}, headers=researcher), 422),
+        (client.post(f"{url}/exclude", json={"reason": "tab\there"}, headers=researcher), 422),
+        (client.post(f"{url}/exclude", json={"reason": "mine"}, headers=h1), 403),  # not a researcher
+        (client.post("/api/labels/preference/999999/exclude", json={"reason": "?"}, headers=researcher), 404),
+        (client.post(f"{url}/include", headers=researcher), 409),  # not excluded
+        (client.get("/api/campaigns/999999/preference-table", headers=researcher), 404),
+    ]
+    assert [r.status_code for r, _ in refused] == [code for _, code in refused]
+    r = client.post(
+        f"{url}/exclude", json={"reason": "right on a pair that is plainly left"}, headers=researcher
+    )
+    assert (
+        r.status_code == 200 and r.json()["excluded"] and r.json()["excluded_reason"].startswith("right on")
+    )
+    assert client.post(f"{url}/exclude", json={"reason": "again"}, headers=researcher).status_code == 409
+    factory = make_session_factory(make_engine(settings.resolved_database_url))  # type: ignore[attr-defined]
+    with session_scope(factory) as session:
+        rows, ids = preference_rows(session, camp["id"])
+        assert ids == [answers[0], answers[2]] and [x["label"] for x in rows] == ["left", "equal"]
+        assert count_answers(session, camp["id"]) == 2  # what a training job's submit check counts
+        from backend.db.models import PreferenceLabel
+
+        assert session.get(PreferenceLabel, answers[1]).excluded_by_id == rid
+    exported = client.get(f"/api/campaigns/{camp['id']}/preferences").json()["pairs"]
+    assert [x["label"] for x in exported] == ["left", "equal"]  # the JSON export leaves it out too
+    table = client.get(f"/api/campaigns/{camp['id']}/preference-table", headers=researcher).json()
+    assert [r["excluded"] for r in table] == [False, True, False]  # the table keeps it, with why
+    assert table[1]["excluded_reason"] == "right on a pair that is plainly left"
+    undone = client.delete(f"/api/labels/preference/{answers[2]}", headers=h1)
+    assert undone.status_code == 200
+    assert (
+        client.post(
+            f"/api/labels/preference/{answers[2]}/exclude", json={"reason": "x"}, headers=researcher
+        ).status_code
+        == 409
+    )
+    back = client.post(f"{url}/include", headers=researcher).json()
+    assert not back["excluded"] and back["excluded_reason"] is None
+    with session_scope(factory) as session:
+        assert preference_rows(session, camp["id"])[1] == answers[:2]

@@ -74,3 +74,43 @@ def test_review_exclude_include_and_export(page, live_server: LiveServer, tmp_pa
     page.get_by_role("button", name=f"Include label {label_id}").click()
     page.get_by_text(f"Label {label_id} is used for training again.").wait_for()
     assert not live_server.admin.get(f"/api/labels/progress/{label_id}").json()["excluded"]
+
+
+def test_preference_answers_are_reviewed_and_excluded_in_the_labels_view(
+    page, live_server: LiveServer
+) -> None:  # type: ignore[no-untyped-def]
+    # issue 19, 9: a preference campaign's answers, as progress labels, can be left out with a reason
+    from tests.frontend.screen import pair_campaign
+
+    camp = pair_campaign(live_server, "Pairs to review", pairs=2)
+    answered = []
+    with live_server.as_annotator() as c:
+        for choice in ("left", "right"):
+            item = c.get("/api/queue/next-pair", params={"campaign_id": camp}).json()
+            r = c.post("/api/labels/preference", json={"pair_id": item["pair_id"], "choice": choice})
+            answered.append(r.raise_for_status().json()["id"])
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.get_by_role("link", name="Labels").click()
+    page.wait_for_function("document.getElementById('answer-table').dataset.rows === '2'")
+    rows = page.locator("#answer-table tbody tr")
+    assert page.locator("#answer-table tbody tr td:nth-child(4)").all_inner_texts() == ["left", "right"]
+    odd = answered[1]
+    page.get_by_role("button", name=f"Clips of answer {odd}").click()
+    page.wait_for_function("document.getElementById('answer-left-clip').readyState >= 2")
+    page.wait_for_function("document.getElementById('answer-right-clip').readyState >= 2")
+    page.get_by_role("button", name=f"Exclude answer {odd}").click()
+    page.get_by_label("Why leave this answer out of training").fill("right, though left lifts")
+    page.get_by_role("button", name="Exclude answer", exact=True).click()
+    page.get_by_text(f"Answer {odd} is left out of training").wait_for()
+    rows.filter(has_text="excluded: right, though left lifts").wait_for()
+    exported = live_server.admin.get(f"/api/campaigns/{camp}/preferences").json()["pairs"]
+    assert [x["label"] for x in exported] == ["left"]  # training and the export leave it out
+    page.get_by_label("Excluded answers only").check()
+    page.wait_for_function("document.getElementById('answer-table').dataset.rows === '1'")
+    page.get_by_role("button", name=f"Include answer {odd}").click()
+    page.get_by_text(f"Answer {odd} is used for training again").wait_for()
+    page.wait_for_function(
+        "document.getElementById('answer-table').dataset.rows === '0'"
+    )  # none excluded now
+    exported = live_server.admin.get(f"/api/campaigns/{camp}/preferences").json()["pairs"]
+    assert [x["label"] for x in exported] == ["left", "right"]

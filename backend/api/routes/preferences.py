@@ -1,4 +1,4 @@
-"""Preference labels: answer a pair (idempotent), undo, export in phirl's preference format."""
+"""Preference labels: answer a pair (idempotent), undo, review and exclude, export in phirl's format."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from sqlalchemy.exc import IntegrityError
 from backend.api.deps import CurrentAnnotator, PageDep, PathId, Researcher, SessionDep
 from backend.api.idempotency import IdempotencyKey, created, replay, scoped_key
 from backend.api.routes.campaigns import get_campaign, labelling_campaign
-from backend.api.schemas import INT_MAX, PreferenceCreate, PreferenceOut
+from backend.api.schemas import INT_MAX, LabelExclusion, PreferenceCreate, PreferenceOut, PreferenceRow
 from backend.db.models import (
     Campaign,
     Mode,
@@ -21,7 +21,7 @@ from backend.db.models import (
     PreferencePair,
     utcnow,
 )
-from backend.services.preferences import preference_rows
+from backend.services.preferences import answer_table, exclude_preference, include_preference, preference_rows
 
 router = APIRouter(tags=["preferences"])
 
@@ -107,3 +107,47 @@ def export_preferences(campaign_id: PathId, session: SessionDep, who: Researcher
     campaign: Campaign = get_campaign(session, campaign_id, who)
     rows, _ids = preference_rows(session, campaign.id)
     return {"pairs": rows}
+
+
+@router.get("/campaigns/{campaign_id}/preference-table", response_model=list[PreferenceRow])
+def campaign_preference_table(
+    campaign_id: PathId, session: SessionDep, who: Researcher, page: PageDep
+) -> list[PreferenceRow]:
+    """A campaign's live answers with both segments and the annotator (the dashboard's table), paged."""
+    get_campaign(session, campaign_id, who)
+    return [PreferenceRow(**row) for row in answer_table(session, campaign_id, page)]
+
+
+def _answer(session: SessionDep, label_id: int, who: Researcher) -> PreferenceLabel:
+    label = session.get(PreferenceLabel, label_id)
+    if label is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"answer {label_id} not found")
+    pair = session.get(PreferencePair, label.pair_id)
+    get_campaign(session, pair.campaign_id, who)  # a campaign the researcher may see
+    if label.deleted_at is not None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"answer {label_id} was undone")
+    return label
+
+
+@router.post("/labels/preference/{label_id}/exclude", response_model=PreferenceOut)
+def exclude_answer(
+    label_id: PathId, body: LabelExclusion, session: SessionDep, who: Researcher
+) -> PreferenceLabel:
+    """Leave an answer out of training (and of the JSON export), with who did it and why."""
+    label = _answer(session, label_id, who)
+    if label.excluded_at is not None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"answer {label_id} is excluded already")
+    exclude_preference(label, body.reason, who)
+    session.flush()
+    return label
+
+
+@router.post("/labels/preference/{label_id}/include", response_model=PreferenceOut)
+def include_answer(label_id: PathId, session: SessionDep, who: Researcher) -> PreferenceLabel:
+    """Take an excluded answer back into training."""
+    label = _answer(session, label_id, who)
+    if label.excluded_at is None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"answer {label_id} is not excluded")
+    include_preference(label)
+    session.flush()
+    return label

@@ -1,0 +1,40 @@
+"""A researcher's exclusion of a preference answer, with who did it and why.
+
+Revision ID: 0011
+Revises: 0010
+Create Date: 2026-12-24 07:00:00
+"""
+
+from __future__ import annotations
+
+import sqlalchemy as sa
+from alembic import op
+
+revision = "0011"
+down_revision = "0010"
+branch_labels = None
+depends_on = None
+
+
+def upgrade() -> None:
+    """Apply this revision."""
+    with op.batch_alter_table("preference_labels") as batch:
+        batch.add_column(sa.Column("excluded_at", sa.DateTime(timezone=True), nullable=True))
+        batch.add_column(sa.Column("excluded_reason", sa.Text(), nullable=True))
+        batch.add_column(
+            sa.Column(
+                "excluded_by_id",
+                sa.Integer(),
+                sa.ForeignKey("annotators.id", name="fk_preference_labels_excluded_by_id"),
+                nullable=True,
+            )
+        )
+
+
+def downgrade() -> None:
+    """Revert this revision."""
+    with op.batch_alter_table("preference_labels") as batch:
+        batch.drop_constraint("fk_preference_labels_excluded_by_id", type_="foreignkey")
+        batch.drop_column("excluded_by_id")
+        batch.drop_column("excluded_reason")
+        batch.drop_column("excluded_at")
