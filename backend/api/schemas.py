@@ -351,8 +351,16 @@ class PreferenceOut(ORM):
     choice: Choice
     source: Source
     created_at: datetime
-    excluded: bool = False
-    excluded_reason: str | None = None
+
+
+class PreferenceReviewed(PreferenceOut):
+    """A preference answer as a researcher sees it: with a researcher's exclusion and its reason.
+
+    (Annotators get :class:`PreferenceOut`, without them: a reason can tell what others answered.)
+    """
+
+    excluded: bool
+    excluded_reason: str | None
 
 
 class PreferenceSide(BaseModel):

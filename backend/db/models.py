@@ -336,7 +336,9 @@ class PreferenceLabel(Base):
     #: A researcher's exclusion from training and the JSON export (who, when, why); None: used.
     excluded_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     excluded_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
-    excluded_by_id: Mapped[int | None] = mapped_column(ForeignKey("annotators.id"), nullable=True)
+    excluded_by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("annotators.id", ondelete="SET NULL"), nullable=True
+    )
 
     @property
     def excluded(self) -> bool:

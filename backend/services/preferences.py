@@ -87,7 +87,12 @@ def exclude_preference(label: PreferenceLabel, reason: str, by: Annotator) -> No
 
 
 def include_preference(label: PreferenceLabel) -> None:
-    """Undo :func:`exclude_preference`."""
+    """Undo :func:`exclude_preference` (answers keep no history: the reason is cleared).
+
+    An excluded answer still counts as given for the pair queue's ``k``, coverage and member
+    progress, as an excluded progress label does: exclusion is a researcher's decision about
+    training, not a request for another answer.
+    """
     label.excluded_at = None
     label.excluded_reason = None
     label.excluded_by_id = None

@@ -23,12 +23,12 @@ async function show(r, excluding) {
   $("answer-side-title").textContent = `Pair ${r.pair_id}: ${r.annotator} answered ${r.choice}`;
   $("answer-exclude-form").hidden = !excluding;
   if (excluding) $("answer-exclude-form").querySelector("[name=reason]").focus();
-  for (const [id, s] of [["answer-left-clip", r.left], ["answer-right-clip", r.right]]) {
-    try {
-      $(id).src = await media(s.segment_id, "clip");
-    } catch {
-      $(id).removeAttribute("src"); // a segment without a clip: the row still shows
-    }
+  const clip = (s) => media(s.segment_id, "clip").catch(() => null); // a segment may have no clip
+  const urls = await Promise.all([clip(r.left), clip(r.right)]);
+  if (chosen !== r) return; // another row was chosen while these loaded
+  for (const [id, url] of [["answer-left-clip", urls[0]], ["answer-right-clip", urls[1]]]) {
+    if (url) $(id).src = url;
+    else $(id).removeAttribute("src");
   }
 }
 

@@ -50,11 +50,10 @@ async function show(r, excluding) {
   $("label-side-title").textContent = `${where(r)}: ${r.value} by ${r.annotator}`;
   $("exclude-form").hidden = !excluding;
   if (excluding) $("exclude-form").querySelector("[name=reason]").focus();
-  try {
-    $("label-clip").src = await media(r.segment_id, "clip");
-  } catch {
-    $("label-clip").removeAttribute("src"); // a segment without a clip: the row still shows
-  }
+  const url = await media(r.segment_id, "clip").catch(() => null); // a segment may have no clip
+  if (chosen !== r) return; // another row was chosen while it loaded
+  if (url) $("label-clip").src = url;
+  else $("label-clip").removeAttribute("src");
 }
 
 function render() {

@@ -21,20 +21,20 @@ def upgrade() -> None:
     with op.batch_alter_table("preference_labels") as batch:
         batch.add_column(sa.Column("excluded_at", sa.DateTime(timezone=True), nullable=True))
         batch.add_column(sa.Column("excluded_reason", sa.Text(), nullable=True))
-        batch.add_column(
-            sa.Column(
-                "excluded_by_id",
-                sa.Integer(),
-                sa.ForeignKey("annotators.id", name="fk_preference_labels_excluded_by_id"),
-                nullable=True,
-            )
+        batch.add_column(sa.Column("excluded_by_id", sa.Integer(), nullable=True))
+        batch.create_foreign_key(
+            op.f("fk_preference_labels_excluded_by_id_annotators"),
+            "annotators",
+            ["excluded_by_id"],
+            ["id"],
+            ondelete="SET NULL",
         )
 
 
 def downgrade() -> None:
     """Revert this revision."""
     with op.batch_alter_table("preference_labels") as batch:
-        batch.drop_constraint("fk_preference_labels_excluded_by_id", type_="foreignkey")
+        batch.drop_constraint(op.f("fk_preference_labels_excluded_by_id_annotators"), type_="foreignkey")
         batch.drop_column("excluded_by_id")
         batch.drop_column("excluded_reason")
         batch.drop_column("excluded_at")

@@ -383,11 +383,11 @@ def test_a_job_whose_campaign_has_nothing_it_would_take_is_refused_at_submit(
     camp = _campaign(client, ds["id"], [uid], fraction=1 / 12)
     job = {"kind": "train", "algo": "phirl", "dataset_id": ds["id"], "campaign_id": camp["id"]}
     r = client.post("/api/jobs", json=job)
-    assert r.status_code == 422 and f"campaign {camp['id']} has no progress labels" in r.text
+    assert r.status_code == 422 and f"campaign {camp['id']} has no usable progress labels" in r.text
     assert "phirl seed --simulated-labels" in r.text
     tune = {"kind": "tune", **{k: v for k, v in job.items() if k != "kind"}, "trials": 2}
     tune["params"] = {"ppo.learning_rate": {"low": 1e-4, "high": 1e-3}}
-    assert "has no progress labels" in client.post("/api/jobs", json=tune).text
+    assert "has no usable progress labels" in client.post("/api/jobs", json=tune).text
     # AIRL takes no labels: a campaign without any is no reason to refuse it
     assert client.post("/api/jobs", json={**job, "algo": "airl"}).status_code == 202
     item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=head).json()
@@ -405,7 +405,7 @@ def test_a_job_whose_campaign_has_nothing_it_would_take_is_refused_at_submit(
         "/api/jobs",
         json={"kind": "train", "algo": "pref", "dataset_id": ds["id"], "preference_campaign_id": pairs["id"]},
     )
-    assert r.status_code == 422 and f"campaign {pairs['id']} has no preference answers" in r.text
+    assert r.status_code == 422 and f"campaign {pairs['id']} has no usable preference answers" in r.text
     pair = client.get("/api/queue/next-pair", params={"campaign_id": pairs["id"]}, headers=head).json()
     skip = {"pair_id": pair["pair_id"], "choice": "skip"}
     assert client.post("/api/labels/preference", json=skip, headers=head).status_code == 201
@@ -413,7 +413,22 @@ def test_a_job_whose_campaign_has_nothing_it_would_take_is_refused_at_submit(
         "/api/jobs",
         json={"kind": "train", "algo": "pref", "dataset_id": ds["id"], "preference_campaign_id": pairs["id"]},
     )
-    assert r.status_code == 422 and "has no preference answers" in r.text
+    assert r.status_code == 422 and "has no usable preference answers" in r.text
+    skipped = client.get("/api/labels/preference", params={"campaign_id": pairs["id"]}, headers=head).json()[
+        0
+    ]
+    r = client.post(f"/api/labels/preference/{skipped['id']}/exclude", json={"reason": "x"})
+    assert r.status_code == 409 and "a skip" in r.text  # a skip never trains: nothing to exclude
+    pair = client.get("/api/queue/next-pair", params={"campaign_id": pairs["id"]}, headers=head).json()
+    answer = {"pair_id": pair["pair_id"], "choice": "left"}
+    answered = client.post("/api/labels/preference", json=answer, headers=head).json()
+    r = client.post(f"/api/labels/preference/{answered['id']}/exclude", json={"reason": "a slip"})
+    assert r.status_code == 200
+    r = client.post(  # its one answer excluded: nothing to learn from either, and the 422 says why
+        "/api/jobs",
+        json={"kind": "train", "algo": "pref", "dataset_id": ds["id"], "preference_campaign_id": pairs["id"]},
+    )
+    assert r.status_code == 422 and "excluded answers do not count" in r.text
     assert len(client.get("/api/jobs").json()) == 2  # the airl and the labelled phirl job only
 
 

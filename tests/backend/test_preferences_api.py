@@ -170,6 +170,8 @@ def test_a_researcher_reviews_and_excludes_preference_answers_and_training_leave
         (client.post("/api/labels/preference/999999/exclude", json={"reason": "?"}, headers=researcher), 404),
         (client.post(f"{url}/include", headers=researcher), 409),  # not excluded
         (client.get("/api/campaigns/999999/preference-table", headers=researcher), 404),
+        (client.post(f"{url}/include", headers=h1), 403),
+        (client.post("/api/labels/preference/999999/include", headers=researcher), 404),
     ]
     assert [r.status_code for r, _ in refused] == [code for _, code in refused]
     r = client.post(
@@ -189,6 +191,8 @@ def test_a_researcher_reviews_and_excludes_preference_answers_and_training_leave
         assert session.get(PreferenceLabel, answers[1]).excluded_by_id == rid
     exported = client.get(f"/api/campaigns/{camp['id']}/preferences").json()["pairs"]
     assert [x["label"] for x in exported] == ["left", "equal"]  # the JSON export leaves it out too
+    mine = client.get("/api/labels/preference", params={"campaign_id": camp["id"]}, headers=h1).json()
+    assert mine and all("excluded_reason" not in x and "excluded" not in x for x in mine)  # researchers' only
     table = client.get(f"/api/campaigns/{camp['id']}/preference-table", headers=researcher).json()
     assert [r["excluded"] for r in table] == [False, True, False]  # the table keeps it, with why
     assert table[1]["excluded_reason"] == "right on a pair that is plainly left"

@@ -52,6 +52,7 @@ def test_sign_in_and_dashboard_have_no_serious_violations(page, live_server: Liv
     page.goto(live_server.url)
     page.locator("#sign-in").wait_for()
     assert audit(page) == []
+    pair_campaign(live_server, pairs=2)  # the Labels view's preference answers card shows too
     page.goto(f"{live_server.url}/dashboard.html#token=phirl_browser-admin")
     page.locator("#campaigns tbody tr").first.wait_for()
     assert audit(page) == []

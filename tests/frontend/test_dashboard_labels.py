@@ -100,7 +100,7 @@ def test_preference_answers_are_reviewed_and_excluded_in_the_labels_view(
     page.wait_for_function("document.getElementById('answer-right-clip').readyState >= 2")
     page.get_by_role("button", name=f"Exclude answer {odd}").click()
     page.get_by_label("Why leave this answer out of training").fill("right, though left lifts")
-    page.get_by_role("button", name="Exclude answer", exact=True).click()
+    page.get_by_role("button", name="Exclude with this reason").click()
     page.get_by_text(f"Answer {odd} is left out of training").wait_for()
     rows.filter(has_text="excluded: right, though left lifts").wait_for()
     exported = live_server.admin.get(f"/api/campaigns/{camp}/preferences").json()["pairs"]

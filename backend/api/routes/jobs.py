@@ -110,8 +110,9 @@ def check_labels(session: SessionDep, body: TrainJob | TuneJob) -> None:
         who = f" by annotators {body.annotators}" if body.annotators is not None else ""
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
-            f"campaign {progress} has no progress labels from sources {sources}{who}: label its "
-            "segments first (its members, in the annotation app), or import labels into it "
+            f"campaign {progress} has no usable progress labels from sources {sources}{who} "
+            "(excluded labels do not count): label its segments first (its members, in the "
+            "annotation app), include excluded ones again (dashboard, Labels), or import labels into it "
             "(labels/import with campaign_id); `phirl seed --simulated-labels` labels the seeded "
             "demo campaign",
         )
@@ -119,7 +120,9 @@ def check_labels(session: SessionDep, body: TrainJob | TuneJob) -> None:
     if prefs is not None and not count_answers(session, prefs, body.sources):
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
-            f"campaign {prefs} has no preference answers from sources {sources}: answer its pairs first",
+            f"campaign {prefs} has no usable preference answers from sources {sources} (skips and "
+            "excluded answers do not count): answer its pairs first, or include excluded answers "
+            "again (dashboard, Labels)",
         )
 
 

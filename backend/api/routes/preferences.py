@@ -13,9 +13,17 @@ from sqlalchemy.exc import IntegrityError
 from backend.api.deps import CurrentAnnotator, PageDep, PathId, Researcher, SessionDep
 from backend.api.idempotency import IdempotencyKey, created, replay, scoped_key
 from backend.api.routes.campaigns import get_campaign, labelling_campaign
-from backend.api.schemas import INT_MAX, LabelExclusion, PreferenceCreate, PreferenceOut, PreferenceRow
+from backend.api.schemas import (
+    INT_MAX,
+    LabelExclusion,
+    PreferenceCreate,
+    PreferenceOut,
+    PreferenceReviewed,
+    PreferenceRow,
+)
 from backend.db.models import (
     Campaign,
+    Choice,
     Mode,
     PreferenceLabel,
     PreferencePair,
@@ -122,27 +130,31 @@ def _answer(session: SessionDep, label_id: int, who: Researcher) -> PreferenceLa
     label = session.get(PreferenceLabel, label_id)
     if label is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"answer {label_id} not found")
-    pair = session.get(PreferencePair, label.pair_id)
-    get_campaign(session, pair.campaign_id, who)  # a campaign the researcher may see
     if label.deleted_at is not None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"answer {label_id} was undone")
     return label
 
 
-@router.post("/labels/preference/{label_id}/exclude", response_model=PreferenceOut)
+@router.post("/labels/preference/{label_id}/exclude", response_model=PreferenceReviewed)
 def exclude_answer(
     label_id: PathId, body: LabelExclusion, session: SessionDep, who: Researcher
 ) -> PreferenceLabel:
-    """Leave an answer out of training (and of the JSON export), with who did it and why."""
+    """Leave an answer out of training (and of the JSON export), with who did it and why.
+
+    The reason is kept while the answer stays excluded (preference answers keep no history:
+    :func:`include_answer` clears it).
+    """
     label = _answer(session, label_id, who)
     if label.excluded_at is not None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"answer {label_id} is excluded already")
+    if label.choice == Choice.skip:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"answer {label_id} is a skip, which never trains")
     exclude_preference(label, body.reason, who)
     session.flush()
     return label
 
 
-@router.post("/labels/preference/{label_id}/include", response_model=PreferenceOut)
+@router.post("/labels/preference/{label_id}/include", response_model=PreferenceReviewed)
 def include_answer(label_id: PathId, session: SessionDep, who: Researcher) -> PreferenceLabel:
     """Take an excluded answer back into training."""
     label = _answer(session, label_id, who)
