@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ from typing import Any
 import numpy as np
 
 OUT = Path(__file__).resolve().parent / "out"
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_speed, a sibling script
 
 
 def _block(env: Any, steps: int, rng: np.random.Generator) -> float:
@@ -43,18 +45,9 @@ def _block(env: Any, steps: int, rng: np.random.Generator) -> float:
 
 
 def _raw_block(env: Any, steps: int) -> float:
-    import mujoco
+    from env_speed import raw_physics  # the physics limit's measure, as bench/env_speed.py takes it
 
-    env.reset(seed=0)
-    inner = env.unwrapped._env
-    model, data = inner.sim.model._model, inner.sim.data._data
-    substeps = round(inner.control_timestep / inner.model_timestep)
-    data.ctrl[:] = 0.0
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        for _ in range(substeps):
-            mujoco.mj_step(model, data)
-    rate = steps / (time.perf_counter() - t0)
+    rate, _ = raw_physics(env, steps)
     env.reset(seed=0)
     return rate
 

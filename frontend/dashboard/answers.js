@@ -2,7 +2,7 @@
 // the pair's clips, leave an answer out of training with a reason or take it back.
 
 import { api, apiAll, media } from "../api.js";
-import { $, cells, rowButton, say } from "./ui.js";
+import { $, cells, fillAnnotators, fillSelect, rowButton, say } from "./ui.js";
 import { currentView } from "./views.js";
 
 let campaigns = [];
@@ -70,22 +70,10 @@ export async function refreshAnswers(allCampaigns = null) {
   if (allCampaigns) campaigns = allCampaigns.filter((c) => c.mode === "preference");
   if (currentView() !== "labels") return; // read when one looks at it
   $("answers-card").hidden = campaigns.length === 0;
-  const select = field("campaign");
-  const keep = select.value;
-  select.replaceChildren(
-    ...campaigns.map((c) => Object.assign(document.createElement("option"), { value: c.id, textContent: c.name })),
-  );
-  if (keep && campaigns.some((c) => String(c.id) === keep)) select.value = keep;
+  fillSelect(field("campaign"), campaigns.map((c) => [c.id, c.name]));
   const c = campaign();
   rows = c ? await apiAll(`/campaigns/${c.id}/preference-table`) : [];
-  const who = field("annotator");
-  const keepWho = who.value;
-  const people = [...new Map(rows.map((r) => [r.annotator_id, r.annotator])).entries()];
-  who.replaceChildren(
-    who.options[0] ?? Object.assign(document.createElement("option"), { value: "", textContent: "everyone" }),
-    ...people.map(([id, name]) => Object.assign(document.createElement("option"), { value: id, textContent: name })),
-  );
-  if (keepWho && people.some(([id]) => String(id) === keepWho)) who.value = keepWho;
+  fillAnnotators(field("annotator"), rows);
   render();
 }
 

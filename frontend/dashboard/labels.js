@@ -3,7 +3,7 @@
 // and export a campaign's labels (JSON: one annotator's; CSV: all).
 
 import { api, apiAll, ApiError, getToken, media } from "../api.js";
-import { $, cells, rowButton, saveAs, say } from "./ui.js";
+import { $, cells, fillAnnotators, fillSelect, rowButton, saveAs, say } from "./ui.js";
 import { currentView } from "./views.js";
 
 let campaigns = [];
@@ -95,22 +95,10 @@ function render() {
 export async function refreshLabels(allCampaigns = null) {
   if (allCampaigns) campaigns = allCampaigns.filter((c) => c.mode === "progress");
   if (currentView() !== "labels") return; // the table is read when one looks at it
-  const select = field("campaign");
-  const keep = select.value;
-  select.replaceChildren(
-    ...campaigns.map((c) => Object.assign(document.createElement("option"), { value: c.id, textContent: c.name })),
-  );
-  if (keep && campaigns.some((c) => String(c.id) === keep)) select.value = keep;
+  fillSelect(field("campaign"), campaigns.map((c) => [c.id, c.name]));
   const c = campaign();
   rows = c ? await apiAll(`/campaigns/${c.id}/label-table`) : [];
-  const who = field("annotator");
-  const keepWho = who.value;
-  const people = [...new Map(rows.map((r) => [r.annotator_id, r.annotator])).entries()];
-  who.replaceChildren(
-    who.options[0] ?? Object.assign(document.createElement("option"), { value: "", textContent: "everyone" }),
-    ...people.map(([id, name]) => Object.assign(document.createElement("option"), { value: id, textContent: name })),
-  );
-  if (keepWho && people.some(([id]) => String(id) === keepWho)) who.value = keepWho;
+  fillAnnotators(field("annotator"), rows);
   render();
 }
 

@@ -60,3 +60,8 @@ export function fillSelect(select, options, keepFirst = false) {
   );
   if ([...select.options].some((o) => o.value === chosen)) select.value = chosen;
 }
+
+// The annotators of a table's rows as a filter select's options, after its first ("everyone").
+export function fillAnnotators(select, rows) {
+  fillSelect(select, [...new Map(rows.map((r) => [String(r.annotator_id), r.annotator])).entries()], true);
+}
