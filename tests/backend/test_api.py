@@ -577,6 +577,12 @@ def test_a_researcher_excludes_a_label_with_a_reason_and_training_leaves_it_out(
     last = r.json()["history"][-1]
     assert last["action"] == "excluded" and last["note"] == "90 at segment 3: a slip" and last["by_id"] == _r
     assert client.post(f"{url}/exclude", json={"reason": "again"}, headers=researcher).status_code == 409
+    own = client.get(url, headers=h1).json()  # the annotator sees the exclusion, never the reason
+    assert (
+        own["excluded"] and own["excluded_reason"] is None and all(h["note"] is None for h in own["history"])
+    )
+    mine = client.get("/api/labels/progress", params={"campaign_id": camp["id"]}, headers=h1).json()
+    assert all(x["excluded_reason"] is None for x in mine)
     factory = make_session_factory(make_engine(settings.resolved_database_url))  # type: ignore[attr-defined]
     with session_scope(factory) as session:
         labels, label_ids = training_labels(session, camp["id"], ["human", "simulated"])

@@ -60,8 +60,15 @@ from phirl.labels.reference_json import LabelFormatError, parse_labels, read_lab
 router = APIRouter(tags=["labels"])
 
 
-def label_out(label: ProgressLabel) -> ProgressOut:
-    """A label's response body, with its history."""
+def label_out(label: ProgressLabel, reviewer: bool = True) -> ProgressOut:
+    """A label's response body, with its history.
+
+    ``reviewer=False`` (an annotator reading a label): without a researcher's reasons for an
+    exclusion, which can tell what others answered in a blind campaign.
+    """
+    history = [LabelEditOut.model_validate(h) for h in label.history]
+    if not reviewer:
+        history = [h.model_copy(update={"note": None}) for h in history]
     return ProgressOut(
         id=label.id,
         segment_id=label.segment_id,
@@ -74,8 +81,8 @@ def label_out(label: ProgressLabel) -> ProgressOut:
         updated_at=label.updated_at,
         deleted=label.deleted_at is not None,
         excluded=label.excluded_at is not None,
-        excluded_reason=label.excluded_reason,
-        history=[LabelEditOut.model_validate(h) for h in label.history],
+        excluded_reason=label.excluded_reason if reviewer else None,
+        history=history,
     )
 
 
@@ -133,7 +140,10 @@ def my_progress_labels(
         ProgressLabel.annotator_id == who.id,
         ProgressLabel.deleted_at.is_(None),
     )
-    return [label_out(label) for label in page.rows(session, query, ProgressLabel.id, newest_first=True)]
+    reviewer = who.role != Role.annotator
+    return [
+        label_out(label, reviewer) for label in page.rows(session, query, ProgressLabel.id, newest_first=True)
+    ]
 
 
 @router.get("/campaigns/{campaign_id}/labels", response_model=list[ProgressOut])
@@ -206,7 +216,7 @@ def _own_label(session: SessionDep, label_id: int, who: Annotator, write: bool) 
 @router.get("/labels/progress/{label_id}", response_model=ProgressOut)
 def read_progress(label_id: PathId, session: SessionDep, who: CurrentAnnotator) -> ProgressOut:
     """One label with its history (one's own; researchers any)."""
-    return label_out(_own_label(session, label_id, who, write=False))
+    return label_out(_own_label(session, label_id, who, write=False), who.role != Role.annotator)
 
 
 @router.patch("/labels/progress/{label_id}", response_model=ProgressOut)
@@ -221,7 +231,7 @@ def edit_progress(
         edit_progress_label(session, label, body.value)
     except LabelGoneError as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from exc
-    return label_out(label)
+    return label_out(label, who.role != Role.annotator)
 
 
 @router.delete("/labels/progress/{label_id}", response_model=ProgressOut)
@@ -231,7 +241,7 @@ def undo_progress(label_id: PathId, session: SessionDep, who: CurrentAnnotator) 
     if label.deleted_at is None:
         undo_progress_label(label)
         session.flush()
-    return label_out(label)
+    return label_out(label, who.role != Role.annotator)
 
 
 def _dataset(session: SessionDep, dataset_id: int) -> Dataset:
