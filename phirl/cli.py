@@ -682,7 +682,7 @@ def experiment_run(
     ] = None,
 ) -> None:
     """Train every run of the grid not finished yet (resuming checkpoints), then report."""
-    from phirl.experiment import expand, load_spec, report, run_experiment
+    from phirl.experiment import expand, load_spec, report, run_experiment, select_seeds
 
     try:
         data = load_spec(spec)
@@ -692,12 +692,10 @@ def experiment_run(
     out = out or Path("data") / "experiments" / str(data.get("name", spec.stem))
     only = sorted(set(seed)) if seed else None
     if only is not None:
-        unknown = sorted(set(only) - {r.seed for r in runs})
-        if unknown:
-            raise _fail(
-                f"the grid has no runs with seeds {unknown} (its seeds: {sorted({r.seed for r in runs})})"
-            )
-        runs = [r for r in runs if r.seed in only]
+        try:
+            runs = select_seeds(runs, only)
+        except ValueError as exc:
+            raise _fail(str(exc)) from exc
     bar = tqdm(total=len(runs), unit="run", desc=str(data.get("name", spec.stem)), dynamic_ncols=True)
     failed = []
 

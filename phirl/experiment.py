@@ -277,6 +277,16 @@ def expand(spec: Mapping[str, Any], root: str | os.PathLike[str] = ".") -> list[
     return runs
 
 
+def select_seeds(runs: Sequence[Run], seeds: Sequence[int]) -> list[Run]:
+    """The runs of ``seeds``; a seed the grid does not have is refused with :class:`SpecError`."""
+    unknown = sorted(set(seeds) - {r.seed for r in runs})
+    if unknown:
+        raise SpecError(
+            f"the grid has no runs with seeds {unknown} (its seeds: {sorted({r.seed for r in runs})})"
+        )
+    return [r for r in runs if r.seed in set(seeds)]
+
+
 def _train_one(config: dict[str, Any], out: str) -> dict[str, Any]:
     """Train (or resume) one run in this process; returns its summary."""
     from phirl.train import TrainConfig, has_checkpoint, train
@@ -305,12 +315,7 @@ def run_experiment(
     """
     out = Path(out)
     runs = expand(spec, root)
-    if only_seeds is not None:
-        unknown = sorted(set(only_seeds) - {r.seed for r in runs})
-        if unknown:
-            raise SpecError(
-                f"the grid has no runs with seeds {unknown} (its seeds: {sorted({r.seed for r in runs})})"
-            )
+    chosen = runs if only_seeds is None else select_seeds(runs, only_seeds)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(
         out / "experiment.json",
@@ -319,9 +324,7 @@ def run_experiment(
         ),
     )
     todo = []
-    for run in runs:
-        if only_seeds is not None and run.seed not in only_seeds:
-            continue
+    for run in chosen:
         summary_file = out / run.path / "summary.json"
         if summary_file.exists():
             if on_run is not None:

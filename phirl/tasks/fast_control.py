@@ -541,9 +541,9 @@ class FastOSCStepper:
         robot = self.env.robots[0]
         grippers = robot.composite_controller.grippers
         self._gripper_inputs = {}
-        for part in self._other_parts:
+        for part in self._other_parts if self.compiled_goal else []:
             inputs = panda_gripper_inputs(grippers.get(part), robot.part_controllers[part])
-            if self.compiled_goal and inputs is not None:
+            if inputs is not None:
                 self._gripper_inputs[part] = inputs
 
     def _take_goal(self, ctrl: Any) -> None:

@@ -137,7 +137,9 @@ class LiftKernel:
         self._eef_body = int(model.body(robot.robot_model.eef_name["right"]).id)
         self._cube = int(env.cube_body_id)
         self._gripper_qpos = np.asarray(robot._ref_gripper_joint_pos_indexes["right"], dtype=np.int64)
-        checks = FastChecks(env)
+        checks = getattr(env._check_grasp, "__self__", None)  # the ones the fast path installed
+        if not isinstance(checks, FastChecks):
+            checks = FastChecks(env)
         groups, cube_geoms = checks._grasp_groups(gripper, env.cube)
         self._pads = np.stack(groups)
         self._cube_geoms = cube_geoms

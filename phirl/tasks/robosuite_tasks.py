@@ -376,9 +376,7 @@ class RobosuiteTaskEnv(gym.Env):
 
     def _task_kernel(self) -> Any:
         """The compiled reward and observation for this task's sim (:mod:`phirl.tasks.fast_task`), or None."""
-        if not self._compiled or self._fast_obs is None or self.env_name != "Lift":
-            return None
-        if tuple(self.obs_keys) != POLICY_OBS_KEYS:
+        if not self._poses_only or self._fast_obs is None or self.env_name != "Lift":
             return None
         from phirl.tasks.fast_task import LiftKernel
 
