@@ -519,7 +519,7 @@ def main() -> None:
     tag = (
         "_attacker" * args.attacker
         + "_import" * bool(args.import_demos)
-        + f"_rate{args.rate:g}" * bool(args.rate)
+        + (f"_rate{args.rate:g}" if args.rate else "")
     )
     (OUT / f"api_load_{args.database}{tag}.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
