@@ -22,6 +22,8 @@ the server takes: latency is then the queue of 32 clients), the clients send ``R
 second in all at fixed times, and latency counts from each label's planned time: what an
 annotator waits at a given load. ``--warmup S``: labels of the first ``S`` seconds (32 connections
 opening, the server's first statements) form their own "warmup" phase, outside the totals.
+``server_cpu_ms_per_label``: the API processes' CPU time (``/proc``, Linux) over the load, per
+acknowledged label; at a fixed ``--rate`` the steadiest way to compare two versions of the server.
 """
 
 from __future__ import annotations
@@ -50,6 +52,36 @@ PHASE = ["load"]
 WARM_UNTIL = [0.0]
 ADMIN = "phirl_bench-admin"
 POSTGRES = os.environ.get("PHIRL_TEST_POSTGRES", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of ``pid`` and its live children (Linux ``/proc``; uvicorn's workers).
+
+    At a fixed ``--rate`` this, per label, is the server's cost of one label: much steadier than
+    saturated throughput on a machine whose speed drifts, so two versions compare in a few runs.
+    """
+    tick = os.sysconf("SC_CLK_TCK")
+
+    def stat(p: int) -> list[str]:
+        # the command name (field 2) may hold spaces: split after its closing parenthesis
+        return Path(f"/proc/{p}/stat").read_text().rpartition(")")[2].split()
+
+    pids = [pid]
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if int(stat(int(entry.name))[1]) == pid:
+                    pids.append(int(entry.name))
+            except (OSError, IndexError, ValueError):
+                continue
+    total = 0
+    for p in pids:
+        try:
+            fields = stat(p)
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])  # utime, stime (fields 14 and 15 of stat)
+    return total / tick
 
 
 def free_port() -> int:
@@ -476,6 +508,7 @@ def main() -> None:
                     if worker is not None
                     else None
                 )
+                cpu_before = cpu_seconds(server.pid)
                 result = asyncio.run(
                     load(
                         base,
@@ -490,6 +523,7 @@ def main() -> None:
                         args.warmup,
                     )
                 )
+                result["server_cpu_s"] = round(cpu_seconds(server.pid) - cpu_before, 2)
                 if importing is not None:
                     result["import"] = finish_import(base, importing)
             finally:
@@ -515,6 +549,8 @@ def main() -> None:
         # acknowledged ids missing from the database, and rows nobody was told about
         lost=len(acked - stored),
         extra_rows=len(stored - acked),
+        # the server's CPU per acknowledged label over the whole load (warm-up included)
+        server_cpu_ms_per_label=round(1000 * result["server_cpu_s"] / max(len(acked), 1), 3),
     )
     tag = (
         "_attacker" * args.attacker
