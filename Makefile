@@ -26,7 +26,7 @@ install: $(STAMP)
 # (`phirl up`; the broker is a SQLite file under $(DATA_DIR)).
 up: install
 	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl db upgrade
-	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl seed --url http://127.0.0.1:$(PORT)
+	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl seed --url $${PHIRL_PUBLIC_URL:-http://127.0.0.1:$(PORT)}
 	PHIRL_DATA_DIR=$(DATA_DIR) $(BIN)/phirl up --host 127.0.0.1 --port $(PORT)
 
 # The core library's demo without the service: fast-task demos, simulated labels, PHIRL, evaluation.

@@ -71,9 +71,10 @@ def db_downgrade(revision: Annotated[str, typer.Argument(help="Target revision."
 @app.command("seed")
 def seed(
     demos: Annotated[int, typer.Option(help="Fast-task demos in the demo dataset.")] = 30,
-    url: Annotated[str, typer.Option(help="Where the app will be served (for the printed link).")] = (
-        "http://127.0.0.1:8000"
-    ),
+    url: Annotated[
+        str | None,
+        typer.Option(help="Where the app will be served, for the printed link (default: PHIRL_PUBLIC_URL)."),
+    ] = None,
     simulated_labels: Annotated[
         bool,
         typer.Option(
@@ -88,6 +89,7 @@ def seed(
     """
     from sqlalchemy import select
 
+    from backend.cli_accounts import sign_in_link
     from backend.core.config import get_settings
     from backend.db.models import Annotator, Campaign, Dataset, Mode, Role
     from backend.db.session import make_engine, make_session_factory, session_scope
@@ -144,7 +146,8 @@ def seed(
                 f"seeded dataset 'demo-fastlift-mh' ({demos} demos, clips), progress campaign {campaign.id}"
             )
             console.print(
-                f"annotate in the browser (link shown once): [bold]{url}/#token={token}[/bold]",
+                "annotate in the browser (link shown once): "
+                f"[bold]{sign_in_link(url or settings.public_url, 'annotator', token)}[/bold]",
                 soft_wrap=True,
             )
         else:
@@ -269,5 +272,16 @@ def api(
     )
 
 
+def main() -> None:
+    """The console script: ``app``, with a bad ``PHIRL_*`` setting said in one line (exit 2)."""
+    from backend.core.config import SettingsError
+
+    try:
+        app()
+    except SettingsError as exc:
+        console.print(f"[red]error:[/red] {exc}", soft_wrap=True, highlight=False)
+        raise SystemExit(2) from None
+
+
 if __name__ == "__main__":
-    app()
+    main()

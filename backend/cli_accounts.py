@@ -29,8 +29,14 @@ accounts_app = typer.Typer(
 
 #: What the API allows in a name (``backend.api.schemas.AnnotatorCreate``).
 _NAME = re.compile(r"^[^\x00-\x1f\x7f]{1,100}$")
-_URL_HELP = "Where the app is served (for the printed sign-in link)."
-DEFAULT_URL = "http://127.0.0.1:8000"
+_URL_HELP = "Where the app is served, for the printed sign-in link (default: PHIRL_PUBLIC_URL)."
+
+
+def public_url(url: str | None) -> str:
+    """``url``, or the service's ``PHIRL_PUBLIC_URL`` when none was given."""
+    from backend.core.config import get_settings
+
+    return url or get_settings().public_url
 
 
 @contextmanager
@@ -72,10 +78,10 @@ def _account(session: Session, name: str) -> Any:
     return found
 
 
-def _show_token(name: str, role: str, token: str, url: str, expires: object = None) -> None:
+def _show_token(name: str, role: str, token: str, url: str | None, expires: object = None) -> None:
     until = f", valid until {expires:%Y-%m-%d %H:%M} UTC" if expires is not None else ""
     console.print(f"token for {name!r} ({role}{until}; shown once): [bold]{token}[/bold]", soft_wrap=True)
-    console.print(f"sign-in link: [bold]{sign_in_link(url, role, token)}[/bold]", soft_wrap=True)
+    console.print(f"sign-in link: [bold]{sign_in_link(public_url(url), role, token)}[/bold]", soft_wrap=True)
 
 
 @accounts_app.command("list")
@@ -111,7 +117,7 @@ def list_accounts() -> None:
 def add_account(
     name: Annotated[str, typer.Argument(help="The account's name (unique, 1-100 characters).")],
     role: Annotated[str, typer.Option(help="annotator, researcher or admin.")] = "annotator",
-    url: Annotated[str, typer.Option(help=_URL_HELP)] = DEFAULT_URL,
+    url: Annotated[str | None, typer.Option(help=_URL_HELP)] = None,
 ) -> None:
     """Add an account; prints its token and sign-in link once."""
     from sqlalchemy import select
@@ -137,7 +143,7 @@ def new_token(
     expires_in_days: Annotated[
         int, typer.Option(help="The token stops working after this many days (0: never).", min=0, max=3650)
     ] = 0,
-    url: Annotated[str, typer.Option(help=_URL_HELP)] = DEFAULT_URL,
+    url: Annotated[str | None, typer.Option(help=_URL_HELP)] = None,
     revoke_others: Annotated[
         bool, typer.Option(help="Revoke the account's other tokens first (a lost one stops working).")
     ] = False,

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import os
+import re
 from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from pydantic import Field
+from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 if TYPE_CHECKING:
     from phirl.labels.vlm import VLMConfig
+
+
+_PUBLIC_URL = re.compile(r"https?://[^\s/?#]+(/[^\s?#]*)?")
 
 
 class Settings(BaseSettings):
@@ -21,6 +25,11 @@ class Settings(BaseSettings):
 
     #: Clips, uploads, registered datasets and artefacts live here.
     data_dir: Path = Path("data")
+    #: Where people reach the app: the host of every sign-in link the command line prints
+    #: (``phirl seed``, ``phirl accounts add|token``; their ``--url`` overrides it). Set it when
+    #: the service is reached by another name than this machine's loopback, e.g.
+    #: ``https://phirl.lab.example``.
+    public_url: str = "http://127.0.0.1:8000"
     #: SQLAlchemy URL; default a SQLite file under the data dir. Postgres:
     #: ``postgresql+psycopg://user@host:5432/db``.
     database_url: str | None = None
@@ -108,6 +117,13 @@ class Settings(BaseSettings):
             return self.database_url
         return f"sqlite:///{(self.data_dir / 'phirl.db').resolve()}"
 
+    @field_validator("public_url")
+    @classmethod
+    def _http_url(cls, value: str) -> str:
+        if not _PUBLIC_URL.fullmatch(value):
+            raise ValueError("an http(s) address such as https://phirl.lab.example, without ? or #")
+        return value.rstrip("/")
+
     @property
     def resolved_broker_url(self) -> str:
         """The broker URL, defaulting to ``sqla+sqlite:///DATA_DIR/broker.db``."""
@@ -116,7 +132,24 @@ class Settings(BaseSettings):
         return f"sqla+sqlite:///{(self.data_dir / 'broker.db').resolve()}"
 
 
+#: Settings whose values an error message must not show.
+_SECRET = frozenset({"admin_token", "database_url", "broker_url", "vlm_api_key"})
+
+
+class SettingsError(ValueError):
+    """A ``PHIRL_*`` variable (or ``.env`` line) the service cannot use; says which and why."""
+
+
 @lru_cache
 def get_settings() -> Settings:
-    """The process's settings (read once)."""
-    return Settings()
+    """The process's settings (read once); :class:`SettingsError` naming each bad variable."""
+    try:
+        return Settings()
+    except ValidationError as exc:
+        problems = []
+        for e in exc.errors():
+            name = "_".join(str(part) for part in e["loc"])
+            # a token or a URL with a password is never echoed back
+            shown = "" if name in _SECRET or "input" not in e else f"={e['input']!r}"
+            problems.append(f"PHIRL_{name.upper()}{shown}: {e['msg'].removeprefix('Value error, ')}")
+        raise SettingsError("invalid service settings: " + "; ".join(problems)) from None

@@ -84,6 +84,52 @@ def _token(output: str) -> str:
     return match.group(1)
 
 
+def test_printed_links_use_the_public_url(env: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # issue 19: a sign-in link always said 127.0.0.1:8000 unless each command was given --url
+    monkeypatch.setenv("PHIRL_PUBLIC_URL", "https://phirl.lab.example/")
+    get_settings.cache_clear()
+    runner = CliRunner()
+    assert runner.invoke(app, ["db", "upgrade"]).exit_code == 0
+    seeded = runner.invoke(app, ["seed", "--demos", "4"])
+    assert seeded.exit_code == 0, seeded.output
+    assert re.search(r"https://phirl\.lab\.example/#token=phirl_\S+", seeded.output)  # one slash
+    boss = runner.invoke(app, ["accounts", "add", "boss", "--role", "researcher"])
+    assert f"https://phirl.lab.example/dashboard.html#token={_token(boss.output)}" in boss.output
+    again = runner.invoke(app, ["accounts", "token", "boss", "--url", "http://lab:9000"])
+    assert f"http://lab:9000/dashboard.html#token={_token(again.output)}" in again.output  # --url wins
+    assert "127.0.0.1" not in seeded.output + boss.output + again.output
+
+
+@pytest.mark.parametrize(
+    ("variable", "value", "said"),
+    [
+        ("PHIRL_PUBLIC_URL", "lab:9000", "PHIRL_PUBLIC_URL='lab:9000': an http(s) address"),
+        ("PHIRL_PUBLIC_URL", "https://lab/?next=x", "without ? or #"),
+        ("PHIRL_ADMIN_TOKEN", "phirl_short", "PHIRL_ADMIN_TOKEN: String should have at least 16 characters"),
+    ],
+)
+def test_a_bad_setting_is_one_clear_line(
+    env: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    variable: str,
+    value: str,
+    said: str,
+) -> None:
+    from backend.cli import main
+
+    monkeypatch.setenv(variable, value)
+    get_settings.cache_clear()
+    monkeypatch.setattr("sys.argv", ["phirl", "accounts", "list"])
+    with pytest.raises(SystemExit) as ended:
+        main()
+    out = capsys.readouterr()
+    text = out.out + out.err
+    assert ended.value.code == 2 and said in text and "Traceback" not in text
+    if variable == "PHIRL_ADMIN_TOKEN":
+        assert value not in text  # a secret is never echoed
+
+
 def test_accounts_from_the_server_s_machine(env: Path) -> None:
     # issue 19, 3: a lost admin token could not be recovered; people had to be added with curl
     runner = CliRunner()
