@@ -278,6 +278,18 @@ def _numpy_policy(model: Any) -> Policy:
     return lambda obs: np.clip(copy.mean(np.asarray(obs, dtype=np.float32)[None])[0], low, high)
 
 
+def _missing(run_dir: Path, needed: Path, policy: str) -> str:
+    """Why ``needed`` is not in ``run_dir``: a run too short for an in-training evaluation says so."""
+    if policy == "best" and needed.name == POLICY_FILES["best"] and (run_dir / "summary.json").is_file():
+        cfg_file = run_dir / "config.json"
+        every = json.loads(cfg_file.read_text()).get("eval_every", "?") if cfg_file.is_file() else "?"
+        return (
+            f"{run_dir} has no {needed.name}: the run ended before its first in-training evaluation "
+            f"(every {every} rounds), so only its final policy exists (--policy final)"
+        )
+    return f"{run_dir} has no {needed.name} (not a finished training run?)"
+
+
 def evaluate_run(
     run_dir: str | Path,
     episodes: int = 100,
@@ -307,7 +319,7 @@ def evaluate_run(
     path = run_dir / POLICY_FILES[policy]
     for needed in (path, run_dir / "config.json"):
         if not needed.is_file():
-            raise FileNotFoundError(f"{run_dir} has no {needed.name} (not a finished training run?)")
+            raise FileNotFoundError(_missing(run_dir, needed, policy))
     seeds = run_eval_seeds(run_dir, episodes, first_seed)
     config = json.loads((run_dir / "config.json").read_text())
     dataset = read_dataset(config["demos"], load_obs=False)

@@ -5,18 +5,28 @@ comments dropped). Every ``phirl`` command is parsed by the CLI itself (its subc
 and their types: a renamed option or a removed command fails here); every ``curl`` line names a
 route the service has, with that method, and its JSON body is one the route's request model
 accepts. Lines with a placeholder (``...``) and commands of other programs (make, docker, export)
-are not checked. Running the blocks end to end (training runs of 200k to 1.28M steps, a robomimic
-file, Docker) is beyond a test's time; tests/backend and tests/worker run each feature itself.
+are not checked here.
+
+Then the whole README is run, in order, in a fresh folder (``test_the_readme_runs_end_to_end...``):
+``make up`` serving, every ``phirl`` and ``curl`` line through bash as pasted, budgets and sizes
+scaled down (``SCALE``), and the few lines that cannot run here listed with why (``NOT_HERE``).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
 import shlex
+import shutil
+import socket
+import subprocess
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 import typer
 from pydantic import BaseModel, ValidationError
@@ -163,3 +173,189 @@ def test_every_curl_line_in_the_readme_names_a_route_and_a_body_it_takes(
         model.model_validate(body)
     except ValidationError as exc:
         pytest.fail(f"README line {line}: {method} {path} refuses the README's body ({name}):\n{exc}")
+
+
+# -- The README run end to end, as a new user runs it ---------------------------------------------
+#
+# Every command of every bash block, in order, in a fresh folder: `make up` serving in the
+# background (its printed admin token is what `export TOKEN=...` stands for), every `phirl` and
+# `curl` line run by bash as pasted. Only budgets and sizes are scaled (the table below), the port
+# is a free one, and a line waits for the job it reads to end (a person types the next line after
+# a 2,048-step job has ended). What cannot run here is listed with its reason.
+
+#: (pattern, replacement): budgets and sizes only, so each command does what the README says, smaller.
+SCALE: list[tuple[str, str]] = [
+    (r"--num \d+", "--num 3"),
+    (r"--steps \d+", "--steps 2048"),
+    # fast-task runs long enough for an in-training evaluation (the best policy), robosuite's short
+    (r"--task fastlift (.*)--steps \d+", r"--task fastlift \1--steps 20480"),
+    (r"phirl demos expert (.*)$", r"phirl demos expert \1 --steps 2048"),
+    (r'"steps": \d+', '"steps": 2048'),
+    (r'"total_steps": \d+', '"total_steps": 2048'),
+    (r'"trials": \d+', '"trials": 2'),
+    (r'"workers": \d+', '"workers": 1'),
+    (r'"seeds": \[[^\]]*\]', '"seeds": [0]'),
+    (r'"annotated_fractions": \[[^\]]*\]', '"annotated_fractions": [0.2]'),
+    (r'"eval_episodes_during": \d+', '"eval_episodes_during": 2'),
+    (r"--pairs \d+", "--pairs 20"),
+    (r"--bc-epochs \d+", "--bc-epochs 1"),
+    (r"--size \d+", "--size 64"),
+]
+#: The same for the example specs the README runs (examples/*.yaml, in the fresh folder's copy).
+SPEC_SCALE: list[tuple[str, str]] = [
+    (r"total_steps: \d+", "total_steps: 4096"),
+    (r"trials: \d+", "trials: 2"),
+    (r"eval_every: \d+", "eval_every: 1"),
+]
+#: Lines that do not run here, and why (matched against the start of the command).
+NOT_HERE: dict[str, str] = {
+    "make test": "this suite itself",
+    "export PHIRL_ADMIN_TOKEN": "the Docker set-up's first step (no Docker here)",
+    "docker compose": "no Docker here",
+    "phirl demos import ~/robomimic": "a robomimic download (no internet here); tests/phirl import",
+    "phirl demos info data/datasets/lift_mh.hdf5": "the robomimic file the line before imports",
+    "phirl tune examples/lr.yaml --storage": "a Postgres server of one's own (tests/phirl/test_tune.py)",
+}
+REPO = README.parent
+
+
+def _scaled(command: str, port: int) -> str:
+    for pattern, replacement in SCALE:
+        command = re.sub(pattern, replacement, command)
+    return command.replace("localhost:8000", f"localhost:{port}")
+
+
+def _run_readme(workdir: Path, port: int, log: list[str]) -> None:
+    """Run the README's commands in ``workdir`` (a fresh folder laid out like a clone)."""
+    env = {**os.environ, "PHIRL_DATA_DIR": str(workdir / "data"), "MUJOCO_GL": "egl"}
+    env.pop("PHIRL_DATABASE_URL", None)
+    env.pop("PHIRL_ADMIN_TOKEN", None)
+    env["PATH"] = f"{REPO / '.venv' / 'bin'}:{env['PATH']}"  # `phirl` as the README's venv gives it
+    server: subprocess.Popen[str] | None = None
+    last_train = ""
+    try:
+        for line, command in COMMANDS:
+            skip = next((why for start, why in NOT_HERE.items() if command.startswith(start)), None)
+            if skip:
+                log.append(f"line {line}: not run ({skip}): {command}")
+                continue
+            if command == "make up":
+                server, env["TOKEN"] = _make_up(workdir, port, env)
+                log.append(f"line {line}: make up: serving on {port}")
+                continue
+            if command.startswith("export TOKEN="):
+                continue  # the token `make up` printed is in TOKEN already
+            if "..." in command:  # `phirl train ... --resume`: the train line above, and these options
+                command = command.replace("phirl train ...", last_train, 1)
+            if command.startswith("phirl train "):
+                last_train = command.split(" --resume")[0].split(" --bc-epochs")[0]
+            if command.startswith("curl"):
+                _wait_for_what_it_reads(command, port, env["TOKEN"])
+            scaled = _scaled(command, port)
+            if scaled.startswith("curl"):  # curl is 0 on a 4xx without -f: check the status too
+                scaled = scaled.replace("curl ", "curl -sS -o /dev/stderr -w '%{http_code}' ", 1)
+                if " -fO " in scaled:
+                    scaled = scaled.replace(" -o /dev/stderr", "", 1)
+            started = time.monotonic()
+            done = subprocess.run(
+                ["bash", "-c", scaled], cwd=workdir, env=env, capture_output=True, text=True, timeout=600
+            )
+            took = time.monotonic() - started
+            out = (done.stdout + done.stderr)[-3000:]
+            log.append(f"line {line}: {took:.1f} s, exit {done.returncode}: {scaled}")
+            assert done.returncode == 0, f"README line {line} failed: {scaled}\n{out}"
+            if scaled.startswith("curl"):
+                code = int(done.stdout[-3:])
+                finished_cancel = "/cancel" in command and code == 409  # it had ended already
+                assert code < 400 or finished_cancel, f"README line {line}: HTTP {code}: {scaled}\n{out}"
+    finally:
+        if server is not None:
+            server.terminate()
+            try:
+                server.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                server.kill()
+
+
+def _make_up(workdir: Path, port: int, env: dict[str, str]) -> tuple[subprocess.Popen[str], str]:
+    """`make up` in the background until it serves; the admin token it printed."""
+    # In the clone itself (its stamp says whether to reinstall: never into a folder of copies).
+    server = subprocess.Popen(
+        ["make", "-C", str(REPO), "up", f"PORT={port}", f"DATA_DIR={workdir / 'data'}"],
+        cwd=workdir,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    printed: list[str] = []
+    threading.Thread(target=lambda: printed.extend(iter(server.stdout.readline, "")), daemon=True).start()
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline:
+        assert server.poll() is None, "make up ended:\n" + "".join(printed)[-3000:]
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.5)
+    else:
+        pytest.fail("make up did not serve in 600 s:\n" + "".join(printed)[-3000:])
+    found = re.search(r"its token \(shown once\): (phirl_\S+)", "".join(printed))
+    assert found, "make up printed no admin token:\n" + "".join(printed)[-3000:]
+    return server, found.group(1)
+
+
+def _wait_for_what_it_reads(command: str, port: int, token: str, timeout_s: float = 600) -> None:
+    """Before a line that reads a job's or an experiment's result: wait for it to end."""
+    found = re.search(r"/api/(jobs|tunes|experiments)/(\d+)/(artifacts|report|cancel)", command)
+    if found is None:
+        return
+    kind, number = found.group(1), found.group(2)
+    url = f"http://127.0.0.1:{port}/api/{'jobs' if kind == 'tunes' else kind}/{number}"
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        body = httpx.get(url, headers={"Authorization": f"Bearer {token}"}, timeout=10).json()
+        counts = body.get("counts") or {}  # an experiment: its runs per status
+        running = body.get("status") in ("queued", "running") or any(
+            counts.get(s) for s in ("queued", "running")
+        )
+        if not running:
+            return
+        time.sleep(1)
+    pytest.fail(f"{url} did not end in {timeout_s:.0f} s")
+
+
+@pytest.mark.slow
+def test_the_readme_runs_end_to_end_on_a_fresh_data_dir(tmp_path: Path) -> None:
+    if shutil.which("curl") is None or not (REPO / ".venv" / "bin" / "phirl").exists():
+        pytest.skip("needs curl and the README's .venv (make install)")
+    # A fresh folder for the commands' relative paths (data/, runs/), with the clone's venv and
+    # shared/ beside it as in a clone; `make up` runs in the clone with DATA_DIR here.
+    workdir = tmp_path / "phirl"
+    workdir.mkdir()
+    (workdir / ".venv").symlink_to(REPO / ".venv")
+    shutil.copytree(REPO / "examples", workdir / "examples")
+    for spec in (workdir / "examples").glob("*.yaml"):  # their budgets, scaled like the commands'
+        text = spec.read_text()
+        for pattern, replacement in SPEC_SCALE:
+            text = re.sub(pattern, replacement, text)
+        spec.write_text(text)
+    if (REPO.parent / "shared").is_dir():
+        (tmp_path / "shared").symlink_to(REPO.parent / "shared")
+    else:
+        NOT_HERE["phirl labels check ../shared"] = "shared/ is not beside this clone"
+    log: list[str] = []
+    try:
+        _run_readme(workdir, _free_port(), log)
+    finally:
+        print("\n".join(log))
+    ran = [entry for entry in log if "exit 0" in entry]
+    assert len(ran) >= 30, log  # every line but those NOT_HERE lists
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])

@@ -92,7 +92,11 @@ def test_evaluate_run_scores_a_finished_run_as_its_policy_would(tmp_path, mh_fil
     assert again.returns == summary["eval_returns"]
 
     (tmp_path / "policy_best.zip").unlink()
-    with pytest.raises(FileNotFoundError, match=r"policy_best\.zip"):
+    # a finished run without an in-training evaluation: said so, and what to use instead
+    with pytest.raises(FileNotFoundError, match=r"policy_best\.zip: the run ended before its first"):
+        evaluate_run(tmp_path, policy="best")
+    (tmp_path / "summary.json").unlink()
+    with pytest.raises(FileNotFoundError, match=r"policy_best\.zip \(not a finished training run\?\)"):
         evaluate_run(tmp_path, policy="best")
     with pytest.raises(ValueError, match="policy must be"):
         evaluate_run(tmp_path, policy="latest")
