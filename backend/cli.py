@@ -20,11 +20,11 @@ def _register_in_database(result: Any, data_dir: Path) -> str | None:
     """After ``phirl demos import``: make the registered file a dataset of the service too."""
     from sqlalchemy import inspect
 
-    from backend.core.config import Settings
+    from backend.core.config import load_settings
     from backend.db.session import make_engine, make_session_factory, session_scope
     from backend.services.datasets import DatasetExistsError, add_dataset_rows
 
-    settings = Settings(data_dir=data_dir)
+    settings = load_settings(data_dir=data_dir)
     engine = make_engine(settings.resolved_database_url, settings.sqlite_synchronous)
     try:
         if "datasets" not in inspect(engine).get_table_names():

@@ -1,6 +1,6 @@
 # A small experiment grid to start from (README, "Experiment grids"): PHIRL and AIRL on the fast
-# task's demos and simulated labels of the README's first block (data/mh.hdf5, data/mh-labels),
-# two seeds, about a minute per run on a laptop core. Paths are relative to this file.
+# task's demos and simulated labels that the README's "Using the library from the command line"
+# block makes (data/mh.hdf5, data/mh-labels), two seeds. Paths are relative to this file.
 #   phirl experiment run examples/grid.yaml --workers 2
 #   phirl experiment report data/experiments/example-grid
 # A real study: more seeds, a budget where policies succeed, and the paper's baselines (see

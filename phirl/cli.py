@@ -151,6 +151,14 @@ def train(
         trainer = make_trainer(cfg, out)
     except (ValueError, DatasetFormatError, LabelFormatError, PreferenceFormatError) as exc:
         raise _fail(str(exc)) from exc
+    if resume:
+        from phirl.train import has_checkpoint
+
+        console.print(
+            f"resuming from {out / 'checkpoint'}"
+            if has_checkpoint(out)
+            else f"no checkpoint in {out}: training from the start"
+        )
     bar = tqdm(total=cfg.total_steps, unit="step", desc=f"{cfg.algo} {cfg.task}", dynamic_ncols=True)
     if resume:
         bar.update(min(cfg.total_steps, trainer.model.num_timesteps))

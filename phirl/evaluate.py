@@ -279,14 +279,25 @@ def _numpy_policy(model: Any) -> Policy:
 
 
 def _missing(run_dir: Path, needed: Path, policy: str) -> str:
-    """Why ``needed`` is not in ``run_dir``: a run too short for an in-training evaluation says so."""
-    if policy == "best" and needed.name == POLICY_FILES["best"] and (run_dir / "summary.json").is_file():
-        cfg_file = run_dir / "config.json"
-        every = json.loads(cfg_file.read_text()).get("eval_every", "?") if cfg_file.is_file() else "?"
-        return (
-            f"{run_dir} has no {needed.name}: the run ended before its first in-training evaluation "
-            f"(every {every} rounds), so only its final policy exists (--policy final)"
-        )
+    """Why ``needed`` is not in ``run_dir``: a finished run that kept no best policy says why."""
+    cfg_file, summary_file = run_dir / "config.json", run_dir / "summary.json"
+    if (
+        policy == "best"
+        and needed.name == POLICY_FILES["best"]
+        and cfg_file.is_file()
+        and summary_file.is_file()
+    ):
+        config = json.loads(cfg_file.read_text())
+        rounds = json.loads(summary_file.read_text()).get("rounds")
+        every = config.get("eval_every", 0)
+        if not config.get("keep_best", True) or not every:
+            why = "keep_best is off" if not config.get("keep_best", True) else "eval_every is 0"
+            return f"{run_dir} has no {needed.name}: the run kept no best policy ({why}); use --policy final"
+        if rounds is not None and rounds < every:
+            return (
+                f"{run_dir} has no {needed.name}: the run ended after {rounds} round(s), before its first "
+                f"in-training evaluation (every {every} rounds); use --policy final"
+            )
     return f"{run_dir} has no {needed.name} (not a finished training run?)"
 
 

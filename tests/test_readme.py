@@ -19,6 +19,7 @@ import os
 import re
 import shlex
 import shutil
+import signal
 import socket
 import subprocess
 import threading
@@ -193,13 +194,14 @@ SCALE: list[tuple[str, str]] = [
     (r'"steps": \d+', '"steps": 2048'),
     (r'"total_steps": \d+', '"total_steps": 2048'),
     (r'"trials": \d+', '"trials": 2'),
-    (r'"workers": \d+', '"workers": 1'),
     (r'"seeds": \[[^\]]*\]', '"seeds": [0]'),
     (r'"annotated_fractions": \[[^\]]*\]', '"annotated_fractions": [0.2]'),
     (r'"eval_episodes_during": \d+', '"eval_episodes_during": 2'),
     (r"--pairs \d+", "--pairs 20"),
     (r"--bc-epochs \d+", "--bc-epochs 1"),
     (r"--size \d+", "--size 64"),
+    # the robomimic download (no internet here): the robosuite demos of the line above, same format
+    (r"~/robomimic/lift/mh/low_dim_v15\.hdf5", "data/lift_mh.hdf5"),
 ]
 #: The same for the example specs the README runs (examples/*.yaml, in the fresh folder's copy).
 SPEC_SCALE: list[tuple[str, str]] = [
@@ -212,9 +214,7 @@ NOT_HERE: dict[str, str] = {
     "make test": "this suite itself",
     "export PHIRL_ADMIN_TOKEN": "the Docker set-up's first step (no Docker here)",
     "docker compose": "no Docker here",
-    "phirl demos import ~/robomimic": "a robomimic download (no internet here); tests/phirl import",
-    "phirl demos info data/datasets/lift_mh.hdf5": "the robomimic file the line before imports",
-    "phirl tune examples/lr.yaml --storage": "a Postgres server of one's own (tests/phirl/test_tune.py)",
+    "phirl tune examples/lr.yaml --storage": "host/db: one's own Postgres (see tests/phirl/test_tune.py)",
 }
 REPO = README.parent
 
@@ -230,12 +230,14 @@ def _run_readme(workdir: Path, port: int, log: list[str]) -> None:
     env = {**os.environ, "PHIRL_DATA_DIR": str(workdir / "data"), "MUJOCO_GL": "egl"}
     env.pop("PHIRL_DATABASE_URL", None)
     env.pop("PHIRL_ADMIN_TOKEN", None)
-    env["PATH"] = f"{REPO / '.venv' / 'bin'}:{env['PATH']}"  # `phirl` as the README's venv gives it
     server: subprocess.Popen[str] | None = None
     last_train = ""
+    not_here = dict(NOT_HERE)
+    if not (workdir.parent / "shared").is_dir():
+        not_here["phirl labels check ../shared"] = "shared/ is not beside this clone"
     try:
         for line, command in COMMANDS:
-            skip = next((why for start, why in NOT_HERE.items() if command.startswith(start)), None)
+            skip = next((why for start, why in not_here.items() if command.startswith(start)), None)
             if skip:
                 log.append(f"line {line}: not run ({skip}): {command}")
                 continue
@@ -245,6 +247,10 @@ def _run_readme(workdir: Path, port: int, log: list[str]) -> None:
                 continue
             if command.startswith("export TOKEN="):
                 continue  # the token `make up` printed is in TOKEN already
+            if command == "source .venv/bin/activate":  # what it does, for the lines after it
+                env["VIRTUAL_ENV"] = str(workdir / ".venv")
+                env["PATH"] = f"{workdir / '.venv' / 'bin'}:{env['PATH']}"
+                continue
             if "..." in command:  # `phirl train ... --resume`: the train line above, and these options
                 command = command.replace("phirl train ...", last_train, 1)
             if command.startswith("phirl train "):
@@ -257,24 +263,56 @@ def _run_readme(workdir: Path, port: int, log: list[str]) -> None:
                 if " -fO " in scaled:
                     scaled = scaled.replace(" -o /dev/stderr", "", 1)
             started = time.monotonic()
-            done = subprocess.run(
-                ["bash", "-c", scaled], cwd=workdir, env=env, capture_output=True, text=True, timeout=600
-            )
+            code, stdout, stderr = _bash(scaled, workdir, env)
             took = time.monotonic() - started
-            out = (done.stdout + done.stderr)[-3000:]
-            log.append(f"line {line}: {took:.1f} s, exit {done.returncode}: {scaled}")
-            assert done.returncode == 0, f"README line {line} failed: {scaled}\n{out}"
+            out = (stdout + stderr)[-3000:]
+            log.append(f"line {line}: {took:.1f} s, exit {code}: {scaled}")
+            assert code == 0, f"README line {line} failed: {scaled}\n{out}"
             if scaled.startswith("curl"):
-                code = int(done.stdout[-3:])
-                finished_cancel = "/cancel" in command and code == 409  # it had ended already
-                assert code < 400 or finished_cancel, f"README line {line}: HTTP {code}: {scaled}\n{out}"
+                status = int(stdout[-3:])
+                assert status < 400, f"README line {line}: HTTP {status}: {scaled}\n{out}"
+            if " --resume" in command:  # exit 0 alone would not tell a resume from a fresh start
+                assert "resuming from" in stdout, f"README line {line} did not resume:\n{out}"
     finally:
         if server is not None:
-            server.terminate()
-            try:
-                server.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                server.kill()
+            _stop(server)
+
+
+def _bash(command: str, cwd: Path, env: dict[str, str], timeout_s: float = 600) -> tuple[int, str, str]:
+    """Run ``command`` in bash in a process group of its own (killed whole if it overruns)."""
+    proc = subprocess.Popen(
+        ["bash", "-c", command],
+        cwd=cwd,
+        env=env,
+        text=True,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        _stop(proc)
+        pytest.fail(f"over {timeout_s:.0f} s: {command}")
+    return proc.returncode, stdout, stderr
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    """SIGTERM to the process's whole group (make's shell does not pass it on), then SIGKILL."""
+    for sig, wait_s in ((signal.SIGTERM, 60), (signal.SIGKILL, 10)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            continue
+        # the group may outlive its leader (phirl up's worker): look once more
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            return
 
 
 def _make_up(workdir: Path, port: int, env: dict[str, str]) -> tuple[subprocess.Popen[str], str]:
@@ -309,7 +347,7 @@ def _make_up(workdir: Path, port: int, env: dict[str, str]) -> tuple[subprocess.
 
 def _wait_for_what_it_reads(command: str, port: int, token: str, timeout_s: float = 600) -> None:
     """Before a line that reads a job's or an experiment's result: wait for it to end."""
-    found = re.search(r"/api/(jobs|tunes|experiments)/(\d+)/(artifacts|report|cancel)", command)
+    found = re.search(r"/api/(jobs|tunes|experiments)/(\d+)/(artifacts|report)", command)
     if found is None:
         return
     kind, number = found.group(1), found.group(2)
@@ -331,6 +369,9 @@ def _wait_for_what_it_reads(command: str, port: int, token: str, timeout_s: floa
 def test_the_readme_runs_end_to_end_on_a_fresh_data_dir(tmp_path: Path) -> None:
     if shutil.which("curl") is None or not (REPO / ".venv" / "bin" / "phirl").exists():
         pytest.skip("needs curl and the README's .venv (make install)")
+    # `make up` would reinstall into the venv first (its stamp is older than pyproject.toml)
+    if subprocess.run(["make", "-C", str(REPO), "-q", "install"], capture_output=True).returncode != 0:
+        pytest.skip("the venv is older than pyproject.toml: run `make install` first")
     # A fresh folder for the commands' relative paths (data/, runs/), with the clone's venv and
     # shared/ beside it as in a clone; `make up` runs in the clone with DATA_DIR here.
     workdir = tmp_path / "phirl"
@@ -344,8 +385,6 @@ def test_the_readme_runs_end_to_end_on_a_fresh_data_dir(tmp_path: Path) -> None:
         spec.write_text(text)
     if (REPO.parent / "shared").is_dir():
         (tmp_path / "shared").symlink_to(REPO.parent / "shared")
-    else:
-        NOT_HERE["phirl labels check ../shared"] = "shared/ is not beside this clone"
     log: list[str] = []
     try:
         _run_readme(workdir, _free_port(), log)

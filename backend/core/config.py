@@ -140,11 +140,10 @@ class SettingsError(ValueError):
     """A ``PHIRL_*`` variable (or ``.env`` line) the service cannot use; says which and why."""
 
 
-@lru_cache
-def get_settings() -> Settings:
-    """The process's settings (read once); :class:`SettingsError` naming each bad variable."""
+def load_settings(**overrides: object) -> Settings:
+    """Settings from the environment (``overrides`` win); :class:`SettingsError` naming each bad variable."""
     try:
-        return Settings()
+        return Settings(**overrides)  # type: ignore[arg-type]
     except ValidationError as exc:
         problems = []
         for e in exc.errors():
@@ -153,3 +152,9 @@ def get_settings() -> Settings:
             shown = "" if name in _SECRET or "input" not in e else f"={e['input']!r}"
             problems.append(f"PHIRL_{name.upper()}{shown}: {e['msg'].removeprefix('Value error, ')}")
         raise SettingsError("invalid service settings: " + "; ".join(problems)) from None
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """The process's settings (read once); :class:`SettingsError` naming each bad variable."""
+    return load_settings()

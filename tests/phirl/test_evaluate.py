@@ -92,9 +92,17 @@ def test_evaluate_run_scores_a_finished_run_as_its_policy_would(tmp_path, mh_fil
     assert again.returns == summary["eval_returns"]
 
     (tmp_path / "policy_best.zip").unlink()
-    # a finished run without an in-training evaluation: said so, and what to use instead
-    with pytest.raises(FileNotFoundError, match=r"policy_best\.zip: the run ended before its first"):
-        evaluate_run(tmp_path, policy="best")
+    # a finished run that kept no best policy: said why, and what to use instead
+    config = json.loads((tmp_path / "config.json").read_text())
+    for change, said in (
+        ({"eval_every": 5}, r"ended after 1 round\(s\), before its first in-training evaluation \(every 5"),
+        ({"eval_every": 0}, r"kept no best policy \(eval_every is 0\); use --policy final"),
+        ({"keep_best": False}, r"kept no best policy \(keep_best is off\)"),
+    ):
+        (tmp_path / "config.json").write_text(json.dumps({**config, **change}))
+        with pytest.raises(FileNotFoundError, match=said):
+            evaluate_run(tmp_path, policy="best")
+    (tmp_path / "config.json").write_text(json.dumps(config))
     (tmp_path / "summary.json").unlink()
     with pytest.raises(FileNotFoundError, match=r"policy_best\.zip \(not a finished training run\?\)"):
         evaluate_run(tmp_path, policy="best")
