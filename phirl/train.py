@@ -47,7 +47,6 @@ from phirl.algos.env_reward import EnvReward
 from phirl.algos.phirl import PHIRL, AlignmentConfig, AlignmentSet, ProgressAlignment
 from phirl.algos.preference import AIRLPref, Pref, PrefConfig, PreferenceSet
 from phirl.algos.rank2reward import Rank2Reward, Rank2RewardConfig
-from phirl.common import streams
 from phirl.common.collector import WorkerCollector, policy_params
 from phirl.common.collector import supports as collector_supports
 from phirl.common.demo_reset import DemoStateReset
@@ -69,6 +68,7 @@ from phirl.evaluate import (
     evaluate_in_workers,
     seed_range,
 )
+from phirl.labels.active import SELECTIONS, Choice, choose_active, choose_random
 from phirl.labels.preferences import PreferenceLabel, read_preferences
 from phirl.labels.progress import DemoProgress
 from phirl.labels.reference_json import read_labels, to_payload
@@ -158,8 +158,11 @@ class TrainConfig:
     labels: str | None = None
     #: Segment preferences (``phirl.labels.preferences`` JSON); required for pref and airlpref.
     preferences: str | None = None
-    #: Fraction of the dataset's demos whose labels are used (seeded random choice).
+    #: Fraction of the dataset's demos whose labels are used.
     annotated_fraction: float = 0.2
+    #: How those demos are chosen: "random" (seeded) or "active" (``phirl.labels.active``: a random
+    #: start, then the demos a small ensemble of progress models disagrees on most).
+    annotated_selection: str = "random"
     #: Env steps of training.
     total_steps: int = 200_000
     #: Seed of PPO, the envs, the learner and the annotated subset.
@@ -319,12 +322,32 @@ def expert_transitions(
 
 
 def choose_annotated(
-    dataset: DemoDataset, labels: Mapping[str, DemoProgress], fraction: float, seed: int
+    dataset: DemoDataset,
+    labels: Mapping[str, DemoProgress],
+    fraction: float,
+    seed: int,
+    selection: str = "random",
+    frames: Mapping[str, np.ndarray] | None = None,
 ) -> dict[str, DemoProgress]:
-    """A seeded random ``fraction`` of the dataset's demos, among those that have labels.
+    """A ``fraction`` of the dataset's demos, among those that have labels.
 
-    The subsets of one seed are nested: a larger fraction holds every demo of a smaller one.
+    ``selection`` "random": a seeded random share; the subsets of one seed are nested (a larger
+    fraction holds every demo of a smaller one). "active": ``phirl.labels.active.choose_active`` on
+    the demos' ``frames`` (a random start, then the demos a progress-model ensemble disagrees on).
     """
+    chosen = annotated_choices(dataset, labels, fraction, seed, selection, frames)
+    return {c.demo: labels[c.demo] for c in chosen}
+
+
+def annotated_choices(
+    dataset: DemoDataset,
+    labels: Mapping[str, DemoProgress],
+    fraction: float,
+    seed: int,
+    selection: str = "random",
+    frames: Mapping[str, np.ndarray] | None = None,
+) -> list[Choice]:
+    """:func:`choose_annotated`'s demos with why each was chosen, in dataset order."""
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"annotated_fraction must be in (0, 1], got {fraction}")
     candidates = [d.name for d in dataset.demos if d.name in labels]
@@ -335,10 +358,18 @@ def choose_annotated(
         raise ValueError(
             f"annotated_fraction {fraction} asks for {k} demos but only {len(candidates)} have labels"
         )
-    # One seeded order of the candidates, cut at k: every variant of a seed (ablations, and larger
-    # fractions, which hold the smaller ones' demos) annotates the same demos.
-    order = streams.stream(seed, streams.ANNOTATED).permutation(len(candidates))
-    return {candidates[i]: labels[candidates[i]] for i in sorted(order[:k])}
+    if selection not in SELECTIONS:
+        raise ValueError(f"annotated_selection must be one of {SELECTIONS}, got {selection!r}")
+    if selection == "active":
+        if frames is None:
+            raise ValueError("active selection needs the demos' frames")
+        chosen = choose_active({n: frames[n] for n in candidates}, labels, k, seed)
+    else:
+        # One seeded order of the candidates, cut at k: every variant of a seed (ablations, and
+        # larger fractions, which hold the smaller ones' demos) annotates the same demos.
+        chosen = choose_random(candidates, k, seed)
+    position = {name: i for i, name in enumerate(candidates)}
+    return sorted(chosen, key=lambda c: position[c.demo])
 
 
 def label_set_hash(labels: Mapping[str, DemoProgress]) -> str:
@@ -403,6 +434,10 @@ class Trainer:
             raise ValueError("a demos file is required")
         if config.collector not in COLLECTORS:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {config.collector!r}")
+        if config.annotated_selection not in SELECTIONS:
+            raise ValueError(
+                f"annotated_selection must be one of {SELECTIONS}, got {config.annotated_selection!r}"
+            )
         if config.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0 (0: none), got {config.eval_episodes}")
         if config.learner not in LEARNERS:
@@ -447,6 +482,8 @@ class Trainer:
         self.reward_net.fit_normalizer(self.expert.obs)
 
         self.labels: dict[str, DemoProgress] = {}
+        #: Why each annotated demo was chosen (``phirl.labels.active.Choice``), in dataset order.
+        self.annotated: list[Choice] = []
         #: The preference judgements a pref / airlpref run trains on.
         self.preferences: list[PreferenceLabel] = []
         self.learner = self.make_learner()
@@ -552,7 +589,15 @@ class Trainer:
             if not cfg.labels:
                 raise ValueError(f"{cfg.algo} needs progress labels (--labels)")
             all_labels, _report = read_labels(cfg.labels)
-            self.labels = choose_annotated(self.dataset, all_labels, cfg.annotated_fraction, cfg.seed)
+            self.annotated = annotated_choices(
+                self.dataset,
+                all_labels,
+                cfg.annotated_fraction,
+                cfg.seed,
+                cfg.annotated_selection,
+                self.frames,
+            )
+            self.labels = {c.demo: all_labels[c.demo] for c in self.annotated}
             data = AlignmentSet.build(
                 self.frames, self.labels, cfg.align.granularity, cfg.align.fail_threshold
             )
@@ -934,6 +979,8 @@ class Trainer:
             "best_eval": self.best_eval,
             "num_demos": len(self.dataset.demos),
             "annotated_demos": sorted(self.labels),
+            "annotated_selection": self.config.annotated_selection if self.labels else None,
+            "annotated_choices": [c.to_dict() for c in self.annotated] if self.labels else None,
             "label_hash": label_set_hash(self.labels) if self.labels else None,
             "preference_pairs": len(self.preferences) if self.preferences else None,
             "preference_hash": preference_set_hash(self.preferences) if self.preferences else None,
