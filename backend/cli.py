@@ -89,7 +89,7 @@ def seed(
     """
     from sqlalchemy import select
 
-    from backend.cli_accounts import sign_in_link
+    from backend.cli_accounts import public_url, sign_in_link
     from backend.core.config import get_settings
     from backend.db.models import Annotator, Campaign, Dataset, Mode, Role
     from backend.db.session import make_engine, make_session_factory, session_scope
@@ -147,7 +147,7 @@ def seed(
             )
             console.print(
                 "annotate in the browser (link shown once): "
-                f"[bold]{sign_in_link(url or settings.public_url, 'annotator', token)}[/bold]",
+                f"[bold]{sign_in_link(public_url(url), 'annotator', token)}[/bold]",
                 soft_wrap=True,
             )
         else:

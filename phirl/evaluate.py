@@ -289,9 +289,9 @@ def _missing(run_dir: Path, needed: Path, policy: str) -> str:
     ):
         config = json.loads(cfg_file.read_text())
         rounds = json.loads(summary_file.read_text()).get("rounds")
-        every = config.get("eval_every", 0)
-        if not config.get("keep_best", True) or not every:
-            why = "keep_best is off" if not config.get("keep_best", True) else "eval_every is 0"
+        every, keep_best = config.get("eval_every", 0), config.get("keep_best", True)
+        if not keep_best or not every:
+            why = "keep_best is off" if not keep_best else "eval_every is 0"
             return f"{run_dir} has no {needed.name}: the run kept no best policy ({why}); use --policy final"
         if rounds is not None and rounds < every:
             return (

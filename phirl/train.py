@@ -322,21 +322,14 @@ def expert_transitions(
 
 
 def choose_annotated(
-    dataset: DemoDataset,
-    labels: Mapping[str, DemoProgress],
-    fraction: float,
-    seed: int,
-    selection: str = "random",
-    frames: Mapping[str, np.ndarray] | None = None,
+    dataset: DemoDataset, labels: Mapping[str, DemoProgress], fraction: float, seed: int
 ) -> dict[str, DemoProgress]:
-    """A ``fraction`` of the dataset's demos, among those that have labels.
+    """A seeded random ``fraction`` of the dataset's demos, among those that have labels.
 
-    ``selection`` "random": a seeded random share; the subsets of one seed are nested (a larger
-    fraction holds every demo of a smaller one). "active": ``phirl.labels.active.choose_active`` on
-    the demos' ``frames`` (a random start, then the demos a progress-model ensemble disagrees on).
+    The subsets of one seed are nested: a larger fraction holds every demo of a smaller one.
+    (:func:`annotated_choices` also chooses actively, and says why each demo was chosen.)
     """
-    chosen = annotated_choices(dataset, labels, fraction, seed, selection, frames)
-    return {c.demo: labels[c.demo] for c in chosen}
+    return {c.demo: labels[c.demo] for c in annotated_choices(dataset, labels, fraction, seed)}
 
 
 def annotated_choices(
@@ -347,7 +340,11 @@ def annotated_choices(
     selection: str = "random",
     frames: Mapping[str, np.ndarray] | None = None,
 ) -> list[Choice]:
-    """:func:`choose_annotated`'s demos with why each was chosen, in dataset order."""
+    """The demos whose labels a run uses, chosen by ``selection``, with why each was chosen, in dataset order.
+
+    "random": :func:`choose_annotated`'s seeded share; "active": ``phirl.labels.active.choose_active``
+    on the demos' ``frames``.
+    """
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"annotated_fraction must be in (0, 1], got {fraction}")
     candidates = [d.name for d in dataset.demos if d.name in labels]
