@@ -94,6 +94,7 @@ def seed(
     from backend.db.models import Annotator, Campaign, Dataset, Mode, Role
     from backend.db.session import make_engine, make_session_factory, session_scope
     from backend.services.accounts import bootstrap_admin, create_annotator
+    from backend.services.active import place_demos
     from backend.services.campaigns import choose_demos
     from backend.services.clips import link_clips
     from backend.services.datasets import register_dataset
@@ -138,10 +139,10 @@ def seed(
                 blind=True,
                 created_by=admin.id,
             )
-            campaign.demos = choose_demos(list(dataset.demos), 0.2, 0)
             campaign.members = [annotator]
             session.add(campaign)
             session.flush()
+            place_demos(session, campaign, choose_demos(list(dataset.demos), 0.2, 0), "random")
             console.print(
                 f"seeded dataset 'demo-fastlift-mh' ({demos} demos, clips), progress campaign {campaign.id}"
             )

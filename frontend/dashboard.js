@@ -52,17 +52,39 @@ async function refreshNow() {
       const ds = datasets.find((d) => d.id === c.dataset_id);
       let more = "";
       if (c.mode === "progress") {
-        more = rowButton("Agreement", `Agreement of ${c.name}`, () => showAgreement(c));
+        const span = document.createElement("span");
+        span.append(
+          rowButton("Agreement", `Agreement of ${c.name}`, () => showAgreement(c)),
+          " ",
+          rowButton("Queue", `Queue of ${c.name}`, () => showChoices(c)),
+        );
+        more = span;
       }
       const name = c.segments_without_clip ? `${c.name} (${c.segments_without_clip} segments without clips)` : c.name;
+      const demos = c.selection === "active" ? `${c.demo_ids.length} of ${c.budget} (active)` : c.demo_ids.length;
       const tr = cells(document.createElement("tr"), [
-        name, c.mode, ds ? ds.name : c.dataset_id, c.demo_ids.length, c.k, c.member_ids.length, coverage, more,
+        name, c.mode, ds ? ds.name : c.dataset_id, demos, c.k, c.member_ids.length, coverage, more,
       ]);
       tr.dataset.campaignId = c.id;
       return tr;
     }),
   );
   $("campaigns").querySelector("tbody").replaceChildren(...rows);
+}
+
+async function showChoices(campaign) {
+  const rows = await api(`/campaigns/${campaign.id}/choices`);
+  $("choices").hidden = false;
+  const left = campaign.selection === "active" ? `, ${campaign.budget - rows.length} still to choose` : "";
+  $("choices-title").textContent = `Queue: ${campaign.name} (${rows.length} demos${left})`;
+  $("choices-table").querySelector("tbody").replaceChildren(
+    ...rows.map((r, i) =>
+      cells(document.createElement("tr"), [
+        i + 1, r.demo, r.criterion ?? "", r.score === null ? "" : fmt(r.score, 3), r.round ?? "",
+        `${r.labelled_segments} of ${r.segments}`,
+      ]),
+    ),
+  );
 }
 
 async function showAgreement(campaign) {
@@ -159,7 +181,10 @@ async function createCampaign(event) {
     members,
   };
   if (f.get("min_dwell_ms") !== "") body.min_dwell_ms = Number(f.get("min_dwell_ms"));
-  if (body.mode === "progress") body.slider_start = f.get("slider_start");
+  if (body.mode === "progress") {
+    body.slider_start = f.get("slider_start");
+    body.selection = f.get("selection");
+  }
   if (body.mode === "preference") body.pairs = Number(f.get("pairs"));
   if (String(f.get("instructions") || "").trim()) body.instructions = String(f.get("instructions")).trim();
   for (const name of ["example_0", "example_100"]) {

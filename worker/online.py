@@ -27,6 +27,7 @@ from backend.db.models import (
     Source,
 )
 from backend.db.session import session_scope
+from backend.services.active import place_demos
 from backend.services.clips import link_clips
 from backend.services.datasets import add_dataset_rows
 from backend.services.labels import import_reference, training_labels
@@ -135,9 +136,10 @@ class CampaignLabelQueue:
                 blind=source.blind,
                 created_by=source.created_by,
             )
-            campaign.demos = list(dataset.demos)
             campaign.members = list(source.members)
             session.add(campaign)
+            session.flush()
+            place_demos(session, campaign, list(dataset.demos), "named")
 
     def collect(self) -> dict[str, DemoProgress]:
         """Every trajectory of this job's online campaigns with a human label on each segment."""

@@ -18,6 +18,7 @@ from celery.signals import worker_init, worker_ready, worker_shutdown, worker_sh
 
 from backend.core.config import get_settings
 from backend.services.jobs import QUEUE, RUN_JOB, reaper_loop
+from worker.ranker import ranker_loop
 from worker.runner import SHUTTING_DOWN, JobRunner, warm_up
 
 settings = get_settings()
@@ -56,6 +57,10 @@ def _start_reaper(**_kwargs: object) -> None:
     # no job stays "running" without a live worker for longer than PHIRL_JOB_STALE_S.
     threading.Thread(
         target=reaper_loop, args=(settings, _reaper_stop), name="phirl-reaper", daemon=True
+    ).start()
+    # Active campaigns' rounds (issue 20), in the background as their labels arrive.
+    threading.Thread(
+        target=ranker_loop, args=(settings, _reaper_stop), name="phirl-ranker", daemon=True
     ).start()
 
 

@@ -191,10 +191,29 @@ class CampaignCreate(BaseModel):
         ),
     )
 
+    selection: Literal["random", "active"] = Field(
+        default="random",
+        description=(
+            "Which demos are labelled: 'random', a seeded share chosen at once (or 'demo_names'); "
+            "'active', 'fraction' of the dataset's demos chosen as labels arrive: a seeded random "
+            "start, then rounds of the demos a progress-model ensemble disagrees on most."
+        ),
+    )
+
     @model_validator(mode="after")
     def _one_selection(self) -> CampaignCreate:
         if (self.fraction is None) == (self.demo_names is None):
             raise ValueError("give exactly one of 'fraction' and 'demo_names'")
+        if self.selection == "active":
+            if self.demo_names is not None:
+                raise ValueError(
+                    "active selection chooses the demos itself: give 'fraction' (the share of the "
+                    "dataset's demos to label), not 'demo_names'"
+                )
+            if self.mode != Mode.progress:
+                raise ValueError(
+                    "active selection is for progress campaigns (preference pairs are drawn at once)"
+                )
         return self
 
 
@@ -214,12 +233,34 @@ class CampaignOut(ORM):
     instructions: str | None = None
     example_0_segment_id: int | None = None
     example_100_segment_id: int | None = None
+    #: "random" or "active" (:class:`CampaignCreate`).
+    selection: str = "random"
+    #: Demos to be labelled in all: active campaigns add demos (``demo_ids``) until there are this many.
+    budget: int
     demo_ids: list[int]
     member_ids: list[int]
     #: The chosen demos' segments that have no clip yet: annotators cannot label them.
     segments_without_clip: int = 0
     #: What the researcher should know (e.g. segments without clips), in words.
     warnings: list[str] = Field(default_factory=list)
+
+
+class CampaignChoiceOut(BaseModel):
+    """One demo in a campaign's queue: where it stands, why it was chosen, how far its labels are."""
+
+    demo_id: int
+    demo: str
+    #: Queue order (lowest first).
+    position: int | None
+    #: "random", "named" or "disagreement" (active rounds).
+    criterion: str | None
+    #: Disagreement: the ensemble's mean sd of predicted progress (0..1) when it was chosen.
+    score: float | None
+    #: 0 when the campaign was made, then the active round that added it.
+    round: int | None
+    #: Its default segments with at least one live label in the campaign, and all of them.
+    labelled_segments: int
+    segments: int
 
 
 class CampaignMembers(BaseModel):
@@ -271,6 +312,9 @@ class ProgressOut(ORM):
     #: A researcher excluded it: training jobs and the JSON export leave it out.
     excluded: bool = False
     excluded_reason: str | None = None
+    #: Why the segment's demo was in the queue when the label was given: criterion ("random",
+    #: "named", "disagreement"), score and round (None for imports).
+    choice: dict[str, Any] | None = None
     history: list[LabelEditOut] = []
 
 

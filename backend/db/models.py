@@ -231,6 +231,12 @@ class Campaign(Base):
     example_100_segment_id: Mapped[int | None] = mapped_column(
         ForeignKey("segments.id", ondelete="SET NULL"), nullable=True
     )
+    #: Which demos are labelled: "random" (a seeded share, or ``demo_names``, chosen at once) or
+    #: "active" (a seeded random start, then rounds of the demos a progress-model ensemble
+    #: disagrees on most, added by the workers' ranker as labels arrive: ``worker.ranker``).
+    selection: Mapped[str] = mapped_column(String(16), default="random", server_default="random")
+    #: Active campaigns: how many demos will be labelled in all (``fraction`` of the dataset's).
+    budget: Mapped[int | None] = mapped_column(Integer, nullable=True)
     created_by: Mapped[int] = mapped_column(ForeignKey("annotators.id"))
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     demos: Mapped[list[Demo]] = relationship(secondary="campaign_demos", order_by="Demo.id")
@@ -238,11 +244,19 @@ class Campaign(Base):
 
 
 class CampaignDemo(Base):
-    """A demo chosen for a campaign."""
+    """A demo chosen for a campaign, where it stands in the queue, and why it was chosen."""
 
     __tablename__ = "campaign_demos"
     campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id", ondelete="CASCADE"), primary_key=True)
     demo_id: Mapped[int] = mapped_column(ForeignKey("demos.id", ondelete="CASCADE"), primary_key=True)
+    #: Queue order (lowest first; then demo id). None: demo order (campaigns made before it).
+    position: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    #: Why: "random" (seeded share or start), "named" (the researcher's list), "disagreement".
+    criterion: Mapped[str | None] = mapped_column(String(32), nullable=True)
+    #: The criterion's value when it was chosen (disagreement: mean ensemble sd of progress, 0..1).
+    score: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: 0 when the campaign was made, then the active round that added it.
+    round: Mapped[int | None] = mapped_column(Integer, nullable=True)
 
 
 class CampaignMember(Base):
@@ -275,6 +289,9 @@ class ProgressLabel(Base):
     #: the reason is kept here and in the history entry.
     excluded_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     excluded_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
+    #: Why its demo was in the annotator's queue when the label was given (the campaign demo's
+    #: criterion, score and round then): ``{"criterion": ..., "score": ..., "round": ...}``.
+    choice: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     segment: Mapped[Segment] = relationship()
     history: Mapped[list[ProgressLabelEdit]] = relationship(
         back_populates="label", cascade="all, delete-orphan", order_by="ProgressLabelEdit.id"

@@ -13,6 +13,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Annotator, Campaign, CampaignDemo, Demo, ProgressLabel, Segment
+from backend.services.campaigns import segments_to_choose
 from phirl.demos.hdf5 import demo_sort_key
 
 
@@ -79,6 +80,9 @@ def campaign_agreement(session: Session, campaign: Campaign) -> dict:
         )
         or 0
     )
+    if campaign.selection == "active":
+        # demos an active campaign has yet to choose are wanted too (about as many segments each)
+        wanted_segments += segments_to_choose(session, campaign)
     wanted = int(wanted_segments) * campaign.k
     where = session.execute(
         select(Segment.id, Segment.index, Demo.name)

@@ -57,9 +57,11 @@ def next_segment(
     """The caller's next segment and how many remain for them.
 
     A segment is due while it has fewer than ``k`` live labels in the campaign and none of them is
-    the caller's; segments come in demo order, then time order. Undone labels do not count.
-    ``exclude`` (segments the caller skipped, or the one on screen when the app looks ahead) is
-    passed over when picking, but still counts as remaining.
+    the caller's; segments come in queue order (the order demos joined the campaign: demo order
+    for a random share, the rounds' order for an active campaign), then time order. Undone labels
+    do not count. ``exclude`` (segments the caller skipped, or the one on screen when the app
+    looks ahead) is passed over when picking, but still counts as remaining. An active campaign's
+    remaining count includes the demos still to be chosen, at its chosen demos' mean segments.
     """
     live = and_(ProgressLabel.campaign_id == campaign.id, ProgressLabel.deleted_at.is_(None))
     counts = (
@@ -75,12 +77,26 @@ def next_segment(
         .join(CampaignDemo, and_(CampaignDemo.demo_id == Demo.id, CampaignDemo.campaign_id == campaign.id))
         .outerjoin(counts, counts.c.segment_id == Segment.id)
         .where(Segment.index.is_not(None), func.coalesce(counts.c.n, 0) < campaign.k, Segment.id.not_in(mine))
-        .order_by(Demo.id, Segment.index)
+        .order_by(func.coalesce(CampaignDemo.position, 0), Demo.id, Segment.index)
     )
     remaining = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    if campaign.selection == "active" and campaign.budget is not None:
+        remaining += segments_to_choose(session, campaign)
     if exclude:
         query = query.where(Segment.id.not_in(list(exclude)))
     return session.scalars(query.limit(1)).first(), int(remaining)
+
+
+def segments_to_choose(session: Session, campaign: Campaign) -> int:
+    """About how many segments the demos an active campaign has yet to choose will bring."""
+    chosen, segments = session.execute(
+        select(func.count(func.distinct(CampaignDemo.demo_id)), func.count(Segment.id))
+        .select_from(CampaignDemo)
+        .outerjoin(Segment, and_(Segment.demo_id == CampaignDemo.demo_id, Segment.index.is_not(None)))
+        .where(CampaignDemo.campaign_id == campaign.id)
+    ).one()
+    left = max(0, int(campaign.budget or 0) - int(chosen))
+    return round(left * int(segments) / int(chosen)) if chosen else 0
 
 
 def make_pairs(session: Session, campaign: Campaign, num_pairs: int) -> int:
@@ -136,8 +152,9 @@ def member_progress(session: Session) -> list[dict[str, int | bool]]:
     """Each person's work per campaign: members, and anyone else with labels in it.
 
     ``labelled``: their live labels (progress campaigns) or answers other than skips (preference
-    campaigns); ``total``: the campaign's segments (the dataset's own ten per chosen demo) or
-    pairs, the most one person can give.
+    campaigns); ``total``: the campaign's segments (the dataset's own ten per chosen demo, and
+    about as many per demo an active campaign has yet to choose) or pairs, the most one person
+    can give.
     """
     membership = select(CampaignMember.campaign_id, CampaignMember.annotator_id)
     members = set(session.execute(membership).all())
@@ -173,6 +190,11 @@ def member_progress(session: Session) -> list[dict[str, int | bool]]:
         "progress": dict(session.execute(segments).all()),
         "preference": dict(session.execute(pairs).all()),
     }
+    for active in session.scalars(select(Campaign).where(Campaign.selection == "active")):
+        # the demos an active campaign has yet to choose count toward what one person can give
+        totals["progress"][active.id] = totals["progress"].get(active.id, 0) + segments_to_choose(
+            session, active
+        )
     rows = []
     for campaign_id, annotator_id in sorted(members | set(done)):
         if campaign_id not in modes:

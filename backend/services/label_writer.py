@@ -127,7 +127,13 @@ _CAMPAIGNS = (
     .where(_campaigns.c.id.in_(bindparam("campaigns", expanding=True)))
 )
 _SEGMENTS = (
-    select(_segments.c.id, _campaign_demos.c.campaign_id)
+    select(
+        _segments.c.id,
+        _campaign_demos.c.campaign_id,
+        _campaign_demos.c.criterion,
+        _campaign_demos.c.score,
+        _campaign_demos.c.round,
+    )
     .outerjoin(
         _campaign_demos,
         (_campaign_demos.c.demo_id == _segments.c.demo_id)
@@ -384,7 +390,7 @@ class ProgressWriter:
             if key is not None:
                 first_of_key[(who, key)] = i
 
-        stored = self._store(conn, subs, to_store)
+        stored = self._store(conn, subs, to_store, state)
         for i, outcome in stored.items():
             outcomes[i] = outcome
         for i, j in same_key.items():
@@ -401,7 +407,11 @@ class ProgressWriter:
         return [o if o is not None else _refusal(500, "internal error") for o in outcomes]
 
     def _store(
-        self, conn: Connection, subs: list[ProgressSubmission], items: list[tuple[int, int]]
+        self,
+        conn: Connection,
+        subs: list[ProgressSubmission],
+        items: list[tuple[int, int]],
+        state: _BatchState,
     ) -> dict[int, Outcome]:
         """Insert the labels, then their keys' records with the answers; returns each outcome."""
         out: dict[int, Outcome] = {}
@@ -419,6 +429,7 @@ class ProgressWriter:
                 "created_at": now,
                 "updated_at": now,
                 "deleted_at": None,
+                "choice": state.in_campaign.get((subs[i].campaign_id, subs[i].segment_id)),
             }
             for i, who in items
         ]
@@ -448,6 +459,7 @@ class ProgressWriter:
                     "created_at": now,
                     "updated_at": now,
                     "deleted": False,
+                    "choice": row["choice"],
                     "history": [{k: v for k, v in edit.items() if k != "label_id"}],
                 }
             )
@@ -489,7 +501,8 @@ class _BatchState:
     campaigns: dict[int, tuple[Mode, int | None]]
     members: set[tuple[int, int]]
     segments: set[int]
-    in_campaign: set[tuple[int, int]]
+    #: (campaign, segment) -> why the segment's demo is in the campaign's queue (label's ``choice``).
+    in_campaign: dict[tuple[int, int], dict[str, Any] | None]
     mine: dict[tuple[int, int, int], int]
 
     @classmethod
@@ -501,7 +514,7 @@ class _BatchState:
             who_of[r.token_hash] = int(r.id)
             if r.key is not None:
                 replays[(int(r.id), r.key)] = Outcome(int(r.status_code), r.response)
-        state = cls(who_of, replays, {}, set(), set(), set(), {})
+        state = cls(who_of, replays, {}, set(), set(), {}, {})
         who = sorted(set(who_of.values()))
         if not who:
             return state
@@ -514,7 +527,11 @@ class _BatchState:
         for r in conn.execute(_SEGMENTS, params):
             state.segments.add(int(r.id))
             if r.campaign_id is not None:
-                state.in_campaign.add((int(r.campaign_id), int(r.id)))
+                choice = None
+                if r.criterion is not None:
+                    score = None if r.score is None else float(r.score)
+                    choice = {"criterion": r.criterion, "score": score, "round": r.round}
+                state.in_campaign[(int(r.campaign_id), int(r.id))] = choice
         pairs = sorted({(s.segment_id, who_of[h]) for s, h in zip(subs, hashes, strict=True) if h in who_of})
         for r in conn.execute(_MINE, {"pairs": pairs}):
             if r.campaign_id is not None:

@@ -14,6 +14,7 @@ from sqlalchemy.orm import Session
 from backend.db.models import (
     Annotator,
     Campaign,
+    CampaignDemo,
     Dataset,
     Demo,
     ProgressLabel,
@@ -43,7 +44,15 @@ def add_progress_label(
     start_value: float | None = None,
     by: Annotator | None = None,
 ) -> ProgressLabel:
-    """Store one label with its "created" history entry (``by``: who stored it for ``annotator``)."""
+    """Store one label with its "created" history entry (``by``: who stored it for ``annotator``).
+
+    In a campaign, the label records why the segment's demo is in its queue (``choice``).
+    """
+    choice = None
+    if campaign_id is not None:
+        placed = session.get(CampaignDemo, (campaign_id, segment.demo_id))
+        if placed is not None and placed.criterion is not None:
+            choice = {"criterion": placed.criterion, "score": placed.score, "round": placed.round}
     label = ProgressLabel(
         segment_id=segment.id,
         annotator_id=annotator.id,
@@ -51,6 +60,7 @@ def add_progress_label(
         value=value,
         start_value=start_value,
         source=source,
+        choice=choice,
     )
     label.history.append(
         ProgressLabelEdit(

@@ -22,7 +22,7 @@ PREF = 0x50524546
 RANK = 0x52414E4B
 #: The annotated subset of a dataset (``phirl.train.choose_annotated``).
 ANNOTATED = 0x414E4E4F
-#: Active selection's bootstrap ensembles (``phirl.labels.active``).
+#: Active selection's bootstrap ensembles (``phirl.labels.active``: ``[seed, ACTIVE, round]`` per round).
 ACTIVE = 0x41435456
 
 

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from phirl.common import streams
+from phirl.demos.hdf5 import DemoDataset, demo_sort_key
 from phirl.labels.progress import DemoProgress
 
 #: ``TrainConfig.annotated_selection`` values.
@@ -63,6 +64,36 @@ class ActiveSettings:
     batch_share: float = 0.125
 
 
+#: Stored observations wider than this per frame (images, point clouds) are not features.
+MAX_FEATURE_DIM = 256
+
+
+def feature_keys(dataset: DemoDataset) -> list[str]:
+    """The observation keys the service's ensemble reads: every stored low-dimensional one, sorted.
+
+    Training passes the env's own observation (:func:`phirl.train.demo_frames`); a service has no
+    env at hand, and any state features serve a progress model. A key is low-dimensional when a
+    frame is at most a vector of :data:`MAX_FEATURE_DIM` numbers (camera images are not).
+    """
+    if not dataset.demos:
+        return []
+    first = dataset.demos[0]
+    keys = [
+        key
+        for key, value in sorted(first.obs.items())
+        if value.ndim <= 2 and int(np.prod(value.shape[1:], dtype=np.int64)) <= MAX_FEATURE_DIM
+    ]
+    if not keys:
+        raise ValueError(f"{dataset.env_name}: no low-dimensional observation is stored to choose demos by")
+    return keys
+
+
+def feature_frames(dataset: DemoDataset) -> dict[str, np.ndarray]:
+    """Per demo, frames ``0..N`` of :func:`feature_keys` (what active campaigns choose by)."""
+    keys = feature_keys(dataset)
+    return {demo.name: demo.flat_obs(keys) for demo in dataset.demos}
+
+
 def choose_random(candidates: Sequence[str], k: int, seed: int) -> list[Choice]:
     """``k`` of ``candidates`` in one seeded order (the order of ``phirl.train.choose_annotated``)."""
     order = streams.stream(seed, streams.ANNOTATED).permutation(len(candidates))
@@ -92,7 +123,8 @@ def ensemble_disagreement(
         return np.hstack([z, np.ones((len(z), 1))])
 
     per_demo = []
-    for name, label in labelled.items():
+    # in name order, so the bootstrap draws do not depend on the order labels arrived in
+    for name, label in sorted(labelled.items(), key=lambda kv: demo_sort_key(kv[0])):
         at, values = label.boundaries()
         at = np.clip(at, 0, len(frames[name]) - 1)
         per_demo.append((features(frames[name][at]), values / 100.0))
@@ -107,6 +139,34 @@ def ensemble_disagreement(
         weights.append(np.linalg.solve(x.T @ x + penalty, x.T @ y))
     w = np.stack(weights, axis=1)  # (dim, members)
     return {name: float((features(frames[name]) @ w).std(axis=1).mean()) for name in candidates}
+
+
+def round_sizes(k: int, settings: ActiveSettings = ActiveSettings()) -> tuple[int, int]:
+    """How many of ``k`` demos the random start takes, and how many each later round adds."""
+    start = min(k, max(2, math.ceil(settings.start_share * k)))
+    return start, max(1, math.ceil(settings.batch_share * k))
+
+
+def active_round(
+    frames: Mapping[str, np.ndarray],
+    labelled: Mapping[str, DemoProgress],
+    rest: Sequence[str],
+    take: int,
+    round_: int,
+    seed: int,
+    settings: ActiveSettings = ActiveSettings(),
+) -> list[Choice]:
+    """Round ``round_`` (1, 2, ...): the ``take`` demos of ``rest`` the ensemble disagrees on most.
+
+    The ensemble is fitted on ``labelled``; its bootstrap draws come from a stream of their own for
+    each ``(seed, round_)``, so a round's choice depends only on what was labelled before it (the
+    service, which runs each round when it is due, chooses what :func:`choose_active` does).
+    """
+    rng = np.random.default_rng([int(seed), streams.ACTIVE, int(round_)])
+    scores = ensemble_disagreement(frames, labelled, rest, rng, settings)
+    # highest disagreement first; ties by name, so the order never depends on dict order
+    ranked = sorted(rest, key=lambda name: (-scores[name], name))
+    return [Choice(name, "disagreement", scores[name], round_) for name in ranked[:take]]
 
 
 def choose_active(
@@ -124,18 +184,13 @@ def choose_active(
     candidates = [name for name in frames if name in labels]
     if not 0 < k <= len(candidates):
         raise ValueError(f"cannot choose {k} of {len(candidates)} labelled demos")
-    start = min(k, max(2, math.ceil(settings.start_share * k)))
-    batch = max(1, math.ceil(settings.batch_share * k))
+    start, batch = round_sizes(k, settings)
     chosen = choose_random(candidates, start, seed)
-    rng = streams.stream(seed, streams.ACTIVE)
     round_ = 0
     while len(chosen) < k:
         round_ += 1
         taken = {c.demo for c in chosen}
         rest = [name for name in candidates if name not in taken]
-        scores = ensemble_disagreement(frames, {c.demo: labels[c.demo] for c in chosen}, rest, rng, settings)
-        # highest disagreement first; ties by name, so the order never depends on dict order
-        ranked = sorted(rest, key=lambda name: (-scores[name], name))
-        take = ranked[: min(batch, k - len(chosen))]
-        chosen += [Choice(name, "disagreement", scores[name], round_) for name in take]
+        labelled = {c.demo: labels[c.demo] for c in chosen}
+        chosen += active_round(frames, labelled, rest, min(batch, k - len(chosen)), round_, seed, settings)
     return chosen

@@ -45,7 +45,12 @@ def test_a_downgrade_past_0007_is_refused_while_a_dataset_is_importing(db_url: s
             downgrade(db_url, "0006")
         with engine.connect() as conn:
             # (SQLite's DDL is not rolled back: the later revisions are undone, 0007 is not)
-            assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() in {"0007", "0011"}
+            from alembic.script import ScriptDirectory
+
+            from backend.db.migrate import alembic_config
+
+            head = ScriptDirectory.from_config(alembic_config(db_url)).get_current_head()
+            assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() in {"0007", head}
             assert conn.execute(text("SELECT status FROM datasets")).scalar() == "importing"
             conn.execute(text("DELETE FROM datasets"))
             conn.commit()
@@ -87,3 +92,52 @@ def test_sqlite_syncs_every_commit_unless_told_otherwise(tmp_path: Path) -> None
         make_engine(url, "OFF")
     with pytest.raises(ValidationError, match="sqlite_synchronous"):
         Settings(data_dir=tmp_path, sqlite_synchronous="OFF")  # type: ignore[arg-type]
+
+
+def test_0012_records_why_the_demos_of_earlier_campaigns_were_chosen(db_url: str) -> None:
+    """Campaigns made before active selection: a fraction's demos are "random", a list's "named"."""
+    upgrade(db_url, "0011")
+    engine = create_engine(db_url)
+    try:
+        with engine.begin() as conn:
+            conn.execute(
+                text(
+                    "INSERT INTO annotators (id, name, role, active, created_at) "
+                    "VALUES (1, 'r', 'researcher', true, CURRENT_TIMESTAMP)"
+                )
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO datasets (id, name, status, env_name, env_type, path, num_demos, summary,"
+                    " created_at) VALUES (1, 'd', 'ready', '', 0, '', 2, '{}', CURRENT_TIMESTAMP)"
+                )
+            )
+            for i in (1, 2):
+                conn.execute(
+                    text("INSERT INTO demos (id, dataset_id, name, length) VALUES (:i, 1, :n, 10)"),
+                    {"i": i, "n": f"demo_{i}"},
+                )
+            for cid, fraction in ((1, 0.5), (2, None)):
+                conn.execute(
+                    text(
+                        "INSERT INTO campaigns (id, name, dataset_id, mode, fraction, seed, k, blind,"
+                        " slider_start, created_by, created_at) VALUES (:c, 'c', 1, 'progress', :f, 0, 1,"
+                        " true, 'previous', 1, CURRENT_TIMESTAMP)"
+                    ),
+                    {"c": cid, "f": fraction},
+                )
+                conn.execute(
+                    text("INSERT INTO campaign_demos (campaign_id, demo_id) VALUES (:c, :c)"), {"c": cid}
+                )
+        upgrade(db_url)
+        with engine.connect() as conn:
+            rows = conn.execute(
+                text(
+                    "SELECT campaign_id, criterion, round, position FROM campaign_demos ORDER BY campaign_id"
+                )
+            ).all()
+            assert [tuple(r) for r in rows] == [(1, "random", 0, None), (2, "named", 0, None)]
+            selections = conn.execute(text("SELECT selection, budget FROM campaigns")).all()
+            assert [tuple(r) for r in selections] == [("random", None), ("random", None)]
+    finally:
+        engine.dispose()

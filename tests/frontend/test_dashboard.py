@@ -164,6 +164,30 @@ def test_forms_follow_the_method_and_a_preference_campaign_has_its_pairs(
         assert job.get_by_label("Preferences from campaign").input_value() == preference, algo
 
 
+def test_an_active_campaign_from_the_form_shows_its_queue_and_reasons(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    # issue 20: "Which demos: active" reaches the API; the Queue view lists the demos with why
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    form = page.locator("#new-campaign")
+    form.get_by_label("Name").fill("Chosen as we go")
+    form.get_by_label("Share of demos (%)").fill("100")
+    form.get_by_label("Which demos (progress)").select_option("active")
+    form.get_by_role("button", name="Create campaign").click()
+    row = page.locator("#campaigns tbody tr", has_text="Chosen as we go")
+    row.wait_for()
+    made = next(c for c in live_server.admin.get("/api/campaigns").json() if c["name"] == "Chosen as we go")
+    assert made["selection"] == "active" and made["budget"] == 2 and len(made["demo_ids"]) == 2
+    assert "2 of 2 (active)" in row.inner_text()
+    page.get_by_role("button", name="Queue of Chosen as we go").click()
+    page.locator("#choices-title", has_text="Chosen as we go").wait_for()
+    rows = page.locator("#choices-table tbody tr")
+    assert rows.count() == 2
+    first = rows.nth(0).locator("td").all_inner_texts()
+    assert first[0] == "1" and first[2] == "random" and first[4] == "0" and first[5] == "0 of 10"
+    from tests.frontend.test_accessibility import audit
+
+    assert audit(page) == []
+
+
 def test_upload_a_dataset_and_render_its_clips_from_the_dashboard(
     page, live_server: LiveServer, tmp_path: Path
 ) -> None:  # type: ignore[no-untyped-def]

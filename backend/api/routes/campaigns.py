@@ -13,6 +13,7 @@ from backend.api.deps import CurrentAnnotator, PathId, Researcher, SessionDep
 from backend.api.routes.datasets import ready_dataset, segment_out
 from backend.api.schemas import (
     INT_MAX,
+    CampaignChoiceOut,
     CampaignCreate,
     CampaignMembers,
     CampaignOut,
@@ -33,6 +34,7 @@ from backend.db.models import (
     Role,
     Segment,
 )
+from backend.services.active import add_choices, campaign_budget, campaign_choices, start_choices
 from backend.services.agreement import campaign_agreement
 from backend.services.campaigns import (
     choose_demos,
@@ -42,6 +44,7 @@ from backend.services.campaigns import (
     next_segment,
     preference_coverage,
 )
+from phirl.labels.active import Choice as DemoChoice
 
 router = APIRouter(tags=["campaigns"])
 
@@ -94,6 +97,8 @@ def campaign_out(c: Campaign, clipless: int | None = None) -> CampaignOut:
         instructions=c.instructions,
         example_0_segment_id=c.example_0_segment_id,
         example_100_segment_id=c.example_100_segment_id,
+        selection=c.selection,
+        budget=c.budget if c.budget is not None else len(c.demos),
         demo_ids=[d.id for d in c.demos],
         member_ids=[m.id for m in c.members],
         segments_without_clip=clipless,
@@ -133,9 +138,16 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
             raise HTTPException(
                 status.HTTP_404_NOT_FOUND, f"demos not in dataset {dataset.name!r}: {unknown}"
             )
-        chosen = [by_name[n] for n in dict.fromkeys(body.demo_names)]
+        named = [by_name[n] for n in dict.fromkeys(body.demo_names)]
+        chosen = [(d, DemoChoice(d.name, "named", None, 0)) for d in sorted(named, key=lambda d: d.id)]
+        budget = len(chosen)
+    elif body.selection == "active":
+        budget = campaign_budget(float(body.fraction or 0.0), len(demos))
+        chosen = start_choices(demos, budget, body.seed)
     else:
-        chosen = choose_demos(demos, float(body.fraction or 0.0), body.seed)
+        picked = choose_demos(demos, float(body.fraction or 0.0), body.seed)
+        chosen = [(d, DemoChoice(d.name, "random", None, 0)) for d in sorted(picked, key=lambda d: d.id)]
+        budget = len(chosen)
     examples = {
         name: _example_segment(demos, frame, name)
         for name, frame in (("example_0", body.example_0), ("example_100", body.example_100))
@@ -154,12 +166,15 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
         instructions=body.instructions,
         example_0_segment_id=examples.get("example_0"),
         example_100_segment_id=examples.get("example_100"),
+        selection=body.selection,
+        budget=budget,
         created_by=who.id,
     )
-    campaign.demos = chosen
     campaign.members = _members(session, body.members)
     session.add(campaign)
     session.flush()
+    add_choices(session, campaign, chosen)
+    session.expire(campaign, ["demos"])
     if campaign.mode == Mode.preference:
         try:
             make_pairs(session, campaign, body.pairs)
@@ -242,6 +257,17 @@ def coverage(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict[
     if campaign.mode == Mode.preference:
         return preference_coverage(session, campaign)
     return campaign_agreement(session, campaign)["coverage"]
+
+
+@router.get("/campaigns/{campaign_id}/choices", response_model=list[CampaignChoiceOut])
+def choices(campaign_id: PathId, session: SessionDep, who: Researcher) -> list[CampaignChoiceOut]:
+    """The campaign's demos in queue order, each with why it was chosen and its labelled segments.
+
+    For an active campaign, the rounds so far: a seeded random start, then the demos a
+    progress-model ensemble disagreed on most (added by the workers as labels arrive).
+    """
+    campaign = get_campaign(session, campaign_id, who)
+    return [CampaignChoiceOut(**row) for row in campaign_choices(session, campaign)]
 
 
 @router.get("/campaigns/{campaign_id}/agreement")

@@ -82,6 +82,7 @@ def label_out(label: ProgressLabel, reviewer: bool = True) -> ProgressOut:
         deleted=label.deleted_at is not None,
         excluded=label.excluded_at is not None,
         excluded_reason=label.excluded_reason if reviewer else None,
+        choice=label.choice,
         history=history,
     )
 

@@ -108,3 +108,46 @@ def test_an_unknown_selection_is_refused(tmp_path, mh_files) -> None:
 
     with pytest.raises(ValueError, match=r"annotated_selection must be one of \('random', 'active'\)"):
         Trainer(tiny_config(mh_files, annotated_selection="clever"), tmp_path)
+
+
+def test_the_service_s_features_are_the_low_dimensional_observations() -> None:
+    from phirl.demos.hdf5 import Demo, DemoDataset
+    from phirl.labels.active import feature_frames, feature_keys
+
+    n = 4
+    frames = {
+        "eef": np.arange(3 * (n + 1), dtype=float).reshape(n + 1, 3),
+        "gripper": np.arange(n + 1, dtype=float).reshape(n + 1, 1),
+        "agentview_image": np.zeros((n + 1, 84, 84, 3)),
+    }
+    demo = Demo.from_episode("demo_0", np.zeros((n + 1, 2)), np.zeros((n, 7)), np.zeros(n), frames)
+    dataset = DemoDataset({"env_name": "Lift"}, [demo])
+    assert feature_keys(dataset) == ["eef", "gripper"]  # sorted; the camera image is not a feature
+    got = feature_frames(dataset)["demo_0"]
+    assert got.shape == (n + 1, 4) and got[-1].tolist() == [12.0, 13.0, 14.0, 4.0]
+    only_images = DemoDataset(
+        {"env_name": "Lift"},
+        [
+            Demo.from_episode(
+                "d", np.zeros((n + 1, 2)), np.zeros((n, 7)), np.zeros(n), {"img": frames["agentview_image"]}
+            )
+        ],
+    )
+    with pytest.raises(ValueError, match="no low-dimensional observation"):
+        feature_keys(only_images)
+
+
+def test_a_round_depends_only_on_its_seed_round_and_labels() -> None:
+    from phirl.labels.active import active_round
+
+    rng = np.random.default_rng(0)
+    demos = {f"d{i}": _demo(f"d{i}", x, x + 1 + i) for i, x in enumerate(rng.uniform(0, 3, 8))}
+    frames = {name: f for name, (f, _) in demos.items()}
+    labelled = {name: demos[name][1] for name in ("d0", "d1", "d2")}
+    rest = [f"d{i}" for i in range(3, 8)]
+    a = active_round(frames, labelled, rest, 2, 1, seed=4)
+    assert a == active_round(frames, labelled, rest, 2, 1, seed=4)
+    assert [c.round for c in a] == [1, 1] and a[0].score >= a[1].score
+    # the scores are the ensemble's on the (seed, ACTIVE, round) stream
+    scores = ensemble_disagreement(frames, labelled, rest, np.random.default_rng([4, streams.ACTIVE, 1]))
+    assert [c.score for c in a] == sorted(scores.values(), reverse=True)[:2]

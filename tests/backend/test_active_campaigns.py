@@ -1,0 +1,157 @@
+"""Active campaigns (issue 20): a seeded start, rounds chosen by the ranker as labels arrive, and
+every label's record of why its demo was chosen; on SQLite and Postgres."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from backend.core.config import Settings
+from backend.db.models import Campaign
+from backend.db.session import make_engine, make_session_factory, session_scope
+from backend.services.active import complete_labels, queue_state
+from phirl.demos.hdf5 import read_dataset
+from phirl.labels.active import choose_active, choose_random, feature_frames
+from phirl.labels.progress import DemoProgress
+from phirl.labels.progress import Segment as LabelSegment
+from tests.backend.conftest import add_user
+from worker.ranker import FrameCache, rank_once, ranker_loop
+
+
+def _setup(client: TestClient, demo_file: Path, **kw: object) -> tuple[dict, dict[str, str]]:
+    r = client.post("/api/datasets", json={"path": str(demo_file), "name": "fl12"})
+    assert r.status_code == 201, r.text
+    uid, ann = add_user(client, "ann")
+    body = {"name": "act", "dataset_id": r.json()["id"], "fraction": 0.5, "seed": 3, "members": [uid]}
+    r = client.post("/api/campaigns", json={**body, "selection": "active", **kw})
+    assert r.status_code == 201, r.text
+    return r.json(), ann
+
+
+def _label_queue(client: TestClient, campaign: dict, ann: dict[str, str]) -> list[dict]:
+    """Label everything the caller's queue holds now (progress rising along each demo)."""
+    labels = []
+    while True:
+        r = client.get("/api/queue/next", params={"campaign_id": campaign["id"]}, headers=ann)
+        if r.status_code == 204:
+            return labels
+        item = r.json()
+        value = 10.0 * (item["segment"]["index"] + 1)
+        r = client.post(
+            "/api/labels/progress",
+            json={"segment_id": item["segment"]["id"], "campaign_id": campaign["id"], "value": value},
+            headers=ann,
+        )
+        assert r.status_code == 201, r.text
+        labels.append({**r.json(), "demo": item["demo"]["name"], "remaining": item["remaining"]})
+
+
+def _factory(settings: Settings):
+    return make_session_factory(make_engine(settings.resolved_database_url))
+
+
+def test_an_active_campaign_grows_in_rounds_the_core_would_choose(
+    client: TestClient, settings: Settings, demo_file: Path
+) -> None:
+    campaign, ann = _setup(client, demo_file)
+    names = [f"demo_{i}" for i in range(12)]
+    # 12 demos x 0.5: a budget of 6; the start is 2 (25%, at least 2), each round adds 1 (12.5%)
+    assert campaign["selection"] == "active" and campaign["budget"] == 6
+    start = [c.demo for c in choose_random(names, 2, 3)]
+    demos = {d["id"]: d["name"] for d in client.get(f"/api/datasets/{campaign['dataset_id']}/demos").json()}
+    assert sorted(demos[i] for i in campaign["demo_ids"]) == sorted(start)
+
+    first = _label_queue(client, campaign, ann)
+    # the queue serves the start in its seeded order, and counts the demos still to come
+    assert [lab["demo"] for lab in first] == [start[0]] * 10 + [start[1]] * 10
+    assert first[0]["remaining"] == 20 + 4 * 10
+    assert all(lab["choice"] == {"criterion": "random", "score": None, "round": 0} for lab in first)
+
+    factory, cache = _factory(settings), FrameCache()
+    frames = feature_frames(read_dataset(demo_file))
+    chosen = list(start)
+    for round_ in range(1, 5):
+        with session_scope(factory) as session:
+            c = session.get(Campaign, campaign["id"])
+            labelled = complete_labels(session, c, queue_state(session, c))
+        assert sorted(labelled) == sorted(chosen)
+        assert rank_once(factory, cache) == {campaign["id"]: 1}
+        assert rank_once(factory, cache) == {}  # not due again until the new demo is labelled
+        # the same demo choose_active picks with these labels (the others' are never read)
+        stand_in = DemoProgress("x", [LabelSegment(0, 1, 0.0, 0.0)])
+        core = choose_active(frames, {n: labelled.get(n, stand_in) for n in names}, len(chosen) + 1, 3)
+        new = _label_queue(client, campaign, ann)
+        assert {lab["demo"] for lab in new} == {core[-1].demo}
+        choice = new[0]["choice"]
+        assert choice["criterion"] == "disagreement" and choice["round"] == round_
+        assert choice["score"] == pytest.approx(core[-1].score)
+        chosen.append(core[-1].demo)
+    # the budget is spent: no more rounds, nothing left in the queue
+    assert len(client.get(f"/api/campaigns/{campaign['id']}").json()["demo_ids"]) == 6
+    assert rank_once(factory, cache) == {}
+    assert (
+        client.get("/api/queue/next", params={"campaign_id": campaign["id"]}, headers=ann).status_code == 204
+    )
+
+
+def test_the_workers_ranker_adds_the_round_in_the_background(
+    client: TestClient, settings: Settings, demo_file: Path
+) -> None:
+    campaign, ann = _setup(client, demo_file)
+    stop = threading.Event()
+    thread = threading.Thread(target=ranker_loop, args=(settings, stop, 0.05), daemon=True)
+    thread.start()
+    try:
+        _label_queue(client, campaign, ann)
+        deadline = time.monotonic() + 20
+        grown = campaign["demo_ids"]
+        while len(grown) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+            grown = client.get(f"/api/campaigns/{campaign['id']}").json()["demo_ids"]
+        assert len(grown) == 3
+        item = client.get("/api/queue/next", params={"campaign_id": campaign["id"]}, headers=ann).json()
+        assert item["demo"]["id"] not in campaign["demo_ids"]
+    finally:
+        stop.set()
+        thread.join(timeout=10)
+
+
+def test_random_and_named_campaigns_record_their_choice(client: TestClient, demo_file: Path) -> None:
+    r = client.post("/api/datasets", json={"path": str(demo_file), "name": "fl12"})
+    uid, ann = add_user(client, "ann")
+    base = {"dataset_id": r.json()["id"], "members": [uid]}
+    random = client.post("/api/campaigns", json={**base, "name": "r", "fraction": 0.25}).json()
+    named = client.post("/api/campaigns", json={**base, "name": "n", "demo_names": ["demo_4"]}).json()
+    assert random["selection"] == "random" and random["budget"] == 3 and named["budget"] == 1
+    for camp, criterion in ((random, "random"), (named, "named")):
+        item = client.get("/api/queue/next", params={"campaign_id": camp["id"]}, headers=ann).json()
+        r = client.post(
+            "/api/labels/progress",
+            json={"segment_id": item["segment"]["id"], "campaign_id": camp["id"], "value": 5},
+            headers=ann,
+        )
+        assert r.json()["choice"] == {"criterion": criterion, "score": None, "round": 0}
+        label = client.get(f"/api/labels/progress/{r.json()['id']}").json()
+        assert label["choice"]["criterion"] == criterion
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ({"demo_names": ["demo_1"], "fraction": None}, "active selection chooses the demos itself"),
+        ({"mode": "preference"}, "active selection is for progress campaigns"),
+        ({"selection": "clever"}, "'random' or 'active'"),
+    ],
+)
+def test_an_active_campaign_that_cannot_be_is_refused(
+    client: TestClient, demo_file: Path, extra: dict, message: str
+) -> None:
+    r = client.post("/api/datasets", json={"path": str(demo_file), "name": "fl12"})
+    body = {"name": "a", "dataset_id": r.json()["id"], "fraction": 0.5, "selection": "active", **extra}
+    r = client.post("/api/campaigns", json={k: v for k, v in body.items() if v is not None})
+    assert r.status_code == 422 and message in r.text
+    assert client.get("/api/campaigns").json() == []
