@@ -24,6 +24,7 @@ from backend.api.routes import (
     campaigns,
     datasets,
     experiments,
+    gold,
     jobs,
     labels,
     media,
@@ -146,7 +147,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         """Liveness check."""
         return {"status": "ok"}
 
-    for module in (datasets, annotators, campaigns, labels, preferences, media, jobs, experiments):
+    for module in (datasets, annotators, campaigns, gold, labels, preferences, media, jobs, experiments):
         api.include_router(module.router)
     app.include_router(api)
 

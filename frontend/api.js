@@ -34,6 +34,22 @@ export async function api(path, { method = "GET", body, headers = {} } = {}) {
   return data;
 }
 
+// A GET that may answer 204: the body (null for 204) and, for 204, how many seconds the server
+// says to wait before asking again (Retry-After; null when it is simply empty).
+export async function apiMaybe(path) {
+  const r = await fetch(`/api${path}`, { headers: { Authorization: `Bearer ${getToken()}` } });
+  if (r.status === 204) {
+    const wait = Number(r.headers.get("Retry-After"));
+    return { data: null, retryAfter: Number.isFinite(wait) && wait > 0 ? wait : null };
+  }
+  const data = r.headers.get("content-type")?.includes("json") ? await r.json() : await r.text();
+  if (!r.ok) {
+    const detail = typeof data === "object" && data ? data.detail : data;
+    throw new ApiError(r.status, typeof detail === "string" ? detail : JSON.stringify(detail));
+  }
+  return { data, retryAfter: null };
+}
+
 // Every row of a paged list: follows the X-Next-After cursor the server sets while rows remain.
 export async function apiAll(path) {
   const rows = [];

@@ -4,6 +4,7 @@
 import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 import { renderDatasets, wireDatasets } from "./dashboard/datasets.js";
 import { refreshExperiments, wireExperiments } from "./dashboard/experiments.js";
+import { showGold, wireGold } from "./dashboard/gold.js";
 import { refreshJobs, wireJobs } from "./dashboard/jobs.js";
 import { refreshAnswers, wireAnswers } from "./dashboard/answers.js";
 import { refreshLabels, wireLabels } from "./dashboard/labels.js";
@@ -57,6 +58,8 @@ async function refreshNow() {
           rowButton("Agreement", `Agreement of ${c.name}`, () => showAgreement(c)),
           " ",
           rowButton("Queue", `Queue of ${c.name}`, () => showChoices(c)),
+          " ",
+          rowButton("Gold", `Gold of ${c.name}`, () => showGold(c)),
         );
         more = span;
       }
@@ -70,9 +73,15 @@ async function refreshNow() {
     }),
   );
   $("campaigns").querySelector("tbody").replaceChildren(...rows);
+  // an open Queue view follows the campaign (an active one grows as the workers add rounds)
+  const queued = campaigns.find((c) => c.id === shownChoices);
+  if (queued && !$("choices").hidden) await showChoices(queued);
 }
 
+let shownChoices = null; // the campaign whose Queue view is open
+
 async function showChoices(campaign) {
+  shownChoices = campaign.id;
   const rows = await api(`/campaigns/${campaign.id}/choices`);
   $("choices").hidden = false;
   const left = campaign.selection === "active" ? `, ${campaign.budget - rows.length} still to choose` : "";
@@ -241,7 +250,13 @@ wirePeople();
 wireLabels();
 wireAnswers();
 $("new-campaign").addEventListener("submit", createCampaign);
+// Which demos (random or active) and the slider's start are progress settings: off for preferences.
+$("new-campaign").querySelector("[name=mode]").addEventListener("change", (event) => {
+  const progress = event.target.value === "progress";
+  for (const name of ["selection", "slider_start"]) $("new-campaign").querySelector(`[name=${name}]`).disabled = !progress;
+});
 wireJobs();
 wireDatasets();
 wireExperiments();
+wireGold();
 start();

@@ -139,7 +139,7 @@ class CampaignLabelQueue:
             campaign.members = list(source.members)
             session.add(campaign)
             session.flush()
-            place_demos(session, campaign, list(dataset.demos), "named")
+            place_demos(session, campaign, list(dataset.demos), "all")
 
     def collect(self) -> dict[str, DemoProgress]:
         """Every trajectory of this job's online campaigns with a human label on each segment."""

@@ -224,7 +224,11 @@ class JobRunner:
         if spec.get("campaign_id") is not None:
             with session_scope(self.factory) as session:
                 labels, ids = training_labels(
-                    session, spec["campaign_id"], spec["sources"], spec.get("annotators")
+                    session,
+                    spec["campaign_id"],
+                    spec["sources"],
+                    spec.get("annotators"),
+                    spec.get("excluded_annotators"),
                 )
             if not labels and spec["algo"] == "phirl":
                 raise ValueError(f"campaign {spec['campaign_id']} has no labels from {spec['sources']}")

@@ -191,6 +191,13 @@ class CampaignCreate(BaseModel):
         ),
     )
 
+    gold_rate: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=0.5,
+        allow_inf_nan=False,
+        description="Share of each annotator's queue given to gold items (POST /campaigns/{id}/gold).",
+    )
     selection: Literal["random", "active"] = Field(
         default="random",
         description=(
@@ -234,7 +241,9 @@ class CampaignOut(ORM):
     example_0_segment_id: int | None = None
     example_100_segment_id: int | None = None
     #: "random" or "active" (:class:`CampaignCreate`).
-    selection: str = "random"
+    selection: Literal["random", "active"] = "random"
+    #: Share of an annotator's queue given to gold items (which ones is never shown to annotators).
+    gold_rate: float = 0.0
     #: Demos to be labelled in all: active campaigns add demos (``demo_ids``) until there are this many.
     budget: int
     demo_ids: list[int]
@@ -261,6 +270,41 @@ class CampaignChoiceOut(BaseModel):
     #: Its default segments with at least one live label in the campaign, and all of them.
     labelled_segments: int
     segments: int
+
+
+class GoldValue(BaseModel):
+    """A segment's reference progress."""
+
+    segment_id: Id
+    value: Progress
+
+
+class GoldSet(BaseModel):
+    """Gold items to set (a segment given again gets the new value), and optionally the rate."""
+
+    items: list[GoldValue] = Field(default_factory=list, max_length=10_000)
+    #: Take this account's live labels in the campaign as the reference (e.g. the researcher's own).
+    from_annotator: Id | None = None
+    rate: float | None = Field(default=None, ge=0.0, le=0.5, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _something(self) -> GoldSet:
+        if not self.items and self.from_annotator is None and self.rate is None:
+            raise ValueError(
+                "give 'items' (segments and their reference progress), 'from_annotator' (whose "
+                "labels are the reference), 'rate', or several"
+            )
+        return self
+
+
+class GoldItemOut(BaseModel):
+    """A gold item: a segment of a campaign's demo and its reference progress."""
+
+    segment_id: int
+    demo: str
+    #: The segment's index in its demo (0-based).
+    index: int | None
+    value: float
 
 
 class CampaignMembers(BaseModel):
@@ -296,6 +340,18 @@ class LabelEditOut(ORM):
     note: str | None = None
 
 
+class ChoiceOut(BaseModel):
+    """Why a demo was in a campaign's queue."""
+
+    #: "random" (a seeded share or an active campaign's start), "named" (the researcher's list),
+    #: "all" (every demo of the dataset), "disagreement" (an active round).
+    criterion: Literal["random", "named", "all", "disagreement"]
+    #: Disagreement: the ensemble's mean sd of predicted progress (0..1) when it was chosen.
+    score: float | None = None
+    #: 0 when the campaign was made, then the active round that added it.
+    round: int | None = None
+
+
 class ProgressOut(ORM):
     """A progress label."""
 
@@ -312,9 +368,9 @@ class ProgressOut(ORM):
     #: A researcher excluded it: training jobs and the JSON export leave it out.
     excluded: bool = False
     excluded_reason: str | None = None
-    #: Why the segment's demo was in the queue when the label was given: criterion ("random",
-    #: "named", "disagreement"), score and round (None for imports).
-    choice: dict[str, Any] | None = None
+    #: Why the segment's demo was in the campaign's queue when the label was given (None outside
+    #: a campaign, and for labels given before campaigns recorded it).
+    choice: ChoiceOut | None = None
     history: list[LabelEditOut] = []
 
 
@@ -343,6 +399,8 @@ class LabelRow(ORM):
     updated_at: datetime
     excluded: bool
     excluded_reason: str | None
+    #: Why its demo was in the queue when the label was given (:class:`ProgressOut`).
+    choice: ChoiceOut | None = None
 
 
 class QueueItem(BaseModel):
@@ -588,6 +646,11 @@ class _LabelledJob(_Strict):
     preference_campaign_id: Id | None = None
     #: Only these annotators' labels (default: everyone's).
     annotators: list[Id] | None = Field(default=None, max_length=1000)
+    #: Not these annotators' labels (the server adds those ``max_gold_error`` leaves out).
+    excluded_annotators: list[Id] | None = Field(default=None, max_length=1000)
+    #: Leave out the labels of annotators whose mean absolute error on the progress campaign's gold
+    #: items is above this (0..100); who that was at submission is recorded in ``excluded_annotators``.
+    max_gold_error: float | None = Field(default=None, ge=0.0, le=100.0, allow_inf_nan=False)
     #: Label sources used.
     sources: list[Source] = Field(default_factory=lambda: [Source.human, Source.simulated], min_length=1)
 

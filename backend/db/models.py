@@ -237,6 +237,9 @@ class Campaign(Base):
     selection: Mapped[str] = mapped_column(String(16), default="random", server_default="random")
     #: Active campaigns: how many demos will be labelled in all (``fraction`` of the dataset's).
     budget: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    #: Share of an annotator's queue given to gold items (segments with a reference progress a
+    #: researcher set, :class:`GoldItem`), mixed in unmarked; 0: none.
+    gold_rate: Mapped[float] = mapped_column(Float, default=0.0, server_default="0")
     created_by: Mapped[int] = mapped_column(ForeignKey("annotators.id"))
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     demos: Mapped[list[Demo]] = relationship(secondary="campaign_demos", order_by="Demo.id")
@@ -257,6 +260,22 @@ class CampaignDemo(Base):
     score: Mapped[float | None] = mapped_column(Float, nullable=True)
     #: 0 when the campaign was made, then the active round that added it.
     round: Mapped[int | None] = mapped_column(Integer, nullable=True)
+
+
+class GoldItem(Base):
+    """A segment of a campaign with a reference progress: each annotator's label of it is scored."""
+
+    __tablename__ = "gold_items"
+    __table_args__ = (UniqueConstraint("campaign_id", "segment_id"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id", ondelete="CASCADE"), index=True)
+    segment_id: Mapped[int] = mapped_column(ForeignKey("segments.id", ondelete="CASCADE"))
+    #: The reference progress at the segment's end (0..100).
+    value: Mapped[float] = mapped_column(Float)
+    created_by: Mapped[int | None] = mapped_column(
+        ForeignKey("annotators.id", ondelete="SET NULL"), nullable=True
+    )
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
 class CampaignMember(Base):
@@ -291,7 +310,7 @@ class ProgressLabel(Base):
     excluded_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
     #: Why its demo was in the annotator's queue when the label was given (the campaign demo's
     #: criterion, score and round then): ``{"criterion": ..., "score": ..., "round": ...}``.
-    choice: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    choice: Mapped[dict[str, Any] | None] = mapped_column(JSON(none_as_null=True), nullable=True)
     segment: Mapped[Segment] = relationship()
     history: Mapped[list[ProgressLabelEdit]] = relationship(
         back_populates="label", cascade="all, delete-orphan", order_by="ProgressLabelEdit.id"

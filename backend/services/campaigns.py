@@ -20,6 +20,7 @@ from backend.db.models import (
     ProgressLabel,
     Segment,
 )
+from backend.services.gold import gold_turn, next_gold
 from phirl.demos.hdf5 import demo_sort_key
 
 
@@ -62,6 +63,8 @@ def next_segment(
     do not count. ``exclude`` (segments the caller skipped, or the one on screen when the app
     looks ahead) is passed over when picking, but still counts as remaining. An active campaign's
     remaining count includes the demos still to be chosen, at its chosen demos' mean segments.
+    With a ``gold_rate``, a gold item the caller has not labelled takes its turn
+    (:func:`backend.services.gold.gold_turn`), unmarked; gold items are extra to ``remaining``.
     """
     live = and_(ProgressLabel.campaign_id == campaign.id, ProgressLabel.deleted_at.is_(None))
     counts = (
@@ -84,7 +87,21 @@ def next_segment(
         remaining += segments_to_choose(session, campaign)
     if exclude:
         query = query.where(Segment.id.not_in(list(exclude)))
-    return session.scalars(query.limit(1)).first(), int(remaining)
+    regular = session.scalars(query.limit(1)).first()
+    if regular is not None and campaign.gold_rate > 0:
+        # a gold item in its turn, unmarked (only while regular items remain; they are extra)
+        done = session.scalar(
+            select(func.count()).where(
+                ProgressLabel.campaign_id == campaign.id,
+                ProgressLabel.annotator_id == annotator.id,
+                ProgressLabel.deleted_at.is_(None),
+            )
+        )
+        if gold_turn(campaign, annotator.id, int(done or 0) + len(exclude)):
+            gold = next_gold(session, campaign, annotator, exclude)
+            if gold is not None:
+                return gold, int(remaining)
+    return regular, int(remaining)
 
 
 def segments_to_choose(session: Session, campaign: Campaign) -> int:

@@ -164,6 +164,7 @@ def label_rows(
                 "updated_at": x.updated_at,
                 "excluded": x.excluded_at is not None,
                 "excluded_reason": x.excluded_reason,
+                "choice": x.choice,
             }
         )
     return rows
@@ -367,7 +368,18 @@ CSV_FIELDS = (
     "label_id",
     "campaign_id",
     "excluded_reason",
+    "chosen_by",
+    "choice_score",
+    "choice_round",
 )
+
+
+def _choice_cells(choice: dict[str, Any] | None) -> list[object]:
+    """Why the label's demo was queued, as three CSV cells (empty for labels outside campaigns)."""
+    if not choice:
+        return ["", "", ""]
+    score, round_ = choice.get("score"), choice.get("round")
+    return [choice.get("criterion") or "", "" if score is None else score, "" if round_ is None else round_]
 
 
 def export_csv(
@@ -391,13 +403,18 @@ def export_csv(
                 label.id,
                 "" if label.campaign_id is None else label.campaign_id,
                 label.excluded_reason or "",
+                *_choice_cells(label.choice),
             ]
         )
     return buf.getvalue()
 
 
 def count_training_labels(
-    session: Session, campaign_id: int, sources: Sequence[Source], annotators: Sequence[int] | None = None
+    session: Session,
+    campaign_id: int,
+    sources: Sequence[Source],
+    annotators: Sequence[int] | None = None,
+    exclude: Sequence[int] | None = None,
 ) -> int:
     """How many live labels :func:`training_labels` would take (a count, nothing read)."""
     query = select(func.count(ProgressLabel.id)).where(
@@ -408,6 +425,8 @@ def count_training_labels(
     )
     if annotators is not None:
         query = query.where(ProgressLabel.annotator_id.in_(list(annotators)))
+    if exclude:
+        query = query.where(ProgressLabel.annotator_id.not_in(list(exclude)))
     return int(session.scalar(query) or 0)
 
 
@@ -416,11 +435,13 @@ def training_labels(
     campaign_id: int,
     sources: Sequence[Source],
     annotators: Sequence[int] | None = None,
+    exclude: Sequence[int] | None = None,
 ) -> tuple[dict[str, DemoProgress], list[int]]:
     """A campaign's live progress labels as one reference-format label set, and the label ids.
 
-    Only labels from ``sources`` (and ``annotators``, when given). Where several annotators labelled
-    a segment, its value is their mean; a segment's start is the previous segment's end (0 first).
+    Only labels from ``sources`` (and ``annotators``, when given; none of ``exclude``'s). Where
+    several annotators labelled a segment, its value is their mean; a segment's start is the
+    previous segment's end (0 first).
     """
     query = (
         select(Demo.name, Segment.start_frame, Segment.end_frame, ProgressLabel.id, ProgressLabel.value)
@@ -436,6 +457,8 @@ def training_labels(
     )
     if annotators is not None:
         query = query.where(ProgressLabel.annotator_id.in_(list(annotators)))
+    if exclude:
+        query = query.where(ProgressLabel.annotator_id.not_in(list(exclude)))
     values: dict[str, dict[tuple[int, int], list[float]]] = {}
     ids: list[int] = []
     for demo, start, end, label_id, value in session.execute(query):

@@ -2,7 +2,7 @@
 // frame 0-100, submit; undo and skip. A label is taken only for a clip seen to its last frame (or
 // played for the campaign's minimum dwell), with a value the person gave or confirmed.
 
-import { api, demoMedia, media } from "../api.js";
+import { api, apiMaybe, demoMedia, media } from "../api.js";
 import {
   $,
   CONFIRM_GAP_MS,
@@ -92,11 +92,18 @@ export function skippedKey() {
   return `phirl.skipped.${state.campaign.id}`;
 }
 
+//: Seconds the server asked to wait for the next demos (an active campaign choosing its next
+//: round), from the last empty answer; null when the queue is simply empty.
+let waitFor = null;
+let waitTimer = null;
+
 export async function nextItem(extraExclude = []) {
   const exclude = [...state.skipped, ...extraExclude];
   const q = new URLSearchParams({ campaign_id: String(state.campaign.id) });
   for (const id of exclude) q.append("exclude", String(id));
-  return api(`/queue/next?${q}`);
+  const { data, retryAfter } = await apiMaybe(`/queue/next?${q}`);
+  waitFor = retryAfter;
+  return data;
 }
 
 //: Segments of this campaign without a clip, seen this session: passed over (they cannot be judged).
@@ -119,9 +126,21 @@ export async function loadSegment() {
     item = await next();
   }
   state.item = item;
+  clearTimeout(waitTimer);
   if (item === null) {
     $("queue-count").textContent = "";
     show("done");
+    const waiting = waitFor !== null;
+    $("done-title").textContent = waiting ? "Choosing the next demos" : "All done";
+    $("done-text").textContent = waiting
+      ? "More demos are on their way: they are being chosen from the labels so far. This page asks again by itself."
+      : "Nothing is left for you in this campaign. Thank you!";
+    if (waiting) {
+      const campaign = state.campaign;
+      waitTimer = setTimeout(() => {
+        if (state.campaign === campaign && state.item === null) loadSegment().catch((err) => say(err.message, true));
+      }, waitFor * 1000);
+    }
     $("undo-done").hidden = false;
     $("done-note").textContent = clipless.size
       ? `${clipless.size} segment(s) have no clip yet and cannot be labelled here; your researcher can render them.`

@@ -1,6 +1,8 @@
 // Labels: review a campaign's labels (filter by annotator, demo, exclusion; sort by column), watch
 // a label's clip beside the table, exclude a label from training with a reason or take it back,
-// and export a campaign's labels (JSON: one annotator's; CSV: all).
+// and export a campaign's labels (JSON: one annotator's; CSV: all). "Gap to model" is each label
+// minus a progress model fitted on the campaign's other demos' labels (issue 20): sorted on it,
+// the labels most at odds with the rest come first, the ones to review. Researchers only.
 
 import { api, apiAll, ApiError, getToken, media } from "../api.js";
 import { $, cells, fillAnnotators, fillSelect, rowButton, saveAs, say } from "./ui.js";
@@ -8,6 +10,7 @@ import { currentView } from "./views.js";
 
 let campaigns = [];
 let rows = [];
+let gaps = {}; // label id -> {model, gap}
 let sortKey = "place";
 let sortUp = true;
 let chosen = null; // the label shown beside the table
@@ -21,6 +24,8 @@ const KEYS = {
   annotator: (r) => [r.annotator.toLowerCase(), r.id],
   value: (r) => [r.value, r.id],
   when: (r) => [r.created_at, r.id],
+  // the largest gap first when ascending, labels the model has no value for last
+  gap: (r) => [gaps[r.id] ? -Math.abs(gaps[r.id].gap) : 1, r.id],
 };
 
 function compare(a, b) {
@@ -81,8 +86,10 @@ function render() {
       } else {
         actions.append(rowButton("Exclude", `Exclude label ${r.id}`, () => show(r, true)));
       }
+      const g = gaps[r.id];
+      const gap = g ? `${g.gap > 0 ? "+" : ""}${g.gap.toFixed(1)} (model ${g.model.toFixed(1)})` : "";
       const tr = cells(document.createElement("tr"), [
-        where(r), r.annotator, r.value, r.source, new Date(r.created_at).toLocaleString(), status, actions,
+        where(r), r.annotator, r.value, gap, r.source, new Date(r.created_at).toLocaleString(), status, actions,
       ]);
       tr.dataset.labelId = r.id;
       if (r.excluded) tr.classList.add("excluded");
@@ -98,6 +105,11 @@ export async function refreshLabels(allCampaigns = null) {
   fillSelect(field("campaign"), campaigns.map((c) => [c.id, c.name]));
   const c = campaign();
   rows = c ? await apiAll(`/campaigns/${c.id}/label-table`) : [];
+  try {
+    gaps = c ? (await api(`/campaigns/${c.id}/model-gaps`)).labels : {};
+  } catch {
+    gaps = {}; // no progress model for this campaign (its file gone, no features): the column stays empty
+  }
   fillAnnotators(field("annotator"), rows);
   render();
 }

@@ -237,8 +237,13 @@ def _require(group: h5py.Group, key: str, where: str) -> Any:
     return group[key]
 
 
-def read_dataset(path: str | os.PathLike[str], *, load_obs: bool = True) -> DemoDataset:
-    """Read a robomimic-layout HDF5 file; raise :class:`DatasetFormatError` naming what is missing."""
+def read_dataset(
+    path: str | os.PathLike[str], *, load_obs: bool = True, max_obs_dim: int | None = None
+) -> DemoDataset:
+    """Read a robomimic-layout HDF5 file; raise :class:`DatasetFormatError` naming what is missing.
+
+    ``max_obs_dim``: observation keys with more numbers per frame (camera images) are not read.
+    """
     path = Path(path)
     if not path.is_file():
         raise DatasetFormatError(f"{path}: no such file")
@@ -263,7 +268,7 @@ def read_dataset(path: str | os.PathLike[str], *, load_obs: bool = True) -> Demo
         for name in names:
             where = f"{path}: data/{name}"
             try:
-                demos.append(_read_demo(data[name], name, where, load_obs))
+                demos.append(_read_demo(data[name], name, where, load_obs, max_obs_dim))
             except DatasetFormatError:
                 raise
             except (TypeError, ValueError, KeyError, OSError) as exc:  # odd dtypes, broken chunks
@@ -289,7 +294,7 @@ def _array(group: h5py.Group, key: str, where: str, ndim: int, rows: int | None 
     return np.asarray(item)
 
 
-def _read_demo(g: h5py.Group, name: str, where: str, load_obs: bool) -> Demo:
+def _read_demo(g: h5py.Group, name: str, where: str, load_obs: bool, max_obs_dim: int | None = None) -> Demo:
     actions = _array(g, "actions", where, 2)
     n = actions.shape[0]
     states = _array(g, "states", where, 2)
@@ -309,6 +314,8 @@ def _read_demo(g: h5py.Group, name: str, where: str, load_obs: bool) -> Demo:
                 item = g[group][key]
                 if not isinstance(item, h5py.Dataset) or item.ndim < 1 or item.shape[0] != n:
                     raise DatasetFormatError(f"{where}/{group}/{key}: an array of {n} rows expected")
+                if max_obs_dim is not None and int(np.prod(item.shape[1:], dtype=np.int64)) > max_obs_dim:
+                    continue
                 out[key] = np.asarray(item)
     model_file = g.attrs.get("model_file", "")
     operator = g.attrs.get("operator")

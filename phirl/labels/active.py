@@ -20,7 +20,7 @@ Every choice records its criterion, score and round (:class:`Choice`), so a stud
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -100,6 +100,54 @@ def choose_random(candidates: Sequence[str], k: int, seed: int) -> list[Choice]:
     return [Choice(candidates[i], "random", None, 0) for i in order[:k]]
 
 
+def _standardiser(frames: Mapping[str, np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
+    """Standardised features (over every frame of ``frames``) with a constant column."""
+    everything = np.concatenate([np.asarray(frames[name], dtype=np.float64) for name in frames])
+    mean, scale = everything.mean(axis=0), everything.std(axis=0)
+    scale[scale == 0] = 1.0
+
+    def features(x: np.ndarray) -> np.ndarray:
+        z = (np.asarray(x, dtype=np.float64) - mean) / scale
+        return np.hstack([z, np.ones((len(z), 1))])
+
+    return features
+
+
+def _ridge(x: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
+    penalty = ridge * np.eye(x.shape[1])
+    penalty[-1, -1] = 0.0  # the intercept is not shrunk
+    return np.linalg.solve(x.T @ x + penalty, x.T @ y)
+
+
+def held_out_progress(
+    frames: Mapping[str, np.ndarray],
+    labels: Mapping[str, DemoProgress],
+    settings: ActiveSettings = ActiveSettings(),
+) -> dict[str, np.ndarray]:
+    """Per labelled demo, a progress model's value (0..100) at each of its segments' end frames.
+
+    The model is the ensemble's ridge regression, fitted on every *other* labelled demo (leave one
+    demo out), so a label is compared with what the rest of the labels say, not with itself. Demos
+    with no other labelled demo to learn from are left out. Features as in
+    :func:`ensemble_disagreement` (standardised over ``frames``).
+    """
+    features = _standardiser(frames)
+    per_demo = {}
+    for name, label in sorted(labels.items(), key=lambda kv: demo_sort_key(kv[0])):
+        at, values = label.boundaries()
+        at = np.clip(at, 0, len(frames[name]) - 1)
+        per_demo[name] = (features(frames[name][at]), values / 100.0)
+    out: dict[str, np.ndarray] = {}
+    for name, label in labels.items():
+        rest = [per_demo[other] for other in per_demo if other != name]
+        if not rest:
+            continue
+        w = _ridge(np.vstack([x for x, _ in rest]), np.concatenate([y for _, y in rest]), settings.ridge)
+        ends = np.clip([seg.end_step for seg in label.segments], 0, len(frames[name]) - 1)
+        out[name] = 100.0 * (features(frames[name][ends]) @ w)
+    return out
+
+
 def ensemble_disagreement(
     frames: Mapping[str, np.ndarray],
     labelled: Mapping[str, DemoProgress],
@@ -114,13 +162,7 @@ def ensemble_disagreement(
     """
     if not labelled:
         raise ValueError("disagreement needs at least one labelled demo")
-    everything = np.concatenate([np.asarray(frames[name], dtype=np.float64) for name in frames])
-    mean, scale = everything.mean(axis=0), everything.std(axis=0)
-    scale[scale == 0] = 1.0
-
-    def features(x: np.ndarray) -> np.ndarray:
-        z = (np.asarray(x, dtype=np.float64) - mean) / scale
-        return np.hstack([z, np.ones((len(z), 1))])
+    features = _standardiser(frames)
 
     per_demo = []
     # in name order, so the bootstrap draws do not depend on the order labels arrived in
@@ -128,15 +170,12 @@ def ensemble_disagreement(
         at, values = label.boundaries()
         at = np.clip(at, 0, len(frames[name]) - 1)
         per_demo.append((features(frames[name][at]), values / 100.0))
-    dim = per_demo[0][0].shape[1]
-    penalty = settings.ridge * np.eye(dim)
-    penalty[-1, -1] = 0.0  # the intercept is not shrunk
     weights = []
     for _ in range(settings.members):
         picks = rng.integers(0, len(per_demo), size=len(per_demo))
         x = np.vstack([per_demo[i][0] for i in picks])
         y = np.concatenate([per_demo[i][1] for i in picks])
-        weights.append(np.linalg.solve(x.T @ x + penalty, x.T @ y))
+        weights.append(_ridge(x, y, settings.ridge))
     w = np.stack(weights, axis=1)  # (dim, members)
     return {name: float((features(frames[name]) @ w).std(axis=1).mean()) for name in candidates}
 

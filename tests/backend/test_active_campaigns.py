@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import text
 
 from backend.core.config import Settings
 from backend.db.models import Campaign
@@ -155,3 +156,109 @@ def test_an_active_campaign_that_cannot_be_is_refused(
     r = client.post("/api/campaigns", json={k: v for k, v in body.items() if v is not None})
     assert r.status_code == 422 and message in r.text
     assert client.get("/api/campaigns").json() == []
+
+
+def _setup_large(
+    client: TestClient, names_file: Path, fraction: float, **kw: object
+) -> tuple[dict, dict[str, str]]:
+    r = client.post("/api/datasets", json={"path": str(names_file), "name": "n200"})
+    assert r.status_code == 201, r.text
+    uid, ann = add_user(client, "ann")
+    body = {"name": "big", "dataset_id": r.json()["id"], "fraction": fraction, "seed": 5, "members": [uid]}
+    r = client.post("/api/campaigns", json={**body, "selection": "active", **kw})
+    assert r.status_code == 201, r.text
+    return r.json(), ann
+
+
+def test_rounds_of_several_demos_are_the_core_s_and_the_queue_says_wait_meanwhile(
+    client: TestClient, settings: Settings, lift_names_file: Path
+) -> None:
+    # 200 demos x 0.06: a budget of 12; a start of 3, then rounds of 2 (12.5% of 12, rounded up)
+    campaign, ann = _setup_large(client, lift_names_file, 0.06)
+    assert campaign["budget"] == 12 and len(campaign["demo_ids"]) == 3
+    factory, cache = _factory(settings), FrameCache()
+    frames = feature_frames(read_dataset(lift_names_file))
+    names = list(frames)
+    stand_in = DemoProgress("x", [LabelSegment(0, 1, 0.0, 0.0)])
+    labelled: dict[str, DemoProgress] = {}
+    sizes = []
+    while True:
+        _label_queue(client, campaign, ann)
+        r = client.get("/api/queue/next", params={"campaign_id": campaign["id"]}, headers=ann)
+        demo_ids = client.get(f"/api/campaigns/{campaign['id']}").json()["demo_ids"]
+        sizes.append(len(demo_ids))
+        if len(demo_ids) == 12:
+            assert r.status_code == 204 and "retry-after" not in r.headers  # done: no waiting
+            break
+        # every chosen demo labelled, the round not chosen yet: "wait", not "done"
+        assert r.status_code == 204 and r.headers["retry-after"] == "3"
+        with session_scope(factory) as session:
+            c = session.get(Campaign, campaign["id"])
+            labelled = complete_labels(session, c, queue_state(session, c))
+        assert len(labelled) == len(demo_ids)  # a round is fitted on every chosen demo
+        assert rank_once(factory, cache) == {campaign["id"]: min(2, 12 - len(demo_ids))}
+    assert sizes == [3, 5, 7, 9, 11, 12]
+    core = choose_active(frames, {n: labelled.get(n, stand_in) for n in names}, 12, 5)
+    with session_scope(factory) as session:
+        rows = (
+            session.execute(
+                text(
+                    "SELECT d.name FROM campaign_demos c JOIN demos d ON d.id = c.demo_id "
+                    "WHERE c.campaign_id = :c ORDER BY c.position"
+                ),
+                {"c": campaign["id"]},
+            )
+            .scalars()
+            .all()
+        )
+    # the labels of the first demos decide the later ones: the service's queue is choose_active's
+    assert list(rows) == [c.demo for c in core]
+
+
+def test_a_stale_round_is_not_added_twice_and_a_missing_file_backs_off(
+    client: TestClient, settings: Settings, demo_file: Path, tmp_path: Path
+) -> None:
+    from backend.services.active import add_round, plan_round
+    from worker.ranker import BACKOFF_S, Ranker
+
+    campaign, ann = _setup(client, demo_file)
+    _label_queue(client, campaign, ann)
+    factory = _factory(settings)
+    frames = FrameCache().frames(str(demo_file))
+    with session_scope(factory) as session:
+        plan = plan_round(session, session.get(Campaign, campaign["id"]), frames)
+    assert plan is not None and len(plan.choices) == 1
+    assert rank_once(factory) == {campaign["id"]: 1}  # another ranker adds the round first
+    with session_scope(factory) as session:
+        assert add_round(session, session.get(Campaign, campaign["id"]), plan) == []  # stale: nothing
+    assert len(client.get(f"/api/campaigns/{campaign['id']}").json()["demo_ids"]) == 3
+
+    # the dataset's file goes away: the ranker logs it, backs off, and tries again later
+    _label_queue(client, campaign, ann)
+    with session_scope(factory) as session:
+        session.execute(text("UPDATE datasets SET path = :p"), {"p": str(tmp_path / "gone.hdf5")})
+    now = [1000.0]
+    ranker = Ranker(factory, clock=lambda: now[0])
+    assert ranker.rank_once() == {}
+    assert "FileNotFoundError" in ranker.failing[campaign["id"]][0]
+    with session_scope(factory) as session:
+        session.execute(text("UPDATE datasets SET path = :p"), {"p": str(demo_file)})
+    now[0] += BACKOFF_S / 2
+    assert ranker.rank_once() == {}  # still backing off
+    now[0] += BACKOFF_S
+    assert ranker.rank_once() == {campaign["id"]: 1} and campaign["id"] not in ranker.failing
+
+
+def test_more_labels_per_segment_or_an_excluded_label_do_not_stall_the_rounds(
+    client: TestClient, settings: Settings, demo_file: Path
+) -> None:
+    # k=2 with one annotator: the second label of each segment never comes; an excluded label
+    # still counts as given for the queue. Neither may keep the next round from coming.
+    campaign, ann = _setup(client, demo_file, k=2)
+    first = _label_queue(client, campaign, ann)
+    assert len(first) == 20
+    r = client.post(f"/api/labels/progress/{first[0]['id']}/exclude", json={"reason": "a slip"})
+    assert r.status_code == 200, r.text
+    factory = _factory(settings)
+    assert rank_once(factory) == {campaign["id"]: 1}
+    assert len(_label_queue(client, campaign, ann)) == 10  # the new demo's ten segments

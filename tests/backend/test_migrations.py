@@ -117,7 +117,7 @@ def test_0012_records_why_the_demos_of_earlier_campaigns_were_chosen(db_url: str
                     text("INSERT INTO demos (id, dataset_id, name, length) VALUES (:i, 1, :n, 10)"),
                     {"i": i, "n": f"demo_{i}"},
                 )
-            for cid, fraction in ((1, 0.5), (2, None)):
+            for cid, fraction in ((1, 0.5), (2, None), (3, 1.0)):
                 conn.execute(
                     text(
                         "INSERT INTO campaigns (id, name, dataset_id, mode, fraction, seed, k, blind,"
@@ -127,7 +127,8 @@ def test_0012_records_why_the_demos_of_earlier_campaigns_were_chosen(db_url: str
                     {"c": cid, "f": fraction},
                 )
                 conn.execute(
-                    text("INSERT INTO campaign_demos (campaign_id, demo_id) VALUES (:c, :c)"), {"c": cid}
+                    text("INSERT INTO campaign_demos (campaign_id, demo_id) VALUES (:c, :d)"),
+                    {"c": cid, "d": min(cid, 2)},
                 )
         upgrade(db_url)
         with engine.connect() as conn:
@@ -136,8 +137,9 @@ def test_0012_records_why_the_demos_of_earlier_campaigns_were_chosen(db_url: str
                     "SELECT campaign_id, criterion, round, position FROM campaign_demos ORDER BY campaign_id"
                 )
             ).all()
-            assert [tuple(r) for r in rows] == [(1, "random", 0, None), (2, "named", 0, None)]
-            selections = conn.execute(text("SELECT selection, budget FROM campaigns")).all()
-            assert [tuple(r) for r in selections] == [("random", None), ("random", None)]
+            expected = [(1, "random", 0, None), (2, "named", 0, None), (3, "all", 0, None)]
+            assert [tuple(r) for r in rows] == expected
+            selections = conn.execute(text("SELECT selection, budget FROM campaigns ORDER BY id")).all()
+            assert [tuple(r) for r in selections] == [("random", 1), ("random", 1), ("random", 1)]
     finally:
         engine.dispose()

@@ -184,3 +184,25 @@ def test_usable_at_tablet_width(browser, live_server: LiveServer) -> None:  # ty
         assert page.evaluate("document.scrollingElement.scrollWidth <= window.innerWidth")
     finally:
         context.close()
+
+
+def test_an_active_campaign_choosing_its_next_demos_says_wait_and_asks_again(
+    page, live_server: LiveServer
+) -> None:  # type: ignore[no-untyped-def]
+    # issue 20: while the workers choose an active campaign's next round, the queue answers 204
+    # with Retry-After; the screen says so (not "All done") and asks again by itself
+    answers = {"n": 0}
+
+    def choosing_first(route):  # type: ignore[no-untyped-def]
+        answers["n"] += 1
+        if answers["n"] == 1:
+            route.fulfill(status=204, headers={"Retry-After": "1"})
+        else:
+            route.continue_()
+
+    page.route("**/api/queue/next?*", choosing_first)
+    open_app(page, live_server)
+    page.locator("#done-title", has_text="Choosing the next demos").wait_for()
+    assert "being chosen" in page.locator("#done-text").inner_text()
+    wait_count(page, "0 / 10")  # a second later it asked again and got the segment
+    assert page.locator("#done").is_hidden() and answers["n"] >= 2

@@ -188,6 +188,40 @@ def test_an_active_campaign_from_the_form_shows_its_queue_and_reasons(page, live
     assert audit(page) == []
 
 
+def test_gold_from_the_researcher_s_labels_scores_the_annotator(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    # issue 20, quality control: the researcher's own labels become gold; the annotator is scored
+    admin, cid = live_server.admin, live_server.campaign_id
+    me = admin.get("/api/me").json()
+    segments = admin.get(
+        f"/api/demos/{admin.get(f'/api/campaigns/{cid}').json()['demo_ids'][0]}/segments"
+    ).json()
+    for seg in segments[:4]:
+        body = {"segment_id": seg["id"], "campaign_id": cid, "value": 10.0 * (seg["index"] + 1)}
+        assert admin.post("/api/labels/progress", json=body).status_code == 201
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.get_by_role("button", name=f"Gold of {admin.get(f'/api/campaigns/{cid}').json()['name']}").click()
+    form = page.locator("#gold-form")
+    form.get_by_label("Reference labels from").select_option(label=me["name"])
+    form.get_by_label("Share of each queue that is gold (%)").fill("20")
+    form.get_by_role("button", name="Save gold").click()
+    page.locator("#gold-summary", has_text="4 gold items; 20%").wait_for()
+    assert admin.get(f"/api/campaigns/{cid}").json()["gold_rate"] == 0.2
+    # the annotator labels two of the gold segments 15 too high; the table and the chart show it
+    with live_server.as_annotator() as c:
+        for seg in segments[:2]:
+            body = {"segment_id": seg["id"], "campaign_id": cid, "value": 10.0 * (seg["index"] + 1) + 15}
+            assert c.post("/api/labels/progress", json=body).status_code == 201
+    form.get_by_role("button", name="Save gold").click()  # saving again redraws the view
+    row = page.locator("#gold-table tbody tr", has_text="ann")
+    row.wait_for()
+    assert row.locator("td").all_inner_texts()[1:4] == ["2", "15.0", "15.0"]
+    page.wait_for_function("document.getElementById('gold-drift').dataset.series === '2'")
+    assert "ann" in page.locator("#gold-drift .u-legend").inner_text()
+    from tests.frontend.test_accessibility import audit
+
+    assert audit(page) == []
+
+
 def test_upload_a_dataset_and_render_its_clips_from_the_dashboard(
     page, live_server: LiveServer, tmp_path: Path
 ) -> None:  # type: ignore[no-untyped-def]

@@ -34,7 +34,8 @@ def test_review_exclude_include_and_export(page, live_server: LiveServer, tmp_pa
         return page.locator(f"#label-table tbody tr td:nth-child({n})").all_inner_texts()
 
     assert column(3) == ["10", "95", "30"]  # demo order
-    assert set(column(4)) == {"human"}  # the source
+    assert set(column(4)) == {""}  # no gap to a model: no other demo's labels to fit one on
+    assert set(column(5)) == {"human"}  # the source
     page.get_by_role("button", name="Value").click()  # sort by value, then the other way
     assert column(3) == ["10", "30", "95"]
     page.get_by_role("button", name="Value").click()
@@ -114,3 +115,33 @@ def test_preference_answers_are_reviewed_and_excluded_in_the_labels_view(
     )  # none excluded now
     exported = live_server.admin.get(f"/api/campaigns/{camp}/preferences").json()["pairs"]
     assert [x["label"] for x in exported] == ["left", "right"]
+
+
+def test_the_labels_most_at_odds_with_a_progress_model_come_first(page, live_server: LiveServer) -> None:  # type: ignore[no-untyped-def]
+    # issue 20: each label against a model fitted on the campaign's other demos' labels
+    admin = live_server.admin
+    ds = admin.get("/api/datasets").json()[0]
+    body = {"name": "both", "dataset_id": ds["id"], "fraction": 1.0, "members": [live_server.annotator_id]}
+    camp = admin.post("/api/campaigns", json=body).json()["id"]
+    with live_server.as_annotator() as c:
+        for _ in range(20):
+            item = c.get("/api/queue/next", params={"campaign_id": camp}).json()
+            value = 10.0 * (item["segment"]["index"] + 1)
+            if item["demo"]["name"] == "demo_1" and item["segment"]["index"] == 1:
+                value = 100.0  # a slip: 100 at the second of ten segments
+            body = {"segment_id": item["segment"]["id"], "campaign_id": camp, "value": value}
+            c.post("/api/labels/progress", json=body).raise_for_status()
+    gaps = admin.get(f"/api/campaigns/{camp}/model-gaps").json()["labels"]
+    assert len(gaps) == 20
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.get_by_role("link", name="Labels").click()
+    page.locator("#label-filters").get_by_label("Campaign").select_option(label="both")
+    page.wait_for_function("document.getElementById('label-table').dataset.rows === '20'")
+    page.get_by_role("button", name="Gap to model").click()
+    first = page.locator("#label-table tbody tr").first.locator("td").all_inner_texts()
+    assert first[0] == "demo_1, segment 2" and first[2] == "100"
+    worst = max(gaps.values(), key=lambda g: abs(g["gap"]))
+    assert first[3].startswith(f"+{worst['gap']:.1f}")
+    # annotators never see a model's opinion
+    with live_server.as_annotator() as c:
+        assert c.get(f"/api/campaigns/{camp}/model-gaps").status_code == 403

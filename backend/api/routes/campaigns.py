@@ -34,7 +34,13 @@ from backend.db.models import (
     Role,
     Segment,
 )
-from backend.services.active import add_choices, campaign_budget, campaign_choices, start_choices
+from backend.services.active import (
+    add_choices,
+    campaign_budget,
+    campaign_choices,
+    start_choices,
+    waiting_for_round,
+)
 from backend.services.agreement import campaign_agreement
 from backend.services.campaigns import (
     choose_demos,
@@ -47,6 +53,10 @@ from backend.services.campaigns import (
 from phirl.labels.active import Choice as DemoChoice
 
 router = APIRouter(tags=["campaigns"])
+
+#: Seconds an annotator's app waits before asking again while an active campaign's next round is
+#: chosen (the workers' ranker looks every 2 s).
+WAIT_S = 3
 
 
 def clipless_segments(session: Session, campaign_ids: list[int]) -> dict[int, int]:
@@ -98,6 +108,7 @@ def campaign_out(c: Campaign, clipless: int | None = None) -> CampaignOut:
         example_0_segment_id=c.example_0_segment_id,
         example_100_segment_id=c.example_100_segment_id,
         selection=c.selection,
+        gold_rate=c.gold_rate,
         budget=c.budget if c.budget is not None else len(c.demos),
         demo_ids=[d.id for d in c.demos],
         member_ids=[m.id for m in c.members],
@@ -143,10 +154,11 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
         budget = len(chosen)
     elif body.selection == "active":
         budget = campaign_budget(float(body.fraction or 0.0), len(demos))
-        chosen = start_choices(demos, budget, body.seed)
+        chosen = start_choices(session, dataset.id, budget, body.seed)
     else:
         picked = choose_demos(demos, float(body.fraction or 0.0), body.seed)
-        chosen = [(d, DemoChoice(d.name, "random", None, 0)) for d in sorted(picked, key=lambda d: d.id)]
+        criterion = "all" if len(picked) == len(demos) else "random"
+        chosen = [(d, DemoChoice(d.name, criterion, None, 0)) for d in sorted(picked, key=lambda d: d.id)]
         budget = len(chosen)
     examples = {
         name: _example_segment(demos, frame, name)
@@ -168,6 +180,7 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
         example_100_segment_id=examples.get("example_100"),
         selection=body.selection,
         budget=budget,
+        gold_rate=body.gold_rate,
         created_by=who.id,
     )
     campaign.members = _members(session, body.members)
@@ -280,7 +293,17 @@ def agreement(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict
     return campaign_agreement(session, get_campaign(session, campaign_id, who))
 
 
-@router.get("/queue/next", response_model=QueueItem, responses={204: {"description": "Nothing left for you"}})
+@router.get(
+    "/queue/next",
+    response_model=QueueItem,
+    responses={
+        204: {
+            "description": "Nothing left for you; with Retry-After, an active campaign's next demos are "
+            "being chosen: ask again then",
+            "headers": {"Retry-After": {"description": "seconds", "schema": {"type": "integer"}}},
+        }
+    },
+)
 def queue_next(
     campaign_id: Annotated[int, Query(ge=1, le=INT_MAX)],
     session: SessionDep,
@@ -289,11 +312,15 @@ def queue_next(
 ) -> QueueItem | Response:
     """The caller's next segment in a progress campaign (204 when nothing is left for them).
 
-    ``exclude`` segment ids are passed over (skipped ones; the app looks one ahead with it).
+    ``exclude`` segment ids are passed over (skipped ones; the app looks one ahead with it). A 204
+    with ``Retry-After`` means "wait": an active campaign's next demos are being chosen.
     """
     campaign = labelling_campaign(session, campaign_id, who, Mode.progress)
     segment, remaining = next_segment(session, campaign, who, exclude)
     if segment is None:
+        if waiting_for_round(session, campaign):
+            # an active campaign choosing its next round (the workers' ranker): ask again soon
+            return Response(status_code=status.HTTP_204_NO_CONTENT, headers={"Retry-After": str(WAIT_S)})
         return Response(status_code=status.HTTP_204_NO_CONTENT)
     others = None
     if not campaign.blind:

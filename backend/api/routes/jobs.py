@@ -8,12 +8,12 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, HTTPException, Query, Request, status
 from fastapi.responses import FileResponse
-from sqlalchemy import select
+from sqlalchemy import func, select
 
 from backend.api.deps import PageDep, PathId, Researcher, SessionDep, SettingsDep
 from backend.api.routes.datasets import get_or_404, ready_dataset
 from backend.api.schemas import INT_MAX, JobAccepted, JobOut, JobSpec, TrainJob, TuneJob
-from backend.db.models import Campaign, Dataset, Job, JobKind, JobStatus, Mode
+from backend.db.models import Campaign, Dataset, GoldItem, Job, JobKind, JobStatus, Mode
 from backend.services.datasets import sweep_abandoned_imports
 from backend.services.jobs import (
     QueueError,
@@ -106,8 +106,13 @@ def check_labels(session: SessionDep, body: TrainJob | TuneJob) -> None:
 
     sources = [s.value for s in body.sources]
     progress = body.campaign_id if body.algo in NEEDS_PROGRESS else None
-    if progress is not None and not count_training_labels(session, progress, body.sources, body.annotators):
+    excluded = body.excluded_annotators
+    if progress is not None and not count_training_labels(
+        session, progress, body.sources, body.annotators, excluded
+    ):
         who = f" by annotators {body.annotators}" if body.annotators is not None else ""
+        if excluded:
+            who += f" leaving out annotators {excluded}"
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
             f"campaign {progress} has no usable progress labels from sources {sources}{who} "
@@ -124,6 +129,31 @@ def check_labels(session: SessionDep, body: TrainJob | TuneJob) -> None:
             "excluded answers do not count): answer its pairs first, or include excluded answers "
             "again (dashboard, Labels)",
         )
+
+
+def _leave_out_by_gold(session: SessionDep, body: TrainJob | TuneJob) -> TrainJob | TuneJob:
+    """``max_gold_error``: the annotators above it join ``excluded_annotators`` (recorded in the spec).
+
+    422 when the progress campaign has no gold items to judge by.
+    """
+    if body.max_gold_error is None:
+        return body
+    from backend.services.gold import annotators_above
+
+    if body.campaign_id is None:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "max_gold_error needs campaign_id")
+    campaign: Campaign = get_or_404(session, Campaign, body.campaign_id, "campaign")  # type: ignore[assignment]
+    if not session.scalar(
+        select(func.count()).select_from(GoldItem).where(GoldItem.campaign_id == campaign.id)
+    ):
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            f"campaign {campaign.id} has no gold items to judge annotators by (POST /api/campaigns/"
+            f"{campaign.id}/gold)",
+        )
+    above = annotators_above(session, campaign, body.max_gold_error)
+    excluded = sorted(set(body.excluded_annotators or []) | set(above))
+    return body.model_copy(update={"excluded_annotators": excluded})
 
 
 def _check_train_seeds(body: TrainJob, dataset: Dataset) -> None:
@@ -171,14 +201,14 @@ def submit_job(
         _check_evaluable(session, body.train_job_id, body.policy, body.episodes, body.first_seed)
     else:
         dataset = ready_dataset(session, body.dataset_id)
-        if body.kind == "train":
+        if body.kind in ("train", "tune"):
             check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
+            body = _leave_out_by_gold(session, body)
             check_labels(session, body)
-            _check_train_seeds(body, dataset)
-        elif body.kind == "tune":
-            check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
-            check_labels(session, body)
-            _check_tune(body, dataset)
+            if body.kind == "train":
+                _check_train_seeds(body, dataset)
+            else:
+                _check_tune(body, dataset)
     job = create_job(session, JobKind(body.kind), body.model_dump(mode="json"), who)
     try:
         send_all(session, settings.resolved_broker_url, [job])

@@ -55,6 +55,7 @@ from backend.services.labels import (
     label_rows,
     undo_progress_label,
 )
+from backend.services.review import model_gaps
 from phirl.labels.reference_json import LabelFormatError, parse_labels, read_labels, to_payload
 
 router = APIRouter(tags=["labels"])
@@ -170,6 +171,26 @@ def campaign_label_table(
     """A campaign's live labels with their demo, segment and annotator (the dashboard's table), paged."""
     get_campaign(session, campaign_id, who)
     return [LabelRow(**row) for row in label_rows(session, campaign_id, page, annotator_id)]
+
+
+@router.get("/campaigns/{campaign_id}/model-gaps")
+def campaign_model_gaps(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict[str, object]:
+    """Each live label's gap to a progress model fitted on the campaign's other demos' labels.
+
+    ``labels``: label id -> ``{"model": progress 0..100, "gap": value - model}``; the largest gaps
+    are the labels to review first. Researchers only: annotators never see a model's opinion.
+    """
+    campaign = get_campaign(session, campaign_id, who)
+    try:
+        gaps = model_gaps(session, campaign)
+    except (OSError, ValueError) as exc:  # the dataset's file is gone, or stores no features
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, f"campaign {campaign_id}: no progress model: {exc}"
+        ) from exc
+    return {
+        "campaign_id": campaign.id,
+        "labels": {str(i): {"model": m, "gap": g} for i, (m, g) in gaps.items()},
+    }
 
 
 @router.post("/labels/progress/{label_id}/exclude", response_model=ProgressOut)

@@ -151,3 +151,20 @@ def test_a_round_depends_only_on_its_seed_round_and_labels() -> None:
     # the scores are the ensemble's on the (seed, ACTIVE, round) stream
     scores = ensemble_disagreement(frames, labelled, rest, np.random.default_rng([4, streams.ACTIVE, 1]))
     assert [c.score for c in a] == sorted(scores.values(), reverse=True)[:2]
+
+
+def test_held_out_progress_is_what_the_other_demos_say() -> None:
+    from phirl.labels.active import held_out_progress
+
+    # progress = 100 * feature on every demo; demo c's labels are off by +30 at its ends
+    demos = {name: _demo(name, 0.0, 1.0 + 0.5 * i) for i, name in enumerate("abc")}
+    frames = {name: np.linspace(0.0, 1.0, 11)[:, None] for name in demos}
+    labels = {name: DemoProgress(name, [Segment(0, 10, 0.0, 100.0)]) for name in demos}
+    labels["c"] = DemoProgress("c", [Segment(0, 5, 0.0, 80.0), Segment(5, 10, 80.0, 100.0)])
+    got = held_out_progress(frames, labels, ActiveSettings(ridge=1e-9))
+    # a and b: fitted on the others, which include c's 80 at the middle frame: off it by a little
+    assert got["a"].shape == (1,) and got["a"][0] == pytest.approx(got["b"][0])
+    # c: fitted on a and b alone (progress = 100 * feature exactly), so at frames 5 and 10: 50, 100
+    assert got["c"] == pytest.approx([50.0, 100.0], abs=1e-6)
+    # one labelled demo: nothing to learn from the others
+    assert held_out_progress(frames, {"a": labels["a"]}) == {}

@@ -1,0 +1,82 @@
+"""Gold items (researchers): set them and the rate, list them, and score the annotators on them."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, status
+from sqlalchemy import func, select
+
+from backend.api.deps import PathId, Researcher, SessionDep
+from backend.api.routes.campaigns import get_campaign
+from backend.api.schemas import GoldItemOut, GoldSet
+from backend.db.models import Campaign, Demo, GoldItem, Mode, Segment
+from backend.services.gold import GoldError, gold_report, reference_from_labels, set_gold
+
+router = APIRouter(tags=["gold"])
+
+
+def _progress_campaign(session: SessionDep, campaign_id: int, who: Researcher) -> Campaign:
+    campaign = get_campaign(session, campaign_id, who)
+    if campaign.mode != Mode.progress:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, f"campaign {campaign_id} collects preferences: gold items are progress"
+        )
+    return campaign
+
+
+def _count(session: SessionDep, campaign_id: int) -> int:
+    return int(session.scalar(select(func.count()).where(GoldItem.campaign_id == campaign_id)) or 0)
+
+
+@router.post("/campaigns/{campaign_id}/gold")
+def put_gold(
+    campaign_id: PathId, body: GoldSet, session: SessionDep, who: Researcher
+) -> dict[str, float | int]:
+    """Mark segments of the campaign's demos with a reference progress, and/or set the gold rate.
+
+    ``from_annotator`` takes that account's live labels in the campaign as the reference (a
+    researcher labels a few segments in the annotation app, then makes them gold). All or
+    nothing: a segment outside the campaign's demos refuses the whole request (422).
+    """
+    campaign = _progress_campaign(session, campaign_id, who)
+    items = [(i.segment_id, i.value) for i in body.items]
+    if body.from_annotator is not None:
+        taken = reference_from_labels(session, campaign, body.from_annotator)
+        if not taken:
+            raise HTTPException(
+                status.HTTP_422_UNPROCESSABLE_CONTENT,
+                f"annotator {body.from_annotator} has no live labels in campaign {campaign.id} "
+                "to take as gold",
+            )
+        items = taken + items  # values given in 'items' win
+    try:
+        count = set_gold(session, campaign, items, who) if items else _count(session, campaign.id)
+    except GoldError as exc:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from exc
+    if body.rate is not None:
+        campaign.gold_rate = body.rate
+    session.flush()
+    return {"campaign_id": campaign.id, "items": count, "gold_rate": campaign.gold_rate}
+
+
+@router.get("/campaigns/{campaign_id}/gold", response_model=list[GoldItemOut])
+def list_gold(campaign_id: PathId, session: SessionDep, who: Researcher) -> list[GoldItemOut]:
+    """The campaign's gold items (researchers only: annotators never learn which items are gold)."""
+    campaign = _progress_campaign(session, campaign_id, who)
+    rows = session.execute(
+        select(GoldItem.segment_id, Demo.name, Segment.index, GoldItem.value)
+        .join(Segment, Segment.id == GoldItem.segment_id)
+        .join(Demo, Demo.id == Segment.demo_id)
+        .where(GoldItem.campaign_id == campaign.id)
+        .order_by(GoldItem.id)
+    )
+    return [GoldItemOut(segment_id=s, demo=d, index=i, value=v) for s, d, i, v in rows]
+
+
+@router.get("/campaigns/{campaign_id}/gold-report")
+def report(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict:
+    """Each annotator scored on the gold items.
+
+    Mean (absolute) error, offset and scale of ``label ~ scale * gold + offset``, and the error in
+    blocks of 10 labels over time (drift); the worst first.
+    """
+    return gold_report(session, _progress_campaign(session, campaign_id, who))

@@ -1,0 +1,207 @@
+"""Gold items (issue 20): segments with a reference progress, mixed into queues, each label scored.
+
+A researcher marks segments of a campaign's demos with the progress they should get
+(:func:`set_gold`). The queue then gives each annotator a gold item at the campaign's
+``gold_rate`` (:func:`gold_turn`: a seeded draw per annotator and queue position, so a reload
+serves what it served before), unmarked: the queue item looks like any other, and nothing an
+annotator can read says which segments are gold. :func:`gold_report` scores every annotator's
+labels of gold items: the error, the offset and scale of ``label ~ scale * gold + offset`` (the
+agreement panel's fit, against the reference instead of the others' mean), and the error over
+time in blocks, to see drift.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime
+
+import numpy as np
+from sqlalchemy import and_, select
+from sqlalchemy.orm import Session
+
+from backend.db.models import Annotator, Campaign, CampaignDemo, GoldItem, ProgressLabel, Segment, utcnow
+
+#: The stream of gold turns (``numpy.random.default_rng([seed, GOLD, annotator, position])``).
+GOLD = 0x474F4C44
+#: Gold labels per block of the drift view.
+DRIFT_BLOCK = 10
+
+
+class GoldError(ValueError):
+    """Gold items that cannot be: ``problems`` says which and why."""
+
+    def __init__(self, problems: list[str]) -> None:
+        super().__init__("; ".join(problems))
+        self.problems = problems
+
+
+def set_gold(session: Session, campaign: Campaign, items: Sequence[tuple[int, float]], who: Annotator) -> int:
+    """Mark segments of the campaign's demos with a reference progress (a value again: replaced).
+
+    All or nothing: :class:`GoldError` lists every segment that is not one of the campaign's
+    demos' default segments. Returns how many items the campaign has afterwards.
+    """
+    ids = sorted({segment_id for segment_id, _ in items})
+    allowed = set(
+        session.scalars(
+            select(Segment.id)
+            .join(
+                CampaignDemo,
+                and_(CampaignDemo.demo_id == Segment.demo_id, CampaignDemo.campaign_id == campaign.id),
+            )
+            .where(Segment.id.in_(ids), Segment.index.is_not(None))
+        )
+    )
+    bad = [i for i in ids if i not in allowed]
+    if bad:
+        shown = ", ".join(map(str, bad[:20])) + (f" and {len(bad) - 20} more" if len(bad) > 20 else "")
+        raise GoldError([f"segments {shown} are not segments of campaign {campaign.id}'s demos"])
+    existing = {
+        g.segment_id: g for g in session.scalars(select(GoldItem).where(GoldItem.campaign_id == campaign.id))
+    }
+    for segment_id, value in items:
+        if segment_id in existing:
+            existing[segment_id].value = float(value)
+        else:
+            existing[segment_id] = GoldItem(
+                campaign_id=campaign.id, segment_id=segment_id, value=float(value), created_by=who.id
+            )
+            session.add(existing[segment_id])
+    session.flush()
+    return len(existing)
+
+
+def reference_from_labels(session: Session, campaign: Campaign, annotator_id: int) -> list[tuple[int, float]]:
+    """One account's live labels in the campaign, as ``(segment id, value)`` gold items."""
+    rows = session.execute(
+        select(ProgressLabel.segment_id, ProgressLabel.value)
+        .where(
+            ProgressLabel.campaign_id == campaign.id,
+            ProgressLabel.annotator_id == annotator_id,
+            ProgressLabel.deleted_at.is_(None),
+        )
+        .order_by(ProgressLabel.segment_id)
+    )
+    return [(int(s), float(v)) for s, v in rows]
+
+
+def gold_turn(campaign: Campaign, annotator_id: int, position: int) -> bool:
+    """Whether the annotator's queue item at ``position`` (labels given so far) is a gold item."""
+    if campaign.gold_rate <= 0:
+        return False
+    draw = np.random.default_rng([int(campaign.seed), GOLD, int(annotator_id), int(position)]).random()
+    return bool(draw < campaign.gold_rate)
+
+
+def next_gold(
+    session: Session, campaign: Campaign, annotator: Annotator, exclude: Sequence[int]
+) -> Segment | None:
+    """The first gold segment (by id) the caller has no live label of, outside ``exclude``."""
+    mine = select(ProgressLabel.segment_id).where(
+        ProgressLabel.campaign_id == campaign.id,
+        ProgressLabel.annotator_id == annotator.id,
+        ProgressLabel.deleted_at.is_(None),
+    )
+    query = (
+        select(Segment)
+        .join(GoldItem, GoldItem.segment_id == Segment.id)
+        .where(GoldItem.campaign_id == campaign.id, Segment.id.not_in(mine))
+        .order_by(GoldItem.id)
+    )
+    if exclude:
+        query = query.where(Segment.id.not_in(list(exclude)))
+    return session.scalars(query.limit(1)).first()
+
+
+@dataclass(frozen=True)
+class GoldLabel:
+    """One annotator's label of a gold item."""
+
+    annotator_id: int
+    value: float
+    gold: float
+    at: datetime
+
+
+def _fit(values: np.ndarray, gold: np.ndarray) -> tuple[float | None, float | None]:
+    """``value ~ scale * gold + offset`` by least squares (None where the gold values do not vary)."""
+    if len(values) < 2 or np.ptp(gold) == 0:
+        return None, None
+    scale, offset = np.polyfit(gold, values, 1)
+    return float(offset), float(scale)
+
+
+def score_annotator(labels: Sequence[GoldLabel], block: int = DRIFT_BLOCK) -> dict[str, object]:
+    """Error, offset, scale and drift of one annotator's gold labels (in the order given)."""
+    values = np.array([lab.value for lab in labels], dtype=float)
+    gold = np.array([lab.gold for lab in labels], dtype=float)
+    errors = values - gold
+    offset, scale = _fit(values, gold)
+    drift = []
+    for start in range(0, len(labels), block):
+        part = errors[start : start + block]
+        drift.append(
+            {
+                "first": start + 1,
+                "labels": len(part),
+                "mean_abs_error": float(np.mean(np.abs(part))),
+                "mean_error": float(np.mean(part)),
+                "until": labels[start + len(part) - 1].at,
+            }
+        )
+    return {
+        "labels": len(labels),
+        "mean_abs_error": float(np.mean(np.abs(errors))) if len(errors) else None,
+        "mean_error": float(np.mean(errors)) if len(errors) else None,
+        "offset": offset,
+        "scale": scale,
+        "drift": drift,
+    }
+
+
+def gold_labels(session: Session, campaign: Campaign) -> list[GoldLabel]:
+    """Every live label of the campaign's gold items, oldest first."""
+    rows = session.execute(
+        select(ProgressLabel.annotator_id, ProgressLabel.value, GoldItem.value, ProgressLabel.created_at)
+        .join(
+            GoldItem,
+            and_(GoldItem.segment_id == ProgressLabel.segment_id, GoldItem.campaign_id == campaign.id),
+        )
+        .where(ProgressLabel.campaign_id == campaign.id, ProgressLabel.deleted_at.is_(None))
+        .order_by(ProgressLabel.created_at, ProgressLabel.id)
+    )
+    return [GoldLabel(int(a), float(v), float(g), at or utcnow()) for a, v, g, at in rows]
+
+
+def gold_report(session: Session, campaign: Campaign, block: int = DRIFT_BLOCK) -> dict[str, object]:
+    """Per annotator with gold labels: their score (:func:`score_annotator`), worst error first."""
+    labels = gold_labels(session, campaign)
+    items = session.scalars(select(GoldItem).where(GoldItem.campaign_id == campaign.id)).all()
+    by_annotator: dict[int, list[GoldLabel]] = {}
+    for lab in labels:
+        by_annotator.setdefault(lab.annotator_id, []).append(lab)
+    names = dict(
+        session.execute(
+            select(Annotator.id, Annotator.name).where(Annotator.id.in_(list(by_annotator)))
+        ).all()
+    )
+    rows = [
+        {"annotator_id": a, "name": names.get(a, ""), **score_annotator(labs, block)}
+        for a, labs in by_annotator.items()
+    ]
+    rows.sort(key=lambda r: (-(r["mean_abs_error"] or 0.0), r["annotator_id"]))  # type: ignore[operator]
+    return {
+        "campaign_id": campaign.id,
+        "gold_rate": campaign.gold_rate,
+        "items": len(items),
+        "annotators": rows,
+    }
+
+
+def annotators_above(session: Session, campaign: Campaign, max_error: float) -> list[int]:
+    """Annotators whose mean absolute error on the campaign's gold items exceeds ``max_error``."""
+    by_annotator: dict[int, list[float]] = {}
+    for lab in gold_labels(session, campaign):
+        by_annotator.setdefault(lab.annotator_id, []).append(abs(lab.value - lab.gold))
+    return sorted(a for a, errors in by_annotator.items() if float(np.mean(errors)) > max_error)

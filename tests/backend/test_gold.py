@@ -1,0 +1,233 @@
+"""Gold items (issue 20, quality control): hand-computed scores, queue mixing at the campaign's
+rate without revealing gold to annotators, refusals, and exclusions reaching a job's label hash."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from backend.core.config import Settings
+from backend.db.models import Campaign, Job
+from backend.db.session import make_engine, make_session_factory, session_scope
+from backend.services.gold import GoldLabel, gold_turn, score_annotator
+from backend.services.labels import training_labels
+from phirl.train import label_set_hash
+from tests.backend.conftest import add_user
+from worker.runner import JobRunner
+
+AT = datetime(2026, 12, 24, tzinfo=UTC)
+
+
+def test_an_annotator_s_gold_score_is_the_hand_computed_one() -> None:
+    # labels 0, 50, 100 of gold 0, 25, 50: errors 0, 25, 50 -> MAE 25; label = 2 * gold + 0
+    labels = [GoldLabel(1, v, g, AT) for v, g in ((0.0, 0.0), (50.0, 25.0), (100.0, 50.0))]
+    got = score_annotator(labels, block=2)
+    assert got["labels"] == 3 and got["mean_abs_error"] == pytest.approx(25.0)
+    assert got["mean_error"] == pytest.approx(25.0)
+    assert got["scale"] == pytest.approx(2.0) and got["offset"] == pytest.approx(0.0, abs=1e-9)
+    # drift in blocks of 2 labels: |0|, |25| -> 12.5; then |50|
+    assert [(d["first"], d["labels"], d["mean_abs_error"]) for d in got["drift"]] == [
+        (1, 2, 12.5),
+        (3, 1, 50.0),
+    ]
+    # a constant offset: label = gold + 10, errors +10 and -10 around it cancel in the mean error
+    shifted = [GoldLabel(1, g + e, g, AT) for g, e in ((10.0, 10.0), (40.0, 10.0), (70.0, 10.0))]
+    fit = score_annotator(shifted)
+    assert fit["offset"] == pytest.approx(10.0) and fit["scale"] == pytest.approx(1.0)
+    assert fit["mean_abs_error"] == pytest.approx(10.0)
+    # one gold value: no fit (the scale is undefined), the error still is
+    flat = score_annotator([GoldLabel(1, 30.0, 20.0, AT), GoldLabel(1, 10.0, 20.0, AT)])
+    assert flat["offset"] is None and flat["scale"] is None and flat["mean_abs_error"] == pytest.approx(10.0)
+
+
+def test_gold_turns_come_at_the_campaign_s_rate() -> None:
+    campaign = Campaign(seed=7, gold_rate=0.1)
+    turns = [gold_turn(campaign, annotator_id=3, position=i) for i in range(4000)]
+    # binomial(4000, 0.1): sd 19 turns; within 4 sd
+    assert abs(sum(turns) - 400) < 76
+    assert turns == [gold_turn(campaign, 3, i) for i in range(4000)]  # the same on every reload
+    assert turns != [gold_turn(campaign, 4, i) for i in range(4000)]  # each annotator their own
+    assert not any(gold_turn(Campaign(seed=7, gold_rate=0.0), 3, i) for i in range(100))
+
+
+def _setup(client: TestClient, demo_file: Path) -> tuple[dict, list[dict], list[tuple[int, dict[str, str]]]]:
+    ds = client.post("/api/datasets", json={"path": str(demo_file), "name": "fl12"}).json()
+    people = [add_user(client, name) for name in ("good", "sloppy")]
+    body = {
+        "name": "g",
+        "dataset_id": ds["id"],
+        "fraction": 0.5,
+        "seed": 1,
+        "members": [p[0] for p in people],
+    }
+    campaign = client.post("/api/campaigns", json=body).json()
+    segments = [
+        s for demo_id in campaign["demo_ids"][:2] for s in client.get(f"/api/demos/{demo_id}/segments").json()
+    ]
+    return campaign, segments, people
+
+
+def test_gold_items_are_mixed_in_unmarked_and_score_the_annotators(
+    client: TestClient, settings: Settings, demo_file: Path
+) -> None:
+    campaign, segments, people = _setup(client, demo_file)
+    gold = {s["id"]: 10.0 * (s["index"] + 1) for s in segments[10:20]}  # the second demo's ten
+    r = client.post(
+        f"/api/campaigns/{campaign['id']}/gold",
+        json={"items": [{"segment_id": i, "value": v} for i, v in gold.items()], "rate": 0.3},
+    )
+    assert r.status_code == 200 and r.json()["items"] == 10 and r.json()["gold_rate"] == 0.3
+    listed = client.get(f"/api/campaigns/{campaign['id']}/gold").json()
+    assert {g["segment_id"]: g["value"] for g in listed} == gold
+
+    offsets = {people[0][0]: 0.0, people[1][0]: 20.0}  # the sloppy one answers 20 too high
+    served: dict[int, list[int]] = {}
+    for who, head in people:
+        for _position in range(12):
+            item = client.get("/api/queue/next", params={"campaign_id": campaign["id"]}, headers=head)
+            assert item.status_code == 200
+            body = item.json()
+            assert "gold" not in item.text.lower()  # nothing in the item says gold
+            seg = body["segment"]["id"]
+            served.setdefault(who, []).append(seg)
+            truth = gold.get(seg, 50.0)
+            value = min(100.0, truth + offsets[who])
+            r = client.post(
+                "/api/labels/progress",
+                json={"segment_id": seg, "campaign_id": campaign["id"], "value": value},
+                headers=head,
+            )
+            assert r.status_code == 201, r.text
+            assert "gold" not in r.text.lower()
+        # the gold turns were the seeded ones: a gold item came exactly where gold_turn said
+        with session_scope(make_session_factory(make_engine(settings.resolved_database_url))) as session:
+            c = session.get(Campaign, campaign["id"])
+            expected_turns = [gold_turn(c, who, p) for p in range(12)]
+        for position, seg in enumerate(served[who]):
+            if expected_turns[position]:
+                assert seg in gold, (position, seg)
+        assert sum(expected_turns) >= 1  # this seed serves some gold within 12 items
+
+    # annotators never see which items are gold
+    for _who, head in people:
+        for path in ("gold", "gold-report"):
+            assert client.get(f"/api/campaigns/{campaign['id']}/{path}", headers=head).status_code == 403
+        assert "gold_items" not in client.get(f"/api/campaigns/{campaign['id']}", headers=head).text
+
+    report = client.get(f"/api/campaigns/{campaign['id']}/gold-report").json()
+    assert report["items"] == 10 and report["gold_rate"] == 0.3
+    rows = {r["annotator_id"]: r for r in report["annotators"]}
+    good, sloppy = people[0][0], people[1][0]
+    assert rows[good]["mean_abs_error"] == pytest.approx(0.0)
+    gold_seen = [s for s in served[sloppy] if s in gold]
+    errors = [min(100.0, gold[s] + 20.0) - gold[s] for s in gold_seen]
+    assert rows[sloppy]["labels"] == len(gold_seen)
+    assert rows[sloppy]["mean_abs_error"] == pytest.approx(sum(errors) / len(errors))
+    assert report["annotators"][0]["annotator_id"] == sloppy  # the worst first
+
+
+def test_a_job_leaving_out_annotators_by_gold_error_trains_on_a_different_label_set(
+    client: TestClient, settings: Settings, demo_file: Path, tmp_path: Path
+) -> None:
+    campaign, segments, people = _setup(client, demo_file)
+    gold = {s["id"]: 10.0 * (s["index"] + 1) for s in segments[:10]}
+    client.post(
+        f"/api/campaigns/{campaign['id']}/gold",
+        json={"items": [{"segment_id": i, "value": v} for i, v in gold.items()]},
+    )
+    for (_who, head), offset in zip(people, (0.0, 30.0), strict=True):
+        for seg, value in gold.items():
+            r = client.post(
+                "/api/labels/progress",
+                json={"segment_id": seg, "campaign_id": campaign["id"], "value": min(100.0, value + offset)},
+                headers=head,
+            )
+            assert r.status_code == 201
+    job = {
+        "kind": "train",
+        "algo": "phirl",
+        "dataset_id": campaign["dataset_id"],
+        "campaign_id": campaign["id"],
+        "steps": 256,
+        "max_gold_error": 10.0,
+    }
+    r = client.post("/api/jobs", json=job)
+    assert r.status_code == 202, r.text
+    spec = client.get(f"/api/jobs/{r.json()['id']}").json()["spec"]
+    assert spec["excluded_annotators"] == [people[1][0]]  # who was left out, recorded at submission
+    JobRunner(settings)._label_files(r.json()["id"], spec, tmp_path / "out")
+    factory = make_session_factory(make_engine(settings.resolved_database_url))
+    with session_scope(factory) as session:
+        stored = session.get(Job, r.json()["id"]).label_hash
+        kept, _ = training_labels(session, campaign["id"], ["human"], None, [people[1][0]])
+        everyone, _ = training_labels(session, campaign["id"], ["human"])
+    assert stored == label_set_hash(kept) != label_set_hash(everyone)
+    # everyone above the threshold: nothing would be left to train on, refused at submission
+    r = client.post("/api/jobs", json={**job, "max_gold_error": 0.0, "excluded_annotators": [people[0][0]]})
+    assert r.status_code == 422 and "leaving out annotators" in r.text
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "message"),
+    [
+        ({"items": [{"segment_id": 999999, "value": 10}]}, 422, "not segments of campaign"),
+        ({"items": [{"segment_id": 1, "value": 150}]}, 422, "less than or equal to 100"),
+        ({"rate": 0.9}, 422, "less than or equal to 0.5"),
+        ({}, 422, "give 'items'"),
+    ],
+)
+def test_gold_that_cannot_be_is_refused_and_nothing_is_stored(
+    client: TestClient, demo_file: Path, body: dict, status: int, message: str
+) -> None:
+    campaign, segments, people = _setup(client, demo_file)
+    ok = {"segment_id": segments[0]["id"], "value": 40}
+    if "items" in body:
+        body = {**body, "items": [ok, *body["items"]]}
+    r = client.post(f"/api/campaigns/{campaign['id']}/gold", json=body)
+    assert r.status_code == status and message in r.text
+    assert client.get(f"/api/campaigns/{campaign['id']}/gold").json() == []
+    assert (
+        client.post(
+            f"/api/campaigns/{campaign['id']}/gold", json={"rate": 0.1}, headers=people[0][1]
+        ).status_code
+        == 403
+    )
+
+
+def test_a_job_asking_for_gold_exclusion_without_gold_is_refused(client: TestClient, demo_file: Path) -> None:
+    campaign, segments, people = _setup(client, demo_file)
+    client.post(
+        "/api/labels/progress",
+        json={"segment_id": segments[0]["id"], "campaign_id": campaign["id"], "value": 10},
+        headers=people[0][1],
+    )
+    job = {
+        "kind": "train",
+        "algo": "phirl",
+        "dataset_id": campaign["dataset_id"],
+        "campaign_id": campaign["id"],
+    }
+    r = client.post("/api/jobs", json={**job, "steps": 256, "max_gold_error": 5})
+    assert r.status_code == 422 and "no gold items" in r.text
+
+
+def test_a_researcher_s_own_labels_become_gold(client: TestClient, demo_file: Path) -> None:
+    campaign, segments, people = _setup(client, demo_file)
+    me = client.get("/api/me").json()["id"]  # the campaign's creator may label in it
+    for seg, value in ((segments[0]["id"], 12.5), (segments[1]["id"], 30.0)):
+        r = client.post(
+            "/api/labels/progress", json={"segment_id": seg, "campaign_id": campaign["id"], "value": value}
+        )
+        assert r.status_code == 201, r.text
+    r = client.post(
+        f"/api/campaigns/{campaign['id']}/gold",
+        json={"from_annotator": me, "items": [{"segment_id": segments[1]["id"], "value": 35.0}], "rate": 0.2},
+    )
+    assert r.status_code == 200 and r.json() == {"campaign_id": campaign["id"], "items": 2, "gold_rate": 0.2}
+    listed = {g["segment_id"]: g["value"] for g in client.get(f"/api/campaigns/{campaign['id']}/gold").json()}
+    assert listed == {segments[0]["id"]: 12.5, segments[1]["id"]: 35.0}  # the value given wins
+    r = client.post(f"/api/campaigns/{campaign['id']}/gold", json={"from_annotator": people[0][0]})
+    assert r.status_code == 422 and "no live labels" in r.text
