@@ -4,7 +4,7 @@
 import { api, apiAll, ApiError, getToken, setToken, takeTokenFromUrl, wireSignIn } from "./api.js";
 import { renderDatasets, wireDatasets } from "./dashboard/datasets.js";
 import { refreshExperiments, wireExperiments } from "./dashboard/experiments.js";
-import { showGold, wireGold } from "./dashboard/gold.js";
+import { goldShown, showGold, wireGold } from "./dashboard/gold.js";
 import { refreshJobs, wireJobs } from "./dashboard/jobs.js";
 import { refreshAnswers, wireAnswers } from "./dashboard/answers.js";
 import { refreshLabels, wireLabels } from "./dashboard/labels.js";
@@ -76,6 +76,8 @@ async function refreshNow() {
   // an open Queue view follows the campaign (an active one grows as the workers add rounds)
   const queued = campaigns.find((c) => c.id === shownChoices);
   if (queued && !$("choices").hidden) await showChoices(queued);
+  const gold = campaigns.find((c) => c.id === goldShown());
+  if (gold) await showGold(gold, { keepForm: true });
 }
 
 let shownChoices = null; // the campaign whose Queue view is open

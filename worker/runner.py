@@ -221,6 +221,9 @@ class JobRunner:
         the job names no such campaign); the label ids and hash are recorded on the job.
         """
         labels_dir: str | None = None
+        if spec.get("max_gold_error") is not None and spec.get("excluded_annotators") is None:
+            # the API resolves the threshold into whom it leaves out; a spec without it was not
+            raise ValueError("max_gold_error was not resolved into excluded_annotators at submission")
         if spec.get("campaign_id") is not None:
             with session_scope(self.factory) as session:
                 labels, ids = training_labels(

@@ -211,6 +211,11 @@ class CampaignCreate(BaseModel):
     def _one_selection(self) -> CampaignCreate:
         if (self.fraction is None) == (self.demo_names is None):
             raise ValueError("give exactly one of 'fraction' and 'demo_names'")
+        if self.gold_rate > 0 and not self.blind:
+            raise ValueError(
+                "gold items need a blind campaign: annotators who see others' labels would see the "
+                "gold items' reference values"
+            )
         if self.selection == "active":
             if self.demo_names is not None:
                 raise ValueError(
@@ -242,8 +247,8 @@ class CampaignOut(ORM):
     example_100_segment_id: int | None = None
     #: "random" or "active" (:class:`CampaignCreate`).
     selection: Literal["random", "active"] = "random"
-    #: Share of an annotator's queue given to gold items (which ones is never shown to annotators).
-    gold_rate: float = 0.0
+    #: Share of an annotator's queue given to gold items (researchers only: None for annotators).
+    gold_rate: float | None = None
     #: Demos to be labelled in all: active campaigns add demos (``demo_ids``) until there are this many.
     budget: int
     demo_ids: list[int]

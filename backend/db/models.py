@@ -275,6 +275,11 @@ class GoldItem(Base):
     created_by: Mapped[int | None] = mapped_column(
         ForeignKey("annotators.id", ondelete="SET NULL"), nullable=True
     )
+    #: The account whose label the reference was taken from (``from_annotator``), if any: their
+    #: own labels of gold items are not scored.
+    source_annotator_id: Mapped[int | None] = mapped_column(
+        ForeignKey("annotators.id", ondelete="SET NULL"), nullable=True
+    )
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 

@@ -151,6 +151,8 @@ class QueueState:
     complete: frozenset[int]
     #: The last round run (0: only the start).
     round: int
+    #: Labellable demos of the dataset not chosen yet (:func:`labellable`).
+    candidates_left: int
 
 
 def queue_state(session: Session, campaign: Campaign) -> QueueState:
@@ -178,23 +180,33 @@ def queue_state(session: Session, campaign: Campaign) -> QueueState:
     least = {int(demo): (int(n), int(k)) for demo, n, k in session.execute(per_demo)}
     chosen = int(session.scalar(select(func.count()).where(CampaignDemo.campaign_id == campaign.id)) or 0)
     last = session.scalar(select(func.max(CampaignDemo.round)).where(CampaignDemo.campaign_id == campaign.id))
+    chosen_ids = set(
+        session.scalars(select(CampaignDemo.demo_id).where(CampaignDemo.campaign_id == campaign.id))
+    )
     return QueueState(
         chosen=chosen,
         untouched=sum(1 for n, _k in least.values() if n < 1),
         complete=frozenset(demo for demo, (_n, k) in least.items() if k >= 1),
         round=int(last or 0),
+        candidates_left=sum(1 for d in labellable(session, campaign.dataset_id) if d.id not in chosen_ids),
     )
 
 
 def round_due(campaign: Campaign, state: QueueState) -> bool:
     """Whether the next round should run.
 
-    Demos are left to choose and every chosen demo has a label on each of its segments (so the
-    round is fitted on all of them, as ``choose_active``'s is), at least one of them kept.
+    Demos are left to choose (under the budget, and labellable ones not chosen yet), and every
+    chosen demo has a label on each of its segments (so the round is fitted on all of them, as
+    ``choose_active``'s is), at least one of them kept.
     """
     if campaign.selection != "active" or campaign.budget is None:
         return False
-    return state.chosen < campaign.budget and state.untouched == 0 and len(state.complete) >= 1
+    return (
+        state.chosen < campaign.budget
+        and state.candidates_left > 0
+        and state.untouched == 0
+        and len(state.complete) >= 1
+    )
 
 
 def waiting_for_round(session: Session, campaign: Campaign) -> bool:

@@ -20,7 +20,7 @@ from backend.db.models import (
     ProgressLabel,
     Segment,
 )
-from backend.services.gold import gold_turn, next_gold
+from backend.services.gold import count_gold_left, gold_turn, next_gold
 from phirl.demos.hdf5 import demo_sort_key
 
 
@@ -63,8 +63,12 @@ def next_segment(
     do not count. ``exclude`` (segments the caller skipped, or the one on screen when the app
     looks ahead) is passed over when picking, but still counts as remaining. An active campaign's
     remaining count includes the demos still to be chosen, at its chosen demos' mean segments.
-    With a ``gold_rate``, a gold item the caller has not labelled takes its turn
-    (:func:`backend.services.gold.gold_turn`), unmarked; gold items are extra to ``remaining``.
+
+    Gold items (:mod:`backend.services.gold`): at a gold turn (a seeded draw on the caller's
+    count of labels given, so nothing the caller sends moves it) the first gold item they have not
+    labelled comes instead of the regular one, unless it is in ``exclude`` (a skip); gold items
+    left when the regular ones are done come last. ``remaining`` counts the caller's gold items
+    not labelled yet, so a gold item counts down like any other.
     """
     live = and_(ProgressLabel.campaign_id == campaign.id, ProgressLabel.deleted_at.is_(None))
     counts = (
@@ -74,22 +78,33 @@ def next_segment(
         .subquery()
     )
     mine = select(ProgressLabel.segment_id).where(live, ProgressLabel.annotator_id == annotator.id)
+    due = (
+        select(Segment.id)
+        .join(
+            CampaignDemo,
+            and_(CampaignDemo.demo_id == Segment.demo_id, CampaignDemo.campaign_id == campaign.id),
+        )
+        .outerjoin(counts, counts.c.segment_id == Segment.id)
+        .where(Segment.index.is_not(None), func.coalesce(counts.c.n, 0) < campaign.k, Segment.id.not_in(mine))
+    )
     query = (
         select(Segment)
         .join(Demo, Demo.id == Segment.demo_id)
         .join(CampaignDemo, and_(CampaignDemo.demo_id == Demo.id, CampaignDemo.campaign_id == campaign.id))
-        .outerjoin(counts, counts.c.segment_id == Segment.id)
-        .where(Segment.index.is_not(None), func.coalesce(counts.c.n, 0) < campaign.k, Segment.id.not_in(mine))
+        .where(Segment.id.in_(due))
         .order_by(func.coalesce(CampaignDemo.position, 0), Demo.id, Segment.index)
     )
-    remaining = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    remaining = int(session.scalar(select(func.count()).select_from(due.subquery())) or 0)
     if campaign.selection == "active" and campaign.budget is not None:
         remaining += segments_to_choose(session, campaign)
+    gold_left = 0
+    if campaign.gold_rate > 0:
+        gold_left, extra = count_gold_left(session, campaign, annotator, due)
+        remaining += extra
     if exclude:
         query = query.where(Segment.id.not_in(list(exclude)))
     regular = session.scalars(query.limit(1)).first()
-    if regular is not None and campaign.gold_rate > 0:
-        # a gold item in its turn, unmarked (only while regular items remain; they are extra)
+    if gold_left:
         done = session.scalar(
             select(func.count()).where(
                 ProgressLabel.campaign_id == campaign.id,
@@ -97,11 +112,11 @@ def next_segment(
                 ProgressLabel.deleted_at.is_(None),
             )
         )
-        if gold_turn(campaign, annotator.id, int(done or 0) + len(exclude)):
-            gold = next_gold(session, campaign, annotator, exclude)
-            if gold is not None:
-                return gold, int(remaining)
-    return regular, int(remaining)
+        if regular is None or gold_turn(campaign, annotator.id, int(done or 0)):
+            gold = next_gold(session, campaign, annotator, () if regular is not None else exclude)
+            if gold is not None and gold.id not in exclude:
+                return gold, remaining
+    return regular, remaining
 
 
 def segments_to_choose(session: Session, campaign: Campaign) -> int:
@@ -112,7 +127,14 @@ def segments_to_choose(session: Session, campaign: Campaign) -> int:
         .outerjoin(Segment, and_(Segment.demo_id == CampaignDemo.demo_id, Segment.index.is_not(None)))
         .where(CampaignDemo.campaign_id == campaign.id)
     ).one()
+    from backend.services.active import labellable
+
     left = max(0, int(campaign.budget or 0) - int(chosen))
+    if left:  # no more than the labellable demos not chosen yet
+        chosen_ids = set(
+            session.scalars(select(CampaignDemo.demo_id).where(CampaignDemo.campaign_id == campaign.id))
+        )
+        left = min(left, sum(1 for d in labellable(session, campaign.dataset_id) if d.id not in chosen_ids))
     return round(left * int(segments) / int(chosen)) if chosen else 0
 
 

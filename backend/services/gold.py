@@ -1,10 +1,13 @@
 """Gold items (issue 20): segments with a reference progress, mixed into queues, each label scored.
 
 A researcher marks segments of a campaign's demos with the progress they should get
-(:func:`set_gold`). The queue then gives each annotator a gold item at the campaign's
-``gold_rate`` (:func:`gold_turn`: a seeded draw per annotator and queue position, so a reload
-serves what it served before), unmarked: the queue item looks like any other, and nothing an
-annotator can read says which segments are gold. :func:`gold_report` scores every annotator's
+(:func:`set_gold`), and only in blind campaigns (others' labels would show the reference). The
+queue then gives each annotator a gold item at the campaign's ``gold_rate`` (:func:`gold_turn`:
+a seeded draw on how many labels the annotator has given, which nothing they send can move, so a
+reload serves what it served before, and an annotator can see at most the one gold item due next
+without labelling it), unmarked: the item, the counts and the campaign an annotator reads look
+as for any other item. An attentive annotator can still notice a segment served out of its
+demo's order. :func:`gold_report` scores every annotator's
 labels of gold items: the error, the offset and scale of ``label ~ scale * gold + offset`` (the
 agreement panel's fit, against the reference instead of the others' mean), and the error over
 time in blocks, to see drift.
@@ -15,9 +18,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from typing import Any
 
 import numpy as np
-from sqlalchemy import and_, select
+from sqlalchemy import Select, and_, func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Annotator, Campaign, CampaignDemo, GoldItem, ProgressLabel, Segment, utcnow
@@ -36,12 +40,20 @@ class GoldError(ValueError):
         self.problems = problems
 
 
-def set_gold(session: Session, campaign: Campaign, items: Sequence[tuple[int, float]], who: Annotator) -> int:
+def set_gold(
+    session: Session,
+    campaign: Campaign,
+    items: Sequence[tuple[int, float]],
+    who: Annotator,
+    source: dict[int, int] | None = None,
+) -> int:
     """Mark segments of the campaign's demos with a reference progress (a value again: replaced).
 
-    All or nothing: :class:`GoldError` lists every segment that is not one of the campaign's
-    demos' default segments. Returns how many items the campaign has afterwards.
+    ``source``: segment id -> the account whose label gave the value (their own labels of it are
+    then not scored). All or nothing: :class:`GoldError` lists every segment that is not one of
+    the campaign's demos' default segments. Returns how many items the campaign has afterwards.
     """
+    source = source or {}
     ids = sorted({segment_id for segment_id, _ in items})
     allowed = set(
         session.scalars(
@@ -61,13 +73,11 @@ def set_gold(session: Session, campaign: Campaign, items: Sequence[tuple[int, fl
         g.segment_id: g for g in session.scalars(select(GoldItem).where(GoldItem.campaign_id == campaign.id))
     }
     for segment_id, value in items:
-        if segment_id in existing:
-            existing[segment_id].value = float(value)
-        else:
-            existing[segment_id] = GoldItem(
-                campaign_id=campaign.id, segment_id=segment_id, value=float(value), created_by=who.id
-            )
+        if segment_id not in existing:
+            existing[segment_id] = GoldItem(campaign_id=campaign.id, segment_id=segment_id, created_by=who.id)
             session.add(existing[segment_id])
+        existing[segment_id].value = float(value)
+        existing[segment_id].source_annotator_id = source.get(segment_id)
     session.flush()
     return len(existing)
 
@@ -92,6 +102,27 @@ def gold_turn(campaign: Campaign, annotator_id: int, position: int) -> bool:
         return False
     draw = np.random.default_rng([int(campaign.seed), GOLD, int(annotator_id), int(position)]).random()
     return bool(draw < campaign.gold_rate)
+
+
+def count_gold_left(
+    session: Session, campaign: Campaign, annotator: Annotator, due: Select[Any]
+) -> tuple[int, int]:
+    """The caller's gold items not labelled yet, and how many of them are outside their queue.
+
+    Those outside the regular queue (``due``) are extra to what it counts.
+    """
+    mine = select(ProgressLabel.segment_id).where(
+        ProgressLabel.campaign_id == campaign.id,
+        ProgressLabel.annotator_id == annotator.id,
+        ProgressLabel.deleted_at.is_(None),
+    )
+    outside = GoldItem.segment_id.not_in(due)
+    left, extra = session.execute(
+        select(func.count(GoldItem.id), func.count(GoldItem.id).filter(outside)).where(
+            GoldItem.campaign_id == campaign.id, GoldItem.segment_id.not_in(mine)
+        )
+    ).one()
+    return int(left or 0), int(extra or 0)
 
 
 def next_gold(
@@ -161,14 +192,24 @@ def score_annotator(labels: Sequence[GoldLabel], block: int = DRIFT_BLOCK) -> di
 
 
 def gold_labels(session: Session, campaign: Campaign) -> list[GoldLabel]:
-    """Every live label of the campaign's gold items, oldest first."""
+    """Every live label of the campaign's gold items, oldest first.
+
+    Excluded labels, and the labels a reference was taken from, are not scored.
+    """
     rows = session.execute(
         select(ProgressLabel.annotator_id, ProgressLabel.value, GoldItem.value, ProgressLabel.created_at)
         .join(
             GoldItem,
             and_(GoldItem.segment_id == ProgressLabel.segment_id, GoldItem.campaign_id == campaign.id),
         )
-        .where(ProgressLabel.campaign_id == campaign.id, ProgressLabel.deleted_at.is_(None))
+        .where(
+            ProgressLabel.campaign_id == campaign.id,
+            ProgressLabel.deleted_at.is_(None),
+            ProgressLabel.excluded_at.is_(None),  # a researcher left it out: not scored either
+            # the reference's own author is not scored against it
+            GoldItem.source_annotator_id.is_(None)
+            | (GoldItem.source_annotator_id != ProgressLabel.annotator_id),
+        )
         .order_by(ProgressLabel.created_at, ProgressLabel.id)
     )
     return [GoldLabel(int(a), float(v), float(g), at or utcnow()) for a, v, g, at in rows]

@@ -9,6 +9,8 @@ annotator reads carry none of it.
 
 from __future__ import annotations
 
+import os
+import threading
 from collections import OrderedDict
 
 from sqlalchemy import func, select
@@ -23,6 +25,7 @@ from phirl.labels.active import held_out_progress
 FRAMES = FrameCache()
 _GAPS: OrderedDict[tuple[object, ...], dict[int, tuple[float, float]]] = OrderedDict()
 _KEEP = 16
+_LOCK = threading.Lock()  # the routes run in a thread pool
 
 
 def model_gaps(session: Session, campaign: Campaign) -> dict[int, tuple[float, float]]:
@@ -31,22 +34,27 @@ def model_gaps(session: Session, campaign: Campaign) -> dict[int, tuple[float, f
     Labels of demos with no other labelled demo to learn from are left out. Cached until the
     campaign's labels change.
     """
+    excluded = ProgressLabel.excluded_at.is_not(None)
     stamp = session.execute(
         select(
-            func.count(ProgressLabel.id), func.max(ProgressLabel.id), func.max(ProgressLabel.updated_at)
-        ).where(
-            ProgressLabel.campaign_id == campaign.id,
-            ProgressLabel.deleted_at.is_(None),
-            ProgressLabel.excluded_at.is_(None),
-        )
+            func.count(ProgressLabel.id),
+            func.max(ProgressLabel.id),
+            func.max(ProgressLabel.updated_at),
+            # exclusions do not touch updated_at: which labels are out is part of the key
+            func.count(ProgressLabel.id).filter(excluded),
+            func.coalesce(func.sum(ProgressLabel.id).filter(excluded), 0),
+        ).where(ProgressLabel.campaign_id == campaign.id, ProgressLabel.deleted_at.is_(None))
     ).one()
     dataset = session.get(Dataset, campaign.dataset_id)
     if dataset is None or not stamp[0]:
         return {}
-    key = (campaign.id, dataset.path, *stamp)
-    if key in _GAPS:
-        _GAPS.move_to_end(key)
-        return _GAPS[key]
+    st = os.stat(dataset.path)
+    key = (campaign.id, dataset.path, st.st_mtime_ns, st.st_size, *stamp)
+    with _LOCK:
+        hit = _GAPS.get(key)
+        if hit is not None:
+            _GAPS.move_to_end(key)
+            return hit
     frames = FRAMES.frames(dataset.path)
     labels, _ids = training_labels(session, campaign.id, list(Source))
     predicted = held_out_progress(
@@ -68,7 +76,8 @@ def model_gaps(session: Session, campaign: Campaign) -> dict[int, tuple[float, f
         model = at_end.get((demo, int(end)))
         if model is not None:
             gaps[int(label_id)] = (model, float(value) - model)
-    _GAPS[key] = gaps
-    while len(_GAPS) > _KEEP:
-        _GAPS.popitem(last=False)
+    with _LOCK:
+        _GAPS[key] = gaps
+        while len(_GAPS) > _KEEP:
+            _GAPS.popitem(last=False)
     return gaps

@@ -92,30 +92,47 @@ export function skippedKey() {
   return `phirl.skipped.${state.campaign.id}`;
 }
 
-//: Seconds the server asked to wait for the next demos (an active campaign choosing its next
-//: round), from the last empty answer; null when the queue is simply empty.
-let waitFor = null;
+//: The timer of the next ask while an active campaign chooses its next demos.
 let waitTimer = null;
 
-export async function nextItem(extraExclude = []) {
+// The next item and, for an empty answer, how many seconds the server asked to wait (an active
+// campaign choosing its next round; null when the queue is simply empty).
+async function askNext(extraExclude = []) {
   const exclude = [...state.skipped, ...extraExclude];
   const q = new URLSearchParams({ campaign_id: String(state.campaign.id) });
   for (const id of exclude) q.append("exclude", String(id));
-  const { data, retryAfter } = await apiMaybe(`/queue/next?${q}`);
-  waitFor = retryAfter;
-  return data;
+  return apiMaybe(`/queue/next?${q}`);
+}
+
+export async function nextItem(extraExclude = []) {
+  return (await askNext(extraExclude)).data;
+}
+
+// While waiting: ask again after ``seconds``, and keep asking (longer each time) if an ask fails.
+function askAgain(seconds) {
+  const campaign = state.campaign;
+  clearTimeout(waitTimer);
+  waitTimer = setTimeout(() => {
+    if (state.campaign !== campaign || state.item !== null) return;
+    loadSegment().catch((err) => {
+      say(`${err.message}; asking again.`, true);
+      askAgain(Math.min(60, seconds * 2));
+    });
+  }, seconds * 1000);
 }
 
 //: Segments of this campaign without a clip, seen this session: passed over (they cannot be judged).
 const clipless = new Set();
 
 export async function loadSegment() {
+  let waitFor = null;
   const next = async () => {
-    let found = await nextItem([...clipless]);
+    let { data: found, retryAfter } = await askNext([...clipless]);
     while (found !== null && !found.segment.has_clip) {
       clipless.add(found.segment.id);
-      found = await nextItem([...clipless]);
+      ({ data: found, retryAfter } = await askNext([...clipless]));
     }
+    waitFor = retryAfter;
     return found;
   };
   let item = await next();
@@ -136,10 +153,8 @@ export async function loadSegment() {
       ? "More demos are on their way: they are being chosen from the labels so far. This page asks again by itself."
       : "Nothing is left for you in this campaign. Thank you!";
     if (waiting) {
-      const campaign = state.campaign;
-      waitTimer = setTimeout(() => {
-        if (state.campaign === campaign && state.item === null) loadSegment().catch((err) => say(err.message, true));
-      }, waitFor * 1000);
+      say("The next demos are being chosen; this page asks again by itself.");
+      askAgain(waitFor);
     }
     $("undo-done").hidden = false;
     $("done-note").textContent = clipless.size

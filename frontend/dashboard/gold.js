@@ -12,10 +12,25 @@ const COLOURS = ["#2457c5", "#c52457", "#0a8a4a", "#b8863d", "#7a3db8", "#3d9fb8
 let current = null; // the campaign shown
 let chart = null;
 
+function driftTable(rows) {
+  // the chart's numbers as a table: what a screen reader (or a copy into a sheet) reads
+  $("gold-drift-table").querySelector("tbody").replaceChildren(
+    ...rows.flatMap((a) =>
+      a.drift.map((d) =>
+        cells(document.createElement("tr"), [
+          a.name || a.annotator_id, `${d.first}-${d.first + d.labels - 1}`, fmt(d.mean_abs_error, 1), fmt(d.mean_error, 1),
+        ]),
+      ),
+    ),
+  );
+}
+
 function drift(report) {
   const box = $("gold-drift");
+  chart?.destroy();
   box.replaceChildren();
   chart = null;
+  driftTable(report.annotators);
   const rows = report.annotators.filter((a) => a.drift.length);
   if (!rows.length) {
     box.textContent = "No labels of gold items yet.";
@@ -46,7 +61,10 @@ function drift(report) {
   box.dataset.series = String(rows.length);
 }
 
-export async function showGold(campaign) {
+export const goldShown = () => (current && !$("gold").hidden ? current.id : null);
+
+// ``keepForm``: a refresh while the view is open leaves what the researcher is typing alone.
+export async function showGold(campaign, { keepForm = false } = {}) {
   current = campaign;
   const [items, report] = await Promise.all([
     api(`/campaigns/${campaign.id}/gold`),
@@ -57,15 +75,17 @@ export async function showGold(campaign) {
   $("gold-summary").textContent =
     `${items.length} gold items; ${fmt(100 * report.gold_rate, 0)}% of each annotator's queue is gold ` +
     "(annotators are not told which). Scores: each annotator's labels of gold items.";
-  const form = $("gold-form");
-  form.elements.rate.value = String(Math.round(100 * report.gold_rate));
-  const from = form.elements.from_annotator;
-  const keep = from.value;
-  from.replaceChildren(
-    Object.assign(document.createElement("option"), { value: "", textContent: "(keep the gold items as they are)" }),
-    ...accounts().map((p) => Object.assign(document.createElement("option"), { value: p.id, textContent: p.name })),
-  );
-  if (keep) from.value = keep;
+  if (!keepForm) {
+    const form = $("gold-form");
+    form.elements.rate.value = String(Math.round(100 * report.gold_rate));
+    const from = form.elements.from_annotator;
+    const keep = from.value;
+    from.replaceChildren(
+      Object.assign(document.createElement("option"), { value: "", textContent: "(keep the gold items as they are)" }),
+      ...accounts().map((p) => Object.assign(document.createElement("option"), { value: p.id, textContent: p.name })),
+    );
+    if (keep) from.value = keep;
+  }
   $("gold-table").querySelector("tbody").replaceChildren(
     ...report.annotators.map((a) =>
       cells(document.createElement("tr"), [

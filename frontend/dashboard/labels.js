@@ -105,13 +105,15 @@ export async function refreshLabels(allCampaigns = null) {
   fillSelect(field("campaign"), campaigns.map((c) => [c.id, c.name]));
   const c = campaign();
   rows = c ? await apiAll(`/campaigns/${c.id}/label-table`) : [];
+  fillAnnotators(field("annotator"), rows);
+  render(); // the table first; the model's gaps (a fit on the campaign's labels) fill in after
   try {
     gaps = c ? (await api(`/campaigns/${c.id}/model-gaps`)).labels : {};
   } catch {
     gaps = {}; // no progress model for this campaign (its file gone, no features): the column stays empty
   }
-  fillAnnotators(field("annotator"), rows);
   render();
+  $("label-table").dataset.gaps = String(Object.keys(gaps).length);
 }
 
 async function exclude(event) {

@@ -31,16 +31,10 @@ def upgrade() -> None:
         batch.add_column(sa.Column("round", sa.Integer(), nullable=True))
     with op.batch_alter_table("progress_labels") as batch:
         batch.add_column(sa.Column("choice", sa.JSON(), nullable=True))
-    # Campaigns made before: their demos were a named list, every demo (a fraction of 1: also
-    # each online round's campaign) or a seeded share; their budget is their demos.
+    # Campaigns made before: their demos were a seeded share ("fraction") or a named list.
     op.execute(
-        "UPDATE campaign_demos SET round = 0, criterion = (SELECT CASE WHEN fraction IS NULL THEN 'named' "
-        "WHEN fraction >= 1 THEN 'all' ELSE 'random' END FROM campaigns WHERE campaigns.id = "
-        "campaign_demos.campaign_id)"
-    )
-    op.execute(
-        "UPDATE campaigns SET budget = (SELECT count(*) FROM campaign_demos WHERE "
-        "campaign_demos.campaign_id = campaigns.id)"
+        "UPDATE campaign_demos SET round = 0, criterion = CASE WHEN (SELECT fraction FROM campaigns "
+        "WHERE campaigns.id = campaign_demos.campaign_id) IS NULL THEN 'named' ELSE 'random' END"
     )
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import text
+from sqlalchemy import bindparam, text
 
 from backend.core.config import Settings
 from backend.db.models import Campaign
@@ -262,3 +262,33 @@ def test_more_labels_per_segment_or_an_excluded_label_do_not_stall_the_rounds(
     factory = _factory(settings)
     assert rank_once(factory) == {campaign["id"]: 1}
     assert len(_label_queue(client, campaign, ann)) == 10  # the new demo's ten segments
+
+
+def test_where_a_dataset_has_clips_only_demos_with_clips_are_chosen(
+    client: TestClient, settings: Settings, demo_file: Path
+) -> None:
+    r = client.post("/api/datasets", json={"path": str(demo_file), "name": "fl12"})
+    ds = r.json()
+    demos = client.get(f"/api/datasets/{ds['id']}/demos").json()
+    with_clips = {d["id"] for d in demos[:6]}  # half of the demos were rendered
+    factory = _factory(settings)
+    with session_scope(factory) as session:
+        session.execute(
+            text("UPDATE segments SET clip = 'clip.mp4' WHERE demo_id IN :ids").bindparams(
+                bindparam("ids", expanding=True)
+            ),
+            {"ids": sorted(with_clips)},
+        )
+    uid, ann = add_user(client, "ann")
+    body = {"name": "act", "dataset_id": ds["id"], "fraction": 0.5, "seed": 3, "members": [uid]}
+    campaign = client.post("/api/campaigns", json={**body, "selection": "active"}).json()
+    # half of the six labellable demos, not of all twelve
+    assert campaign["budget"] == 3 and set(campaign["demo_ids"]) <= with_clips
+    _label_queue(client, campaign, ann)
+    assert rank_once(factory) == {campaign["id"]: 1}
+    grown = client.get(f"/api/campaigns/{campaign['id']}").json()["demo_ids"]
+    assert len(grown) == 3 and set(grown) <= with_clips
+    _label_queue(client, campaign, ann)
+    r = client.get("/api/queue/next", params={"campaign_id": campaign["id"]}, headers=ann)
+    assert r.status_code == 204 and "retry-after" not in r.headers  # the budget is spent: done
+    assert rank_once(factory) == {}

@@ -240,3 +240,26 @@ def test_the_api_knows_every_method_and_ablation_the_library_has() -> None:
 
     assert get_args(Algo) == ALGOS and get_args(TrainJob.model_fields["algo"].annotation) == ALGOS
     assert get_args(Ablation) == tuple(ABLATIONS)
+
+
+def test_a_grid_with_max_gold_error_records_whom_each_run_leaves_out(
+    client: TestClient, demo_file: Path
+) -> None:
+    # issue 20: an experiment's runs resolve max_gold_error at submission, as a train job does
+    ds, progress, prefs = _seed(client, demo_file)
+    segments = client.get(f"/api/campaigns/{progress}/label-table").json()
+    client.post(
+        f"/api/campaigns/{progress}/gold",
+        json={"items": [{"segment_id": segments[0]["segment_id"], "value": 90}]},
+    )
+    r = client.post(
+        "/api/experiments", json=_grid(ds, progress, prefs, base={"steps": 4096, "max_gold_error": 10.0})
+    )
+    assert r.status_code == 422 and "no usable progress labels" in r.text  # the only annotator is 60 off
+    r = client.post(
+        "/api/experiments", json=_grid(ds, progress, prefs, base={"steps": 4096, "max_gold_error": 70.0})
+    )
+    assert r.status_code == 202, r.text
+    specs = [client.get(f"/api/jobs/{j}").json()["spec"] for j in r.json()["job_ids"]]
+    progress_runs = [s for s in specs if s["campaign_id"] is not None]
+    assert progress_runs and all(s["excluded_annotators"] == [] for s in progress_runs)

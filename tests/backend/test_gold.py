@@ -6,6 +6,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from pathlib import Path
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
@@ -33,11 +34,16 @@ def test_an_annotator_s_gold_score_is_the_hand_computed_one() -> None:
         (1, 2, 12.5),
         (3, 1, 50.0),
     ]
-    # a constant offset: label = gold + 10, errors +10 and -10 around it cancel in the mean error
-    shifted = [GoldLabel(1, g + e, g, AT) for g, e in ((10.0, 10.0), (40.0, 10.0), (70.0, 10.0))]
+    # a constant offset: label = gold + 10 (offset 10, scale 1, every error +10)
+    shifted = [GoldLabel(1, g + 10.0, g, AT) for g in (10.0, 40.0, 70.0)]
     fit = score_annotator(shifted)
     assert fit["offset"] == pytest.approx(10.0) and fit["scale"] == pytest.approx(1.0)
-    assert fit["mean_abs_error"] == pytest.approx(10.0)
+    assert fit["mean_abs_error"] == pytest.approx(10.0) and fit["mean_error"] == pytest.approx(10.0)
+    # errors of both signs: -20, +10, +40 -> mean error +10, mean |error| 70 / 3; the fit through
+    # (0, -20), (50, 60), (100, 140): label = 1.6 * gold - 20
+    mixed = score_annotator([GoldLabel(1, v, g, AT) for v, g in ((-20.0, 0.0), (60.0, 50.0), (140.0, 100.0))])
+    assert mixed["mean_error"] == pytest.approx(10.0) and mixed["mean_abs_error"] == pytest.approx(70.0 / 3)
+    assert mixed["scale"] == pytest.approx(1.6) and mixed["offset"] == pytest.approx(-20.0)
     # one gold value: no fit (the scale is undefined), the error still is
     flat = score_annotator([GoldLabel(1, 30.0, 20.0, AT), GoldLabel(1, 10.0, 20.0, AT)])
     assert flat["offset"] is None and flat["scale"] is None and flat["mean_abs_error"] == pytest.approx(10.0)
@@ -83,14 +89,28 @@ def test_gold_items_are_mixed_in_unmarked_and_score_the_annotators(
     listed = client.get(f"/api/campaigns/{campaign['id']}/gold").json()
     assert {g["segment_id"]: g["value"] for g in listed} == gold
 
+    # before labelling anything, no exclude list shows more than the one gold item due next
+    seen = set()
+    for exclude in ([], [2_000_000_000], [segments[0]["id"]], list(gold)[:3], list(gold)):
+        r = client.get(
+            "/api/queue/next",
+            params={"campaign_id": campaign["id"], "exclude": exclude},
+            headers=people[1][1],
+        )
+        seen.add(r.json()["segment"]["id"])
+    assert len(seen & set(gold)) <= 1
+
     offsets = {people[0][0]: 0.0, people[1][0]: 20.0}  # the sloppy one answers 20 too high
     served: dict[int, list[int]] = {}
     for who, head in people:
+        totals = set()
         for _position in range(12):
             item = client.get("/api/queue/next", params={"campaign_id": campaign["id"]}, headers=head)
             assert item.status_code == 200
             body = item.json()
             assert "gold" not in item.text.lower()  # nothing in the item says gold
+            assert body["others"] is None  # blind: no label of the item is shown
+            totals.add(body["done"] + body["remaining"])
             seg = body["segment"]["id"]
             served.setdefault(who, []).append(seg)
             truth = gold.get(seg, 50.0)
@@ -110,12 +130,15 @@ def test_gold_items_are_mixed_in_unmarked_and_score_the_annotators(
             if expected_turns[position]:
                 assert seg in gold, (position, seg)
         assert sum(expected_turns) >= 1  # this seed serves some gold within 12 items
+        assert len(totals) == 1, totals  # the counter's total never tells a gold item apart
 
     # annotators never see which items are gold
     for _who, head in people:
         for path in ("gold", "gold-report"):
             assert client.get(f"/api/campaigns/{campaign['id']}/{path}", headers=head).status_code == 403
-        assert "gold_items" not in client.get(f"/api/campaigns/{campaign['id']}", headers=head).text
+        read = client.get(f"/api/campaigns/{campaign['id']}", headers=head).json()
+        assert read["gold_rate"] is None and "gold" not in str(read.get("warnings"))
+        assert all(c["gold_rate"] is None for c in client.get("/api/campaigns", headers=head).json())
 
     report = client.get(f"/api/campaigns/{campaign['id']}/gold-report").json()
     assert report["items"] == 10 and report["gold_rate"] == 0.3
@@ -126,6 +149,14 @@ def test_gold_items_are_mixed_in_unmarked_and_score_the_annotators(
     errors = [min(100.0, gold[s] + 20.0) - gold[s] for s in gold_seen]
     assert rows[sloppy]["labels"] == len(gold_seen)
     assert rows[sloppy]["mean_abs_error"] == pytest.approx(sum(errors) / len(errors))
+    assert rows[sloppy]["mean_error"] == pytest.approx(sum(errors) / len(errors))  # all too high
+    values = np.array([min(100.0, gold[s] + 20.0) for s in gold_seen])
+    refs = np.array([gold[s] for s in gold_seen])
+    if np.ptp(refs) > 0:
+        scale, offset = np.polyfit(refs, values, 1)
+        assert rows[sloppy]["scale"] == pytest.approx(scale) and rows[sloppy]["offset"] == pytest.approx(
+            offset
+        )
     assert report["annotators"][0]["annotator_id"] == sloppy  # the worst first
 
 
@@ -214,6 +245,61 @@ def test_a_job_asking_for_gold_exclusion_without_gold_is_refused(client: TestCli
     assert r.status_code == 422 and "no gold items" in r.text
 
 
+def test_what_the_queue_serves_is_gold_at_the_campaign_s_rate(
+    client: TestClient, lift_names_file: Path
+) -> None:
+    ds = client.post("/api/datasets", json={"path": str(lift_names_file), "name": "n200"}).json()
+    uid, head = add_user(client, "ann")
+    body = {
+        "name": "g",
+        "dataset_id": ds["id"],
+        "fraction": 0.5,
+        "seed": 2,
+        "members": [uid],
+        "gold_rate": 0.2,
+    }
+    campaign = client.post("/api/campaigns", json=body).json()
+    far = campaign["demo_ids"][-20:]  # gold in demos the regular queue reaches last
+    gold = [s["id"] for d in far for s in client.get(f"/api/demos/{d}/segments").json()]
+    r = client.post(
+        f"/api/campaigns/{campaign['id']}/gold",
+        json={"items": [{"segment_id": i, "value": 50} for i in gold]},
+    )
+    assert r.status_code == 200 and r.json()["items"] == 200
+    served = []
+    for _ in range(100):
+        item = client.get("/api/queue/next", params={"campaign_id": campaign["id"]}, headers=head).json()
+        served.append(item["segment"]["id"])
+        r = client.post(
+            "/api/labels/progress",
+            json={"segment_id": served[-1], "campaign_id": campaign["id"], "value": 50},
+            headers=head,
+        )
+        assert r.status_code == 201
+    got = sum(s in set(gold) for s in served)
+    # 100 items at 0.2: binomial sd 4; within 3 sd of 20, and exactly the seeded turns
+    assert abs(got - 20) <= 12
+    expected = [gold_turn(Campaign(seed=2, gold_rate=0.2), uid, p) for p in range(100)]
+    assert [s in set(gold) for s in served] == expected
+
+
+def test_a_gold_item_can_be_dropped_and_only_blind_campaigns_take_gold(
+    client: TestClient, demo_file: Path
+) -> None:
+    campaign, segments, _people = _setup(client, demo_file)
+    items = [{"segment_id": s["id"], "value": 10} for s in segments[:2]]
+    assert client.post(f"/api/campaigns/{campaign['id']}/gold", json={"items": items}).json()["items"] == 2
+    r = client.delete(f"/api/campaigns/{campaign['id']}/gold/{segments[0]['id']}")
+    assert r.status_code == 200 and r.json()["items"] == 1
+    assert client.delete(f"/api/campaigns/{campaign['id']}/gold/{segments[0]['id']}").status_code == 404
+    # a campaign whose annotators see others' labels: gold would show its reference values
+    body = {"name": "open", "dataset_id": campaign["dataset_id"], "fraction": 0.5, "blind": False}
+    assert client.post("/api/campaigns", json={**body, "gold_rate": 0.1}).status_code == 422
+    open_ = client.post("/api/campaigns", json=body).json()
+    r = client.post(f"/api/campaigns/{open_['id']}/gold", json={"rate": 0.1})
+    assert r.status_code == 409 and "not blind" in r.text
+
+
 def test_a_researcher_s_own_labels_become_gold(client: TestClient, demo_file: Path) -> None:
     campaign, segments, people = _setup(client, demo_file)
     me = client.get("/api/me").json()["id"]  # the campaign's creator may label in it
@@ -231,3 +317,18 @@ def test_a_researcher_s_own_labels_become_gold(client: TestClient, demo_file: Pa
     assert listed == {segments[0]["id"]: 12.5, segments[1]["id"]: 35.0}  # the value given wins
     r = client.post(f"/api/campaigns/{campaign['id']}/gold", json={"from_annotator": people[0][0]})
     assert r.status_code == 422 and "no live labels" in r.text
+    # the reference's author is not scored on the item it came from (segment 0: 12.5); on
+    # segment 1, whose value the request gave (35), their 30 is scored like anyone's
+    report = client.get(f"/api/campaigns/{campaign['id']}/gold-report").json()["annotators"]
+    assert [(r["annotator_id"], r["labels"], r["mean_error"]) for r in report] == [(me, 1, -5.0)]
+    client.post(
+        "/api/labels/progress",
+        json={"segment_id": segments[0]["id"], "campaign_id": campaign["id"], "value": 20.0},
+        headers=people[0][1],
+    )
+    rows = {
+        r["annotator_id"]: r
+        for r in client.get(f"/api/campaigns/{campaign['id']}/gold-report").json()["annotators"]
+    }
+    assert (rows[people[0][0]]["labels"], rows[people[0][0]]["mean_error"]) == (1, 7.5)
+    assert rows[me]["labels"] == 1

@@ -215,8 +215,14 @@ def test_gold_from_the_researcher_s_labels_scores_the_annotator(page, live_serve
     row = page.locator("#gold-table tbody tr", has_text="ann")
     row.wait_for()
     assert row.locator("td").all_inner_texts()[1:4] == ["2", "15.0", "15.0"]
-    page.wait_for_function("document.getElementById('gold-drift').dataset.series === '2'")
+    # one line: the researcher's own labels, the reference, are not scored against themselves
+    page.wait_for_function("document.getElementById('gold-drift').dataset.series === '1'")
     assert "ann" in page.locator("#gold-drift .u-legend").inner_text()
+    assert page.locator("#gold-drift-table tbody tr").all_inner_texts()[0].split("\t")[:3] == [
+        "ann",
+        "1-2",
+        "15.0",
+    ]
     from tests.frontend.test_accessibility import audit
 
     assert audit(page) == []

@@ -38,6 +38,7 @@ from backend.services.active import (
     add_choices,
     campaign_budget,
     campaign_choices,
+    labellable,
     start_choices,
     waiting_for_round,
 )
@@ -82,8 +83,11 @@ def default_segments(session: Session, demo_id: int) -> int:
     return int(session.scalar(count) or 0)
 
 
-def campaign_out(c: Campaign, clipless: int | None = None) -> CampaignOut:
-    """A campaign's response body (``clipless``: its segments without a clip, if known)."""
+def campaign_out(c: Campaign, clipless: int | None = None, reviewer: bool = True) -> CampaignOut:
+    """A campaign's response body (``clipless``: its segments without a clip, if known).
+
+    ``reviewer=False`` (an annotator reading it): without the gold rate.
+    """
     if clipless is None:
         session = object_session(c)
         clipless = clipless_segments(session, [c.id]).get(c.id, 0) if session is not None else 0
@@ -108,7 +112,7 @@ def campaign_out(c: Campaign, clipless: int | None = None) -> CampaignOut:
         example_0_segment_id=c.example_0_segment_id,
         example_100_segment_id=c.example_100_segment_id,
         selection=c.selection,
-        gold_rate=c.gold_rate,
+        gold_rate=c.gold_rate if reviewer else None,
         budget=c.budget if c.budget is not None else len(c.demos),
         demo_ids=[d.id for d in c.demos],
         member_ids=[m.id for m in c.members],
@@ -153,7 +157,8 @@ def create_campaign(body: CampaignCreate, session: SessionDep, who: Researcher) 
         chosen = [(d, DemoChoice(d.name, "named", None, 0)) for d in sorted(named, key=lambda d: d.id)]
         budget = len(chosen)
     elif body.selection == "active":
-        budget = campaign_budget(float(body.fraction or 0.0), len(demos))
+        # a share of the demos annotators can label (where the dataset has clips, those with them)
+        budget = campaign_budget(float(body.fraction or 0.0), len(labellable(session, dataset.id)))
         chosen = start_choices(session, dataset.id, budget, body.seed)
     else:
         picked = choose_demos(demos, float(body.fraction or 0.0), body.seed)
@@ -202,7 +207,7 @@ def list_campaigns(session: SessionDep, who: CurrentAnnotator) -> list[CampaignO
     rows = session.scalars(select(Campaign).order_by(Campaign.id))
     shown = [c for c in rows if who.role != Role.annotator or is_member(c, who)]
     clipless = clipless_segments(session, [c.id for c in shown])
-    return [campaign_out(c, clipless.get(c.id, 0)) for c in shown]
+    return [campaign_out(c, clipless.get(c.id, 0), who.role != Role.annotator) for c in shown]
 
 
 def get_campaign(session: SessionDep, campaign_id: int, who: Annotator) -> Campaign:
@@ -229,7 +234,7 @@ def labelling_campaign(session: SessionDep, campaign_id: int, who: Annotator, mo
 @router.get("/campaigns/{campaign_id}", response_model=CampaignOut)
 def read_campaign(campaign_id: PathId, session: SessionDep, who: CurrentAnnotator) -> CampaignOut:
     """One campaign."""
-    return campaign_out(get_campaign(session, campaign_id, who))
+    return campaign_out(get_campaign(session, campaign_id, who), reviewer=who.role != Role.annotator)
 
 
 @router.post("/campaigns/{campaign_id}/members", response_model=CampaignOut)

@@ -12,7 +12,7 @@ from sqlalchemy.orm import selectinload
 
 from backend.api.deps import PageDep, PathId, Researcher, SessionDep, SettingsDep
 from backend.api.routes.datasets import get_or_404, ready_dataset
-from backend.api.routes.jobs import check_campaigns, check_labels
+from backend.api.routes.jobs import check_campaigns, check_labels, leave_out_by_gold
 from backend.api.schemas import ExperimentAccepted, ExperimentCreate, ExperimentOut
 from backend.db.models import Experiment, JobKind
 from backend.services import experiments as svc
@@ -63,17 +63,27 @@ def submit_experiment(
     except svc.ExperimentError as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, exc.errors) from exc
     checked = set()
-    for p in planned:  # a run whose campaign has no labels it would take: the whole grid is refused
-        key = (p.spec.algo, p.spec.campaign_id, p.spec.preference_campaign_id, str(p.spec.sources))
+    # max_gold_error: each run's spec records whom it leaves out, as a train job's does
+    specs = [
+        leave_out_by_gold(session, p.spec) if p.spec.campaign_id is not None else p.spec for p in planned
+    ]
+    for spec in specs:  # a run whose campaign has no labels it would take: the whole grid is refused
+        key = (
+            spec.algo,
+            spec.campaign_id,
+            spec.preference_campaign_id,
+            str(spec.sources),
+            str(spec.excluded_annotators),
+        )
         if key not in checked:
             checked.add(key)
-            check_labels(session, p.spec)
+            check_labels(session, spec)
     experiment = Experiment(name=body.name, spec=body.model_dump(mode="json"), created_by=who.id)
     session.add(experiment)
     session.flush()
     jobs = []
-    for p in planned:
-        job = create_job(session, JobKind.train, p.spec.model_dump(mode="json"), who)
+    for p, spec in zip(planned, specs, strict=True):
+        job = create_job(session, JobKind.train, spec.model_dump(mode="json"), who)
         job.experiment_id, job.experiment_run = experiment.id, p.run.path
         jobs.append(job)
     try:

@@ -23,6 +23,11 @@ def _progress_campaign(session: SessionDep, campaign_id: int, who: Researcher) -
     return campaign
 
 
+def body_items(body: GoldSet) -> list[tuple[int, float]]:
+    """The request's own ``items``, as (segment id, value)."""
+    return [(i.segment_id, i.value) for i in body.items]
+
+
 def _count(session: SessionDep, campaign_id: int) -> int:
     return int(session.scalar(select(func.count()).where(GoldItem.campaign_id == campaign_id)) or 0)
 
@@ -38,18 +43,28 @@ def put_gold(
     nothing: a segment outside the campaign's demos refuses the whole request (422).
     """
     campaign = _progress_campaign(session, campaign_id, who)
+    if not campaign.blind:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT,
+            f"campaign {campaign_id} is not blind: its annotators see others' labels, which would show "
+            "them the gold items' reference values; gold needs a blind campaign",
+        )
     items = [(i.segment_id, i.value) for i in body.items]
+    source: dict[int, int] = {}
     if body.from_annotator is not None:
         taken = reference_from_labels(session, campaign, body.from_annotator)
+        source = {segment_id: body.from_annotator for segment_id, _ in taken}
         if not taken:
             raise HTTPException(
                 status.HTTP_422_UNPROCESSABLE_CONTENT,
                 f"annotator {body.from_annotator} has no live labels in campaign {campaign.id} "
                 "to take as gold",
             )
-        items = taken + items  # values given in 'items' win
+        items = taken + items  # values given in 'items' win (and have no source)
+        for segment_id, _ in body_items(body):
+            source.pop(segment_id, None)
     try:
-        count = set_gold(session, campaign, items, who) if items else _count(session, campaign.id)
+        count = set_gold(session, campaign, items, who, source) if items else _count(session, campaign.id)
     except GoldError as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from exc
     if body.rate is not None:
@@ -60,7 +75,7 @@ def put_gold(
 
 @router.get("/campaigns/{campaign_id}/gold", response_model=list[GoldItemOut])
 def list_gold(campaign_id: PathId, session: SessionDep, who: Researcher) -> list[GoldItemOut]:
-    """The campaign's gold items (researchers only: annotators never learn which items are gold)."""
+    """The campaign's gold items (researchers only: annotators are not told which items are gold)."""
     campaign = _progress_campaign(session, campaign_id, who)
     rows = session.execute(
         select(GoldItem.segment_id, Demo.name, Segment.index, GoldItem.value)
@@ -80,3 +95,21 @@ def report(campaign_id: PathId, session: SessionDep, who: Researcher) -> dict:
     blocks of 10 labels over time (drift); the worst first.
     """
     return gold_report(session, _progress_campaign(session, campaign_id, who))
+
+
+@router.delete("/campaigns/{campaign_id}/gold/{segment_id}")
+def delete_gold(
+    campaign_id: PathId, segment_id: PathId, session: SessionDep, who: Researcher
+) -> dict[str, int]:
+    """Stop using a segment as gold (its labels stay, as labels; they are no longer scored)."""
+    campaign = _progress_campaign(session, campaign_id, who)
+    item = session.scalars(
+        select(GoldItem).where(GoldItem.campaign_id == campaign.id, GoldItem.segment_id == segment_id)
+    ).first()
+    if item is None:
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"segment {segment_id} is not a gold item of campaign {campaign_id}"
+        )
+    session.delete(item)
+    session.flush()
+    return {"campaign_id": campaign.id, "items": _count(session, campaign.id)}

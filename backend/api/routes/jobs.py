@@ -131,7 +131,7 @@ def check_labels(session: SessionDep, body: TrainJob | TuneJob) -> None:
         )
 
 
-def _leave_out_by_gold(session: SessionDep, body: TrainJob | TuneJob) -> TrainJob | TuneJob:
+def leave_out_by_gold(session: SessionDep, body: TrainJob | TuneJob) -> TrainJob | TuneJob:
     """``max_gold_error``: the annotators above it join ``excluded_annotators`` (recorded in the spec).
 
     422 when the progress campaign has no gold items to judge by.
@@ -203,7 +203,7 @@ def submit_job(
         dataset = ready_dataset(session, body.dataset_id)
         if body.kind in ("train", "tune"):
             check_campaigns(session, body.dataset_id, body.campaign_id, body.preference_campaign_id)
-            body = _leave_out_by_gold(session, body)
+            body = leave_out_by_gold(session, body)
             check_labels(session, body)
             if body.kind == "train":
                 _check_train_seeds(body, dataset)
