@@ -36,20 +36,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # lift_throughput, a sibling script
 
-from lift_throughput import _rss_mib, make_data, physics_steps_per_s
-
-
-def _tree(root: int) -> list[int]:
-    found, todo = [root], [root]
-    while todo:
-        pid = todo.pop()
-        try:
-            kids = [int(k) for k in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
-        except OSError:
-            continue
-        found += kids
-        todo += kids
-    return found
+from lift_throughput import _rss_mib, make_data, physics_steps_per_s, process_tree
 
 
 def _pss_mib(pid: int) -> float:
@@ -77,7 +64,7 @@ class TreeMemory:
 
     def _sample(self) -> None:
         while not self._stop.is_set():
-            tree = _tree(self.pid)
+            tree = process_tree(self.pid)
             self.peak = max(self.peak, sum(_rss_mib(p) for p in tree))
             self.peak_pss = max(self.peak_pss, sum(_pss_mib(p) for p in tree))
             self._stop.wait(1.0)

@@ -87,6 +87,20 @@ def _rss_mib(pid: int) -> float:
     return 0.0
 
 
+def process_tree(root: int) -> list[int]:
+    """``root`` and every process below it (``/proc``'s children lists)."""
+    found, todo = [root], [root]
+    while todo:
+        pid = todo.pop()
+        try:
+            kids = [int(k) for k in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+        except OSError:
+            continue
+        found += kids
+        todo += kids
+    return found
+
+
 class PeakMemory:
     """The largest resident set of this process plus every process it started, sampled each 0.5 s."""
 
@@ -96,16 +110,7 @@ class PeakMemory:
         self._thread = threading.Thread(target=self._sample, daemon=True)
 
     def _children(self) -> list[int]:
-        found, todo = [], [os.getpid()]
-        while todo:
-            pid = todo.pop()
-            try:
-                kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-            except OSError:
-                continue
-            found += [int(k) for k in kids]
-            todo += [int(k) for k in kids]
-        return found
+        return process_tree(os.getpid())[1:]
 
     def _sample(self) -> None:
         while not self._stop.is_set():

@@ -178,13 +178,12 @@ def queue_state(session: Session, campaign: Campaign) -> QueueState:
         per_segment.c.demo_id, func.min(per_segment.c.n), func.min(per_segment.c.kept)
     ).group_by(per_segment.c.demo_id)
     least = {int(demo): (int(n), int(k)) for demo, n, k in session.execute(per_demo)}
-    chosen = int(session.scalar(select(func.count()).where(CampaignDemo.campaign_id == campaign.id)) or 0)
     last = session.scalar(select(func.max(CampaignDemo.round)).where(CampaignDemo.campaign_id == campaign.id))
     chosen_ids = set(
         session.scalars(select(CampaignDemo.demo_id).where(CampaignDemo.campaign_id == campaign.id))
     )
     return QueueState(
-        chosen=chosen,
+        chosen=len(chosen_ids),
         untouched=sum(1 for n, _k in least.values() if n < 1),
         complete=frozenset(demo for demo, (_n, k) in least.items() if k >= 1),
         round=int(last or 0),

@@ -49,7 +49,7 @@ def put_gold(
             f"campaign {campaign_id} is not blind: its annotators see others' labels, which would show "
             "them the gold items' reference values; gold needs a blind campaign",
         )
-    items = [(i.segment_id, i.value) for i in body.items]
+    items = body_items(body)
     source: dict[int, int] = {}
     if body.from_annotator is not None:
         taken = reference_from_labels(session, campaign, body.from_annotator)
