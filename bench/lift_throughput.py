@@ -1,10 +1,10 @@
 """Training throughput on robosuite Lift (or PickPlaceCan) against the physics limit, in one run.
 
     MUJOCO_GL=egl python bench/lift_throughput.py [--task lift|can] [--steps 8192] [--n-envs 8]
-        [--budget 1280000] [--robosuite] [--collectors workers,sb3,async]
+        [--budget 1280000] [--robosuite] [--collectors workers,sb3,async] [--repeats 0]
 
 Measured in one run, in this order, so the ratios compare like with like on a machine whose speed
-drifts:
+drifts (and see ``--repeats`` below):
 
 - **physics**: raw MuJoCo on one core, ``mj_step`` as many times as a control step has substeps
   (25), zero control, in one process; the **physics limit** is ``cores x`` that rate (the most
@@ -19,6 +19,12 @@ drifts:
   with a worker collector, whole episodes in the env processes), once its evaluation envs exist;
 - **memory**: the largest resident set of the training run, main process and env processes in all.
 
+**Bracketed repeats** (``--repeats R``): then R more PHIRL training runs with the first collector,
+each between two physics measurements taken just before and just after it; each run's ratio is
+its steps/s over ``cores x`` the mean of its two, and the last line is their median. On a VM whose
+speed moves by tens of percent within minutes (docs/BENCHMARKS.md) a single ratio against a
+limit measured minutes earlier is mostly noise; the bracketed median is the figure to quote.
+
 With ``--robosuite`` the raw env and training rows are repeated on robosuite's own step
 (``fast=False``). Reports the wall time a ``--budget``-step PHIRL run with default settings needs
 (training at the measured rate, plus the default in-training evaluations, 20 episodes every 10
@@ -31,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 import threading
 import time
@@ -210,6 +217,12 @@ def main() -> None:
         default="workers,sb3,async",
         help="rollout collectors to train with (the first gives the last line: the default's)",
     )
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=0,
+        help="PHIRL runs with the first collector, each between two physics measurements (last line: median)",
+    )
     args = ap.parse_args()
     from phirl.common.vec_env import available_cores
     from phirl.train import PPOConfig, TrainConfig
@@ -289,7 +302,34 @@ def main() -> None:
         )
     raw_env = fast_row["raw_env_steps_per_s"]
     print(f"raw env {raw_env} steps/s, physics limit {limit:.1f} ({cores} x {physics:.1f})")
-    print(f"training / physics limit: {fast_row[collectors[0]]['phirl_over_limit']:.3f}")
+    ratio = fast_row[collectors[0]]["phirl_over_limit"]
+    if args.repeats > 0:
+        bracketed = []
+        for _ in range(args.repeats):
+            before, _ = physics_steps_per_s(args.task, max(500, args.steps // 8))
+            run = train_run(
+                "phirl", args.task, str(demos), str(labels), args.n_envs, args.steps, True, 0, collectors[0]
+            )
+            after, _ = physics_steps_per_s(args.task, max(500, args.steps // 8))
+            run_limit = cores * (before + after) / 2
+            bracketed.append(
+                {
+                    "physics_before": round(before, 1),
+                    "physics_after": round(after, 1),
+                    "phirl_steps_per_s": run["steps_per_s"],
+                    "phirl_over_limit": round(run["steps_per_s"] / run_limit, 3),
+                }
+            )
+            print(json.dumps({"bracketed": bracketed[-1]}), flush=True)
+        ratio = statistics.median(b["phirl_over_limit"] for b in bracketed)
+        result["bracketed"] = {"collector": collectors[0], "runs": bracketed, "median_over_limit": ratio}
+        (OUT / "lift_throughput.json").write_text(json.dumps(result, indent=2))
+        print(
+            f"bracketed PHIRL runs ({collectors[0]}): "
+            + ", ".join(f"{b['phirl_over_limit']:.3f}" for b in bracketed)
+            + f"; median {ratio:.3f}"
+        )
+    print(f"training / physics limit: {ratio:.3f}")
 
 
 if __name__ == "__main__":

@@ -375,13 +375,20 @@ class RobosuiteTaskEnv(gym.Env):
         return self._fast_obs.observe()
 
     def _task_kernel(self) -> Any:
-        """The compiled reward and observation for this task's sim (:mod:`phirl.tasks.fast_task`), or None."""
-        if not self._poses_only or self._fast_obs is None or self.env_name != "Lift":
-            return None
-        from phirl.tasks.fast_task import LiftKernel
+        """The compiled reward and success for this task's sim, or None.
 
+        Lift: :mod:`phirl.tasks.fast_task`; PickPlaceCan: :mod:`phirl.tasks.fast_pickplace`.
+        """
+        if not self._poses_only or self._fast_obs is None or self.env_name not in ("Lift", "PickPlaceCan"):
+            return None
         try:
-            return LiftKernel(self._env, self._fast_obs.observe())
+            if self.env_name == "Lift":
+                from phirl.tasks.fast_task import LiftKernel
+
+                return LiftKernel(self._env, self._fast_obs.observe())
+            from phirl.tasks.fast_pickplace import PickPlaceKernel
+
+            return PickPlaceKernel(self._env, self._fast_obs)
         except ValueError as exc:
             warnings.warn(
                 f"robosuite's reward and observation instead of the compiled ones: {exc}", stacklevel=2

@@ -221,27 +221,28 @@ def test_the_arm_s_goal_is_robosuite_s_to_the_bit() -> None:
 @pytest.mark.parametrize("task", ["lift", "can"])
 def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
     """The compiled goal and gripper command (phirl.tasks.fast_goal), on Lift the compiled reward,
-    observation and success (fast_task), and the kinematics-only forward pass after a step,
+    observation and success (fast_task), on PickPlaceCan the compiled staged reward and success
+    with robosuite's memory of the bins (fast_pickplace), and the kinematics-only forward pass
+    after a step,
     against the same fast physics with robosuite's transform_utils, gripper, reward, a full
     forward pass and the fast observer (``compiled=False``), from the same seed: states,
     observations, rewards and success equal to the bit at every step of an operator's episode
-    (reaching, grasping, lifting; the operator reads the reference env, so the compiled one is
+    (reaching, grasping, lifting; on PickPlaceCan on to hovering and the can in its bin, each
+    stage of the staged reward; the operator reads the reference env, so the compiled one is
     stepped open loop and its forward pass stays deferred from step to step) and of a random one;
     and what the sim shows afterwards (every derived array, robomimic's observations) is what the
     full forward pass gives."""
     compiled, reference = make_env(task), make_env(task, compiled=False)
     derived = ("contact", "efc_force", "qfrc_constraint", "actuator_force", "cvel", "cacc", "cfrc_int")
     try:
-        assert (compiled.unwrapped._kernel is not None) == (
-            task == "lift"
-        ) and reference.unwrapped._kernel is None
+        assert compiled.unwrapped._kernel is not None and reference.unwrapped._kernel is None
         for seed, skill in ((5, "better"), (6, None)):
             compiled.reset(seed=seed)
             reference.reset(seed=seed)
             op = PickOperator(ARM_SKILLS[skill], np.random.default_rng(0)) if skill else None
             rng = np.random.default_rng(seed)
             rewards, successes, worst = [], [], 0.0
-            for _ in range(160):
+            for _ in range(200 if task == "can" else 160):  # the can is in its bin at step 165
                 action = op.act(reference.unwrapped) if op else rng.uniform(-1, 1, 7)
                 ob_c, r_c, _, trunc_c, info_c = compiled.step(action)
                 ob_r, r_r, _, trunc_r, info_r = reference.step(action)
@@ -249,6 +250,10 @@ def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
                 np.testing.assert_array_equal(compiled.unwrapped.get_state(), reference.unwrapped.get_state())
                 np.testing.assert_array_equal(ob_c, ob_r)
                 assert info_c == info_r and trunc_c == trunc_r
+                if task == "can":  # state robosuite's reward and success keep
+                    np.testing.assert_array_equal(
+                        compiled.unwrapped._env.objects_in_bins, reference.unwrapped._env.objects_in_bins
+                    )
                 worst = max(worst, abs(r_c - r_r))
                 rewards.append(r_r)
                 successes.append(info_r["is_success"])
@@ -265,11 +270,38 @@ def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
             assert obs_c.keys() == obs_r.keys()
             for key in obs_c:
                 np.testing.assert_array_equal(obs_c[key], obs_r[key], err_msg=key)
-            if op and task == "can":  # the operator grasped the can (the staged reward's 0.35 and up)
-                assert max(rewards) >= 0.35, max(rewards)
+            if op and task == "can":
+                # grasped (0.35), lifted (0.35-0.5), hovering (0.5-0.7), then in its bin (1 and up)
+                assert any(0.35 <= r < 0.5 for r in rewards) and any(0.5 < r < 0.7 for r in rewards)
+                assert any(successes) and max(rewards) >= 1.0, max(rewards)
             if op and task == "lift":
                 # (rewards are scaled by 1 / 2.25: above 1 / 2.25 only with the grasp bonus, 1 lifted)
                 assert any(successes) and any(1 / 2.25 < r < 1.0 for r in rewards) and max(rewards) == 1.0
     finally:
         compiled.close()
         reference.close()
+
+
+def test_the_compiled_pickplace_reward_steps_aside_where_it_cannot_match(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Where numba's dot product would round differently from numpy's, or the env is not a
+    PickPlace, the compiled staged reward refuses to stand in: robosuite's reward, with a warning."""
+    from phirl.tasks import fast_pickplace
+
+    lift = make_env("lift")
+    try:
+        with pytest.raises(ValueError, match="does not compute Lift's reward"):
+            fast_pickplace.PickPlaceKernel(lift.unwrapped._env, lift.unwrapped._fast_obs)
+    finally:
+        lift.close()
+    monkeypatch.setattr(fast_pickplace, "_DOT_AGREES", False)
+    with pytest.warns(UserWarning, match="dot product rounds differently"):
+        can = make_env("can")
+    try:
+        assert can.unwrapped._kernel is None
+        can.reset(seed=3)
+        _, reward, _, _, info = can.step(np.zeros(7))
+        assert 0.0 < reward < 0.1 and info["is_success"] is False  # reaching only, robosuite's reward
+    finally:
+        can.close()
