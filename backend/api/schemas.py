@@ -290,14 +290,17 @@ class GoldSet(BaseModel):
     items: list[GoldValue] = Field(default_factory=list, max_length=10_000)
     #: Take this account's live labels in the campaign as the reference (e.g. the researcher's own).
     from_annotator: Id | None = None
+    #: Reference-format labels (``{demo name: [segments]}``, as ``phirl labels`` and the paper's
+    #: reference annotations write them): each segment's end progress becomes a gold item.
+    reference: dict[str, Any] | None = Field(default=None, max_length=10_000)
     rate: float | None = Field(default=None, ge=0.0, le=0.5, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _something(self) -> GoldSet:
-        if not self.items and self.from_annotator is None and self.rate is None:
+        if not self.items and self.from_annotator is None and self.reference is None and self.rate is None:
             raise ValueError(
                 "give 'items' (segments and their reference progress), 'from_annotator' (whose "
-                "labels are the reference), 'rate', or several"
+                "labels are the reference), 'reference' (reference-format labels), 'rate', or several"
             )
         return self
 

@@ -15,7 +15,7 @@ time in blocks, to see drift.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -24,7 +24,17 @@ import numpy as np
 from sqlalchemy import Select, and_, func, select
 from sqlalchemy.orm import Session
 
-from backend.db.models import Annotator, Campaign, CampaignDemo, GoldItem, ProgressLabel, Segment, utcnow
+from backend.db.models import (
+    Annotator,
+    Campaign,
+    CampaignDemo,
+    Demo,
+    GoldItem,
+    ProgressLabel,
+    Segment,
+    utcnow,
+)
+from phirl.labels.progress import DemoProgress
 
 #: The stream of gold turns (``numpy.random.default_rng([seed, GOLD, annotator, position])``).
 GOLD = 0x474F4C44
@@ -94,6 +104,50 @@ def reference_from_labels(session: Session, campaign: Campaign, annotator_id: in
         .order_by(ProgressLabel.segment_id)
     )
     return [(int(s), float(v)) for s, v in rows]
+
+
+def reference_from_file(
+    session: Session, campaign: Campaign, labels: Mapping[str, DemoProgress]
+) -> list[tuple[int, float]]:
+    """Reference-format labels (``{demo: [segments]}``) as gold items: each segment's end progress.
+
+    Every segment must be one of the campaign's own (a campaign demo's default ten, matched by
+    their first and last frames), so that a gold value means what an annotator's label of the
+    same item means. :class:`GoldError` lists every problem: demos not in the campaign, segments
+    with other boundaries.
+    """
+    demos = {
+        d.name: d
+        for d in session.scalars(
+            select(Demo)
+            .join(CampaignDemo, CampaignDemo.demo_id == Demo.id)
+            .where(CampaignDemo.campaign_id == campaign.id)
+        )
+    }
+    problems: list[str] = []
+    outside = sorted(set(labels) - set(demos))
+    if outside:
+        shown = ", ".join(outside[:5]) + (f" and {len(outside) - 5} more" if len(outside) > 5 else "")
+        problems.append(f"{len(outside)} demos are not in campaign {campaign.id}: {shown}")
+    items: list[tuple[int, float]] = []
+    for name, progress in labels.items():
+        demo = demos.get(name)
+        if demo is None:
+            continue
+        own = {(s.start_frame, s.end_frame): s for s in demo.segments if s.index is not None}
+        for i, seg in enumerate(progress.segments):
+            segment = own.get((seg.start_step, seg.end_step))
+            if segment is None:
+                frames = ", ".join(f"{a}-{b}" for a, b in sorted(own))
+                problems.append(
+                    f"{name}: segment {i} (frames {seg.start_step}-{seg.end_step}) is not one of the "
+                    f"campaign's segments of this demo ({frames})"
+                )
+                continue
+            items.append((segment.id, float(seg.end_progress)))
+    if problems:
+        raise GoldError(problems)
+    return items
 
 
 def gold_turn(campaign: Campaign, annotator_id: int, position: int) -> bool:

@@ -96,6 +96,24 @@ export async function showGold(campaign, { keepForm = false } = {}) {
   drift(report);
 }
 
+// Reference-format files as one {demo: [segments]} object: a file holding a list is one demo's
+// segments, named after the file (demo_3.json -> demo_3); a file holding an object is merged.
+async function readReference(files) {
+  const reference = {};
+  for (const file of files) {
+    let parsed;
+    try {
+      parsed = JSON.parse(await file.text());
+    } catch {
+      throw new Error(`${file.name} is not JSON`);
+    }
+    if (Array.isArray(parsed)) reference[file.name.replace(/\.json$/i, "")] = parsed;
+    else if (parsed && typeof parsed === "object") Object.assign(reference, parsed);
+    else throw new Error(`${file.name}: expected a list of segments or {demo: [segments]}`);
+  }
+  return reference;
+}
+
 export function wireGold() {
   $("gold-form").addEventListener("submit", async (event) => {
     event.preventDefault();
@@ -103,8 +121,11 @@ export function wireGold() {
     const f = new FormData(event.target);
     const body = { rate: Number(f.get("rate")) / 100 };
     if (f.get("from_annotator")) body.from_annotator = Number(f.get("from_annotator"));
+    const files = event.target.elements.reference.files;
     try {
+      if (files.length) body.reference = await readReference(files);
       const got = await api(`/campaigns/${current.id}/gold`, { method: "POST", body });
+      event.target.elements.reference.value = ""; // saved: the next save does not send them again
       say(`Gold of "${current.name}": ${got.items} items, ${fmt(100 * got.gold_rate, 0)}% of each queue.`);
       await showGold(current);
     } catch (err) {

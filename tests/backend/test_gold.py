@@ -332,3 +332,80 @@ def test_a_researcher_s_own_labels_become_gold(client: TestClient, demo_file: Pa
     }
     assert (rows[people[0][0]]["labels"], rows[people[0][0]]["mean_error"]) == (1, 7.5)
     assert rows[me]["labels"] == 1
+
+
+def _reference(
+    client: TestClient, campaign: dict, demos: int = 2
+) -> tuple[dict[str, list[dict]], dict[int, float]]:
+    """Reference-format labels for the campaign's first demos (end progress 5, 15, ...) and the
+    gold items they should give."""
+    names = {d["id"]: d["name"] for d in client.get(f"/api/datasets/{campaign['dataset_id']}/demos").json()}
+    reference: dict[str, list[dict]] = {}
+    expected: dict[int, float] = {}
+    for demo_id in campaign["demo_ids"][:demos]:
+        segs = client.get(f"/api/demos/{demo_id}/segments").json()
+        reference[names[demo_id]] = [
+            {
+                "start_step": s["start_frame"],
+                "end_step": s["end_frame"],
+                "start_progress": 10.0 * s["index"],
+                "end_progress": 10.0 * s["index"] + 5.0,
+            }
+            for s in segs
+        ]
+        expected.update({s["id"]: 10.0 * s["index"] + 5.0 for s in segs})
+    return reference, expected
+
+
+def test_reference_json_becomes_gold(client: TestClient, demo_file: Path) -> None:
+    campaign, segments, _people = _setup(client, demo_file)
+    reference, expected = _reference(client, campaign)
+    first = segments[0]["id"]
+    r = client.post(
+        f"/api/campaigns/{campaign['id']}/gold",
+        json={"reference": reference, "items": [{"segment_id": first, "value": 77.0}], "rate": 0.25},
+    )
+    assert r.status_code == 200, r.text
+    assert r.json() == {"campaign_id": campaign["id"], "items": 20, "gold_rate": 0.25}
+    listed = {g["segment_id"]: g["value"] for g in client.get(f"/api/campaigns/{campaign['id']}/gold").json()}
+    assert listed == {**expected, first: 77.0}  # each segment's end progress; the item given wins
+    # the same reference again replaces nothing but the value given by hand before
+    r = client.post(f"/api/campaigns/{campaign['id']}/gold", json={"reference": reference})
+    assert r.status_code == 200 and r.json()["items"] == 20
+    listed = {g["segment_id"]: g["value"] for g in client.get(f"/api/campaigns/{campaign['id']}/gold").json()}
+    assert listed == expected
+
+
+def test_reference_json_that_does_not_fit_the_campaign_is_refused_whole(
+    client: TestClient, demo_file: Path
+) -> None:
+    campaign, _segments, _people = _setup(client, demo_file)
+    reference, _ = _reference(client, campaign)
+    url = f"/api/campaigns/{campaign['id']}/gold"
+    names = list(reference)
+    shifted = {**reference, names[1]: [{**s, "end_step": s["end_step"] - 1} for s in reference[names[1]][:2]]}
+    all_names = {d["name"] for d in client.get(f"/api/datasets/{campaign['dataset_id']}/demos").json()}
+    campaign_names = {
+        d["name"]
+        for d in client.get(f"/api/datasets/{campaign['dataset_id']}/demos").json()
+        if d["id"] in campaign["demo_ids"]
+    }
+    elsewhere = sorted(all_names - campaign_names)[0]  # a demo of the dataset the campaign did not choose
+    bad_segment = {**reference[names[0]][0], "end_progress": 140}
+    cases = [
+        (shifted, ["segment 0 (frames", "segment 1 (frames", "is not one of the campaign's segments"]),
+        (
+            {**reference, "demo_nowhere": reference[names[0]], elsewhere: reference[names[0]]},
+            ["2 demos are not in campaign"],
+        ),
+        ({names[0]: [bad_segment]}, ["'end_progress' must be within 0-100"]),
+        ({names[0]: []}, ["expected a non-empty JSON list"]),
+        ({}, ["the reference holds no segments"]),
+    ]
+    for reference_body, messages in cases:
+        r = client.post(url, json={"reference": reference_body, "rate": 0.3})
+        assert r.status_code == 422, r.text
+        for message in messages:
+            assert message in r.text, (message, r.text)
+        assert client.get(url).json() == []  # nothing stored, the rate untouched
+        assert client.get(f"/api/campaigns/{campaign['id']}").json()["gold_rate"] == 0.0

@@ -114,6 +114,11 @@ def test_no_view_is_wider_than_a_laptop_or_a_tablet(page, live_server: LiveServe
     page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
     page.get_by_role("button", name="Agreement of Lift progress").click()
     page.locator("#agreement:not([hidden])").wait_for()
+    # issue 20's campaign views too: the queue's choices and the gold panel with its chart
+    page.get_by_role("button", name="Queue of Lift progress").click()
+    page.locator("#choices:not([hidden])").wait_for()
+    page.get_by_role("button", name="Gold of Lift progress").click()
+    page.locator("#gold:not([hidden])").wait_for()
     for width in (1280, 768):
         page.set_viewport_size({"width": width, "height": 900})
         for view in ("campaigns", "people", "labels", "datasets", "jobs", "experiments"):
@@ -226,6 +231,50 @@ def test_gold_from_the_researcher_s_labels_scores_the_annotator(page, live_serve
     from tests.frontend.test_accessibility import audit
 
     assert audit(page) == []
+
+
+def test_reference_files_become_gold_from_the_dashboard(
+    page, live_server: LiveServer, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
+    # issue 20: a researcher gives the paper's reference format (one demo_N.json per demo) as gold
+    import json
+
+    admin, cid = live_server.admin, live_server.campaign_id
+    campaign = admin.get(f"/api/campaigns/{cid}").json()
+    names = {d["id"]: d["name"] for d in admin.get(f"/api/datasets/{campaign['dataset_id']}/demos").json()}
+    demo_id = campaign["demo_ids"][0]
+    segments = admin.get(f"/api/demos/{demo_id}/segments").json()
+    good = tmp_path / f"{names[demo_id]}.json"
+    good.write_text(
+        json.dumps(
+            [
+                {
+                    "start_step": s["start_frame"],
+                    "end_step": s["end_frame"],
+                    "start_progress": 0,
+                    "end_progress": 10 * s["index"] + 7,
+                }
+                for s in segments
+            ]
+        )
+    )
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json")
+    page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
+    page.get_by_role("button", name=f"Gold of {campaign['name']}").click()
+    form = page.locator("#gold-form")
+    files = form.get_by_label("Reference JSON files (optional)")
+    files.set_input_files([str(good), str(broken)])
+    form.get_by_role("button", name="Save gold").click()
+    page.locator("#status", has_text="broken.json is not JSON").wait_for()
+    assert admin.get(f"/api/campaigns/{cid}/gold").json() == []  # nothing sent
+    files.set_input_files([str(good)])
+    form.get_by_label("Share of each queue that is gold (%)").fill("10")
+    form.get_by_role("button", name="Save gold").click()
+    page.locator("#gold-summary", has_text="10 gold items; 10%").wait_for()
+    gold = {g["segment_id"]: g["value"] for g in admin.get(f"/api/campaigns/{cid}/gold").json()}
+    assert gold == {s["id"]: 10.0 * s["index"] + 7 for s in segments}
+    assert files.evaluate("el => el.files.length") == 0  # saved: not sent again with the next save
 
 
 def test_upload_a_dataset_and_render_its_clips_from_the_dashboard(

@@ -9,7 +9,8 @@ from backend.api.deps import PathId, Researcher, SessionDep
 from backend.api.routes.campaigns import get_campaign
 from backend.api.schemas import GoldItemOut, GoldSet
 from backend.db.models import Campaign, Demo, GoldItem, Mode, Segment
-from backend.services.gold import GoldError, gold_report, reference_from_labels, set_gold
+from backend.services.gold import GoldError, gold_report, reference_from_file, reference_from_labels, set_gold
+from phirl.labels.reference_json import LabelFormatError, parse_labels
 
 router = APIRouter(tags=["gold"])
 
@@ -39,8 +40,11 @@ def put_gold(
     """Mark segments of the campaign's demos with a reference progress, and/or set the gold rate.
 
     ``from_annotator`` takes that account's live labels in the campaign as the reference (a
-    researcher labels a few segments in the annotation app, then makes them gold). All or
-    nothing: a segment outside the campaign's demos refuses the whole request (422).
+    researcher labels a few segments in the annotation app, then makes them gold); ``reference``
+    takes reference-format labels (``{demo: [segments]}``: each segment's end progress). Where
+    several give a segment, ``items`` win over ``reference``, and both over ``from_annotator``.
+    All or nothing: a segment outside the campaign's demos, or a reference segment that is not
+    one of the campaign's, refuses the whole request (422, every problem listed).
     """
     campaign = _progress_campaign(session, campaign_id, who)
     if not campaign.blind:
@@ -49,20 +53,32 @@ def put_gold(
             f"campaign {campaign_id} is not blind: its annotators see others' labels, which would show "
             "them the gold items' reference values; gold needs a blind campaign",
         )
-    items = body_items(body)
-    source: dict[int, int] = {}
+    taken: list[tuple[int, float]] = []
     if body.from_annotator is not None:
         taken = reference_from_labels(session, campaign, body.from_annotator)
-        source = {segment_id: body.from_annotator for segment_id, _ in taken}
         if not taken:
             raise HTTPException(
                 status.HTTP_422_UNPROCESSABLE_CONTENT,
                 f"annotator {body.from_annotator} has no live labels in campaign {campaign.id} "
                 "to take as gold",
             )
-        items = taken + items  # values given in 'items' win (and have no source)
-        for segment_id, _ in body_items(body):
-            source.pop(segment_id, None)
+    imported: list[tuple[int, float]] = []
+    if body.reference is not None:
+        try:
+            imported = reference_from_file(session, campaign, parse_labels(body.reference, "reference"))
+        except LabelFormatError as exc:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, exc.every()) from exc
+        except GoldError as exc:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from exc
+        if not imported:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "the reference holds no segments")
+    given = imported + body_items(body)
+    items = taken + given  # a segment given twice takes its last value: 'items', then 'reference'
+    source: dict[int, int] = {}
+    if body.from_annotator is not None:
+        source = {segment_id: body.from_annotator for segment_id, _ in taken}
+    for segment_id, _ in given:  # a value not from the account's labels has no source
+        source.pop(segment_id, None)
     try:
         count = set_gold(session, campaign, items, who, source) if items else _count(session, campaign.id)
     except GoldError as exc:
