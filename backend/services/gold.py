@@ -38,6 +38,8 @@ from phirl.labels.progress import DemoProgress
 
 #: The stream of gold turns (``numpy.random.default_rng([seed, GOLD, annotator, position])``).
 GOLD = 0x474F4C44
+#: Demos whose misfitting reference segments a refusal spells out (the rest are counted).
+SHOWN_DEMOS = 20
 #: Gold labels per block of the drift view.
 DRIFT_BLOCK = 10
 
@@ -48,6 +50,28 @@ class GoldError(ValueError):
     def __init__(self, problems: list[str]) -> None:
         super().__init__("; ".join(problems))
         self.problems = problems
+
+
+def segment_problems(session: Session, campaign: Campaign, ids: Sequence[int]) -> list[str]:
+    """Why segments ``ids`` cannot be the campaign's gold items (not its demos' default segments)."""
+    wanted = sorted(set(ids))
+    if not wanted:
+        return []
+    allowed = set(
+        session.scalars(
+            select(Segment.id)
+            .join(
+                CampaignDemo,
+                and_(CampaignDemo.demo_id == Segment.demo_id, CampaignDemo.campaign_id == campaign.id),
+            )
+            .where(Segment.id.in_(wanted), Segment.index.is_not(None))
+        )
+    )
+    bad = [i for i in wanted if i not in allowed]
+    if not bad:
+        return []
+    shown = ", ".join(map(str, bad[:20])) + (f" and {len(bad) - 20} more" if len(bad) > 20 else "")
+    return [f"segments {shown} are not segments of campaign {campaign.id}'s demos"]
 
 
 def set_gold(
@@ -61,24 +85,13 @@ def set_gold(
 
     ``source``: segment id -> the account whose label gave the value (their own labels of it are
     then not scored). All or nothing: :class:`GoldError` lists every segment that is not one of
-    the campaign's demos' default segments. Returns how many items the campaign has afterwards.
+    the campaign's demos' default segments (:func:`segment_problems`). Returns how many items the
+    campaign has afterwards.
     """
     source = source or {}
-    ids = sorted({segment_id for segment_id, _ in items})
-    allowed = set(
-        session.scalars(
-            select(Segment.id)
-            .join(
-                CampaignDemo,
-                and_(CampaignDemo.demo_id == Segment.demo_id, CampaignDemo.campaign_id == campaign.id),
-            )
-            .where(Segment.id.in_(ids), Segment.index.is_not(None))
-        )
-    )
-    bad = [i for i in ids if i not in allowed]
-    if bad:
-        shown = ", ".join(map(str, bad[:20])) + (f" and {len(bad) - 20} more" if len(bad) > 20 else "")
-        raise GoldError([f"segments {shown} are not segments of campaign {campaign.id}'s demos"])
+    problems = segment_problems(session, campaign, [segment_id for segment_id, _ in items])
+    if problems:
+        raise GoldError(problems)
     existing = {
         g.segment_id: g for g in session.scalars(select(GoldItem).where(GoldItem.campaign_id == campaign.id))
     }
@@ -130,21 +143,31 @@ def reference_from_file(
         shown = ", ".join(outside[:5]) + (f" and {len(outside) - 5} more" if len(outside) > 5 else "")
         problems.append(f"{len(outside)} demos are not in campaign {campaign.id}: {shown}")
     items: list[tuple[int, float]] = []
+    misfits: list[str] = []
     for name, progress in labels.items():
         demo = demos.get(name)
         if demo is None:
             continue
         own = {(s.start_frame, s.end_frame): s for s in demo.segments if s.index is not None}
+        wrong: list[str] = []
         for i, seg in enumerate(progress.segments):
             segment = own.get((seg.start_step, seg.end_step))
             if segment is None:
-                frames = ", ".join(f"{a}-{b}" for a, b in sorted(own))
-                problems.append(
-                    f"{name}: segment {i} (frames {seg.start_step}-{seg.end_step}) is not one of the "
-                    f"campaign's segments of this demo ({frames})"
-                )
-                continue
-            items.append((segment.id, float(seg.end_progress)))
+                wrong.append(f"{i} (frames {seg.start_step}-{seg.end_step})")
+            else:
+                items.append((segment.id, float(seg.end_progress)))
+        if wrong:
+            frames = ", ".join(f"{a}-{b}" for a, b in sorted(own))
+            many = len(wrong) > 1
+            misfits.append(
+                f"{name}: segment{'s' if many else ''} {', '.join(wrong)} {'are' if many else 'is'} "
+                f"not one of the campaign's segments of this demo ({frames})"
+            )
+    if misfits:
+        more = len(misfits) - SHOWN_DEMOS
+        problems += misfits[:SHOWN_DEMOS] + (
+            [f"and {more} more demos whose segments do not fit"] if more > 0 else []
+        )
     if problems:
         raise GoldError(problems)
     return items

@@ -97,9 +97,16 @@ export async function showGold(campaign, { keepForm = false } = {}) {
 }
 
 // Reference-format files as one {demo: [segments]} object: a file holding a list is one demo's
-// segments, named after the file (demo_3.json -> demo_3); a file holding an object is merged.
+// segments, named after the file (demo_3.json -> demo_3); a file holding {demo: [segments]} is
+// merged. A demo given twice, or anything else, stops with the file's name.
 async function readReference(files) {
   const reference = {};
+  const from = {}; // demo -> the file that gave it
+  const add = (demo, segments, file) => {
+    if (demo in from) throw new Error(`${demo} is in both ${from[demo]} and ${file.name}: give each demo once`);
+    from[demo] = file.name;
+    reference[demo] = segments;
+  };
   for (const file of files) {
     let parsed;
     try {
@@ -107,9 +114,12 @@ async function readReference(files) {
     } catch {
       throw new Error(`${file.name} is not JSON`);
     }
-    if (Array.isArray(parsed)) reference[file.name.replace(/\.json$/i, "")] = parsed;
-    else if (parsed && typeof parsed === "object") Object.assign(reference, parsed);
-    else throw new Error(`${file.name}: expected a list of segments or {demo: [segments]}`);
+    if (Array.isArray(parsed)) add(file.name.replace(/\.json$/i, ""), parsed, file);
+    else if (parsed && typeof parsed === "object" && Object.values(parsed).every(Array.isArray)) {
+      for (const [demo, segments] of Object.entries(parsed)) add(demo, segments, file);
+    } else {
+      throw new Error(`${file.name}: expected a list of segments (demo_N.json) or {demo: [segments]}`);
+    }
   }
   return reference;
 }

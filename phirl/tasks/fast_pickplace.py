@@ -199,9 +199,6 @@ class PickPlaceKernel:
         self._placements = np.ascontiguousarray(env.target_bin_placements[bins, :2])
         self._half_x = float(env.bin_size[0] / 4.0)
         self._half_y = float(env.bin_size[1] / 4.0)
-        self._shaping = bool(env.reward_shaping)
-        self._scale = None if env.reward_scale is None else float(env.reward_scale)
-        self._quarter = env.single_object_mode == 0
         self.obs = observer.observe()
         # robosuite's own reward, success and memory of the bins for the current state
         saved = np.array(env.objects_in_bins)
@@ -214,7 +211,10 @@ class PickPlaceKernel:
         success = bool(type(env)._check_success(env))
         theirs = np.array(env.objects_in_bins)
         env.objects_in_bins[:] = saved
-        if self.check_success() != success or not np.array_equal(env.objects_in_bins, theirs):
+        ours_success = self.check_success()
+        ours_bins = np.array(env.objects_in_bins)
+        env.objects_in_bins[:] = saved  # the checks above leave the env as they found it
+        if ours_success != success or not np.array_equal(ours_bins, theirs):
             raise ValueError("the compiled PickPlace success check differs from robosuite's")
 
     def matches(self, data: Any) -> bool:
@@ -244,7 +244,7 @@ class PickPlaceKernel:
         self.check_success()
         in_bins = env.objects_in_bins
         reward = np.sum(in_bins)
-        if self._shaping:
+        if env.reward_shaping:  # the env's settings as they are now, as robosuite reads them
             # robosuite's arithmetic, in its order (PickPlace.staged_rewards)
             active = np.flatnonzero(in_bins == 0)
             # with every object in its bin there is nothing to reach, grasp, lift or hover
@@ -273,9 +273,9 @@ class PickPlaceKernel:
                     np.where(above, _LIFT + near * (_HOVER - _LIFT), r_lift + near * (_HOVER - _LIFT))
                 )
             reward += max(r_reach, r_grasp, r_lift, r_hover)
-        if self._scale is not None:
-            reward *= self._scale
-            if self._quarter:
+        if env.reward_scale is not None:
+            reward *= env.reward_scale
+            if env.single_object_mode == 0:
                 reward /= 4.0
         return float(reward)
 

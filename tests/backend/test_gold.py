@@ -393,7 +393,7 @@ def test_reference_json_that_does_not_fit_the_campaign_is_refused_whole(
     elsewhere = sorted(all_names - campaign_names)[0]  # a demo of the dataset the campaign did not choose
     bad_segment = {**reference[names[0]][0], "end_progress": 140}
     cases = [
-        (shifted, ["segment 0 (frames", "segment 1 (frames", "is not one of the campaign's segments"]),
+        (shifted, ["segments 0 (frames", ", 1 (frames", "are not one of the campaign's segments"]),
         (
             {**reference, "demo_nowhere": reference[names[0]], elsewhere: reference[names[0]]},
             ["2 demos are not in campaign"],
@@ -409,3 +409,49 @@ def test_reference_json_that_does_not_fit_the_campaign_is_refused_whole(
             assert message in r.text, (message, r.text)
         assert client.get(url).json() == []  # nothing stored, the rate untouched
         assert client.get(f"/api/campaigns/{campaign['id']}").json()["gold_rate"] == 0.0
+
+
+def test_reference_gold_beside_an_account_s_labels_and_items_takes_the_last_value_and_its_source(
+    client: TestClient, demo_file: Path
+) -> None:
+    campaign, segments, people = _setup(client, demo_file)
+    me = client.get("/api/me").json()["id"]
+    for seg in segments[:3]:  # the researcher's own labels of the first demo's first three segments
+        body = {"segment_id": seg["id"], "campaign_id": campaign["id"], "value": 50.0}
+        assert client.post("/api/labels/progress", json=body).status_code == 201
+    reference, expected = _reference(client, campaign, demos=1)
+    reference = {name: segs[1:] for name, segs in reference.items()}  # all but segment 0
+    first, second, third = (s["id"] for s in segments[:3])
+    r = client.post(
+        f"/api/campaigns/{campaign['id']}/gold",
+        json={"from_annotator": me, "reference": reference, "items": [{"segment_id": third, "value": 99.0}]},
+    )
+    assert r.status_code == 200 and r.json()["items"] == 10, r.text
+    listed = {g["segment_id"]: g["value"] for g in client.get(f"/api/campaigns/{campaign['id']}/gold").json()}
+    assert listed[first] == 50.0  # only the account's label gives segment 0
+    assert listed[second] == expected[second] == 15.0  # the reference wins over the label
+    assert listed[third] == 99.0  # the item given wins over both
+    # the author's labels are not scored on segment 0 (theirs), but are on 1 and 2 (others' values)
+    report = client.get(f"/api/campaigns/{campaign['id']}/gold-report").json()["annotators"]
+    assert [(a["annotator_id"], a["labels"]) for a in report] == [(me, 2)]
+    assert people  # the annotators of the campaign gave nothing: not scored
+
+
+def test_every_problem_of_a_gold_request_comes_back_at_once(client: TestClient, demo_file: Path) -> None:
+    campaign, _segments, _people = _setup(client, demo_file)
+    reference, _ = _reference(client, campaign)
+    names = list(reference)
+    body = {
+        "reference": {
+            names[0]: [{**reference[names[0]][0], "end_progress": 140}],  # a format problem
+            names[1]: [{**s, "end_step": s["end_step"] - 1} for s in reference[names[1]][:1]],  # misfit
+        },
+        "items": [{"segment_id": 999_999, "value": 10}],  # not the campaign's
+    }
+    r = client.post(f"/api/campaigns/{campaign['id']}/gold", json=body)
+    assert r.status_code == 422
+    detail = r.json()["detail"]
+    assert detail.startswith("3 problems: ")
+    for message in ("'end_progress' must be within 0-100", "is not one of the campaign's segments", "999999"):
+        assert message in detail, (message, detail)
+    assert client.get(f"/api/campaigns/{campaign['id']}/gold").json() == []

@@ -260,6 +260,12 @@ def test_reference_files_become_gold_from_the_dashboard(
     )
     broken = tmp_path / "broken.json"
     broken.write_text("{not json")
+    one_segment = tmp_path / "one_segment.json"  # a segment object, not a list of them
+    one_segment.write_text(
+        json.dumps({"start_step": 0, "end_step": 5, "start_progress": 0, "end_progress": 5})
+    )
+    both = tmp_path / "all.json"  # the {demo: [segments]} form, holding the same demo again
+    both.write_text(json.dumps({names[demo_id]: json.loads(good.read_text())}))
     page.goto(f"{live_server.url}/dashboard.html#token={ADMIN}")
     page.get_by_role("button", name=f"Gold of {campaign['name']}").click()
     form = page.locator("#gold-form")
@@ -267,7 +273,17 @@ def test_reference_files_become_gold_from_the_dashboard(
     files.set_input_files([str(good), str(broken)])
     form.get_by_role("button", name="Save gold").click()
     page.locator("#status", has_text="broken.json is not JSON").wait_for()
+    files.set_input_files([str(one_segment)])
+    form.get_by_role("button", name="Save gold").click()
+    page.locator("#status", has_text="one_segment.json: expected a list of segments").wait_for()
+    files.set_input_files([str(good), str(both)])
+    form.get_by_role("button", name="Save gold").click()
+    page.locator("#status", has_text=f"{names[demo_id]} is in both {good.name} and all.json").wait_for()
     assert admin.get(f"/api/campaigns/{cid}/gold").json() == []  # nothing sent
+    files.set_input_files([str(both)])  # the object form alone is taken
+    form.get_by_role("button", name="Save gold").click()
+    page.locator("#gold-summary", has_text="10 gold items").wait_for()
+    admin.delete(f"/api/campaigns/{cid}/gold/{segments[0]['id']}")
     files.set_input_files([str(good)])
     form.get_by_label("Share of each queue that is gold (%)").fill("10")
     form.get_by_role("button", name="Save gold").click()

@@ -9,8 +9,16 @@ from backend.api.deps import PathId, Researcher, SessionDep
 from backend.api.routes.campaigns import get_campaign
 from backend.api.schemas import GoldItemOut, GoldSet
 from backend.db.models import Campaign, Demo, GoldItem, Mode, Segment
-from backend.services.gold import GoldError, gold_report, reference_from_file, reference_from_labels, set_gold
-from phirl.labels.reference_json import LabelFormatError, parse_labels
+from backend.services.gold import (
+    GoldError,
+    gold_report,
+    reference_from_file,
+    reference_from_labels,
+    segment_problems,
+    set_gold,
+)
+from phirl.labels.progress import DemoProgress
+from phirl.labels.reference_json import LabelFormatError, parse_segments
 
 router = APIRouter(tags=["gold"])
 
@@ -63,15 +71,26 @@ def put_gold(
                 "to take as gold",
             )
     imported: list[tuple[int, float]] = []
+    problems: list[str] = []
     if body.reference is not None:
+        # every problem at once: each demo's format, then how the well-formed ones fit the campaign
+        parsed: dict[str, DemoProgress] = {}
+        for name, payload in body.reference.items():
+            try:
+                parsed[name] = DemoProgress(
+                    demo=name, segments=parse_segments(payload, f"reference[{name!r}]")
+                )
+            except LabelFormatError as exc:
+                problems += exc.problems
         try:
-            imported = reference_from_file(session, campaign, parse_labels(body.reference, "reference"))
-        except LabelFormatError as exc:
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, exc.every()) from exc
+            imported = reference_from_file(session, campaign, parsed)
         except GoldError as exc:
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from exc
-        if not imported:
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "the reference holds no segments")
+            problems += exc.problems
+        if not problems and not imported:
+            problems.append("the reference holds no segments")
+    problems += segment_problems(session, campaign, [segment_id for segment_id, _ in body_items(body)])
+    if problems:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(LabelFormatError(problems)))
     given = imported + body_items(body)
     items = taken + given  # a segment given twice takes its last value: 'items', then 'reference'
     source: dict[int, int] = {}

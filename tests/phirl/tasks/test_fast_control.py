@@ -239,9 +239,13 @@ def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
         for seed, skill in ((5, "better"), (6, None)):
             compiled.reset(seed=seed)
             reference.reset(seed=seed)
+            if task == "can":  # the kernel, built at the first observation, left the bins as they were
+                np.testing.assert_array_equal(
+                    compiled.unwrapped._env.objects_in_bins, reference.unwrapped._env.objects_in_bins
+                )
             op = PickOperator(ARM_SKILLS[skill], np.random.default_rng(0)) if skill else None
             rng = np.random.default_rng(seed)
-            rewards, successes, worst = [], [], 0.0
+            rewards, successes, worst, above_bin = [], [], 0.0, []
             for _ in range(200 if task == "can" else 160):  # the can is in its bin at step 165
                 action = op.act(reference.unwrapped) if op else rng.uniform(-1, 1, 7)
                 ob_c, r_c, _, trunc_c, info_c = compiled.step(action)
@@ -255,6 +259,14 @@ def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
                         compiled.unwrapped._env.objects_in_bins, reference.unwrapped._env.objects_in_bins
                     )
                 worst = max(worst, abs(r_c - r_r))
+                if task == "can":  # the hover term's branch for an object above its bin
+                    rs = reference.unwrapped._env
+                    pos = rs.sim.data.body_xpos[rs.obj_body_id["Can"]]
+                    target = rs.target_bin_placements[rs.object_to_id["can"]]
+                    above_bin.append(
+                        abs(pos[0] - target[0]) < rs.bin_size[0] / 4
+                        and abs(pos[1] - target[1]) < rs.bin_size[1] / 4
+                    )
                 rewards.append(r_r)
                 successes.append(info_r["is_success"])
             fast_c, fast_r = compiled.unwrapped._fast, reference.unwrapped._fast
@@ -273,6 +285,7 @@ def test_the_compiled_step_is_the_fast_path_s_to_the_bit(task: str) -> None:
             if op and task == "can":
                 # grasped (0.35), lifted (0.35-0.5), hovering (0.5-0.7), then in its bin (1 and up)
                 assert any(0.35 <= r < 0.5 for r in rewards) and any(0.5 < r < 0.7 for r in rewards)
+                assert any(up and 0.5 < r < 1.0 for up, r in zip(above_bin, rewards, strict=True))
                 assert any(successes) and max(rewards) >= 1.0, max(rewards)
             if op and task == "lift":
                 # (rewards are scaled by 1 / 2.25: above 1 / 2.25 only with the grasp bonus, 1 lifted)
@@ -298,10 +311,18 @@ def test_the_compiled_pickplace_reward_steps_aside_where_it_cannot_match(
     monkeypatch.setattr(fast_pickplace, "_DOT_AGREES", False)
     with pytest.warns(UserWarning, match="dot product rounds differently"):
         can = make_env("can")
+    plain = make_env("can", compiled=False)
     try:
         assert can.unwrapped._kernel is None
         can.reset(seed=3)
-        _, reward, _, _, info = can.step(np.zeros(7))
-        assert 0.0 < reward < 0.1 and info["is_success"] is False  # reaching only, robosuite's reward
+        plain.reset(seed=3)
+        rng = np.random.default_rng(3)
+        for _ in range(20):  # robosuite's reward: the same as the uncompiled env's, step by step
+            action = rng.uniform(-1, 1, 7)
+            _, reward, _, _, info = can.step(action)
+            _, expected, _, _, info_plain = plain.step(action)
+            assert reward == expected and info == info_plain
+        assert 0.0 < reward < 0.1  # reaching only
     finally:
         can.close()
+        plain.close()
