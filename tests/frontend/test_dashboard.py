@@ -291,6 +291,11 @@ def test_reference_files_become_gold_from_the_dashboard(
     gold = {g["segment_id"]: g["value"] for g in admin.get(f"/api/campaigns/{cid}/gold").json()}
     assert gold == {s["id"]: 10.0 * s["index"] + 7 for s in segments}
     assert files.evaluate("el => el.files.length") == 0  # saved: not sent again with the next save
+    files.focus()  # the file field is reached and labelled like the rest of the form
+    assert page.evaluate("document.activeElement.name") == "reference"
+    from tests.frontend.test_accessibility import audit
+
+    assert audit(page) == []
 
 
 def test_upload_a_dataset_and_render_its_clips_from_the_dashboard(
