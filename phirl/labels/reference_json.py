@@ -141,8 +141,10 @@ def parse_segments(payload: object, where: str) -> list[Segment]:
     return segments
 
 
-def parse_labels(payloads: dict[str, object], where: str = "labels") -> dict[str, DemoProgress]:
-    """``{demo name: [segments]}`` checked whole: :class:`LabelFormatError` lists every problem."""
+def parse_each(
+    payloads: dict[str, object], where: str = "labels"
+) -> tuple[dict[str, DemoProgress], list[str]]:
+    """``{demo name: [segments]}`` demo by demo: the well-formed demos, and every problem of the others."""
     labels: dict[str, DemoProgress] = {}
     problems: list[str] = []
     for name, payload in payloads.items():
@@ -150,6 +152,12 @@ def parse_labels(payloads: dict[str, object], where: str = "labels") -> dict[str
             labels[name] = DemoProgress(demo=name, segments=parse_segments(payload, f"{where}[{name!r}]"))
         except LabelFormatError as exc:
             problems.extend(exc.problems)
+    return labels, problems
+
+
+def parse_labels(payloads: dict[str, object], where: str = "labels") -> dict[str, DemoProgress]:
+    """``{demo name: [segments]}`` checked whole: :class:`LabelFormatError` lists every problem."""
+    labels, problems = parse_each(payloads, where)
     if problems:
         raise LabelFormatError(problems)
     return labels

@@ -17,8 +17,7 @@ from backend.services.gold import (
     segment_problems,
     set_gold,
 )
-from phirl.labels.progress import DemoProgress
-from phirl.labels.reference_json import LabelFormatError, parse_segments
+from phirl.labels.reference_json import LabelFormatError, parse_each
 
 router = APIRouter(tags=["gold"])
 
@@ -74,14 +73,7 @@ def put_gold(
     problems: list[str] = []
     if body.reference is not None:
         # every problem at once: each demo's format, then how the well-formed ones fit the campaign
-        parsed: dict[str, DemoProgress] = {}
-        for name, payload in body.reference.items():
-            try:
-                parsed[name] = DemoProgress(
-                    demo=name, segments=parse_segments(payload, f"reference[{name!r}]")
-                )
-            except LabelFormatError as exc:
-                problems += exc.problems
+        parsed, problems = parse_each(body.reference, "reference")
         try:
             imported = reference_from_file(session, campaign, parsed)
         except GoldError as exc:
