@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 from sqlalchemy import Select, and_, func, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, selectinload
 
 from backend.db.models import (
     Annotator,
@@ -134,7 +134,8 @@ def reference_from_file(
         for d in session.scalars(
             select(Demo)
             .join(CampaignDemo, CampaignDemo.demo_id == Demo.id)
-            .where(CampaignDemo.campaign_id == campaign.id)
+            .where(CampaignDemo.campaign_id == campaign.id, Demo.name.in_(list(labels)))
+            .options(selectinload(Demo.segments))  # one query for every demo's segments
         )
     }
     problems: list[str] = []
